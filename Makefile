@@ -1,0 +1,46 @@
+# pdem: two commands on a fresh machine (see README.md)
+#   make run    set up whatever is missing, then run the main job on 2 ranks
+#   make test   set up whatever is missing, then every test on 1 rank and the MPI tests on 2
+SHELL := /bin/bash
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.pdem-setup
+NP ?= 2
+# OpenMPI refuses root without the flag; more ranks than cores needs --oversubscribe.
+MPIRUN := mpirun --allow-run-as-root --oversubscribe
+MPI_TEST_TIMEOUT ?= 1200
+
+.PHONY: setup run test test-serial test-mpi lint bench lock clean
+
+setup: $(STAMP)
+
+$(STAMP): tools/setup.sh pyproject.toml requirements/constraints.txt
+	bash tools/setup.sh
+	touch $@
+
+run: setup
+	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/field_demo.py
+
+test: setup lint test-serial test-mpi
+
+lint: setup
+	$(VENV)/bin/ruff check .
+
+test-serial: setup
+	$(PY) -m pytest -q
+
+# -m mpi4py aborts every rank when one raises; --timeout ends a job whose ranks hang.
+test-mpi: setup
+	$(MPIRUN) --timeout $(MPI_TEST_TIMEOUT) -n 2 $(PY) -m mpi4py -m pytest -q -p no:cacheprovider --color=no -m mpi
+
+bench: setup
+	$(PY) benchmarks/contact_geometry.py
+
+# Re-pin requirements/constraints.txt from the current venv (after a deliberate upgrade).
+lock:
+	( echo "# Pinned versions of everything tools/setup.sh installs (regenerate: make lock)."; \
+	  $(PY) -m pip freeze --all --exclude-editable | grep -v '^-e' ) > requirements/constraints.txt
+
+clean:
+	find pdem -name '*.nbi' -delete -o -name '*.nbc' -delete
+	rm -rf output

@@ -1,0 +1,3 @@
+"""pdem: a polyhedral discrete element model of polar sea ice."""
+
+__version__ = "0.1.0"

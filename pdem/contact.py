@@ -1,0 +1,157 @@
+"""Contact detection between floes: broad phase, GJK, clipping, and the contact geometry.
+
+`CellList` finds candidate pairs; `contact_geometry` is the public, one-pair
+entry point to the narrow-phase kernels (for tests, notebooks and users). The
+simulation calls the batch kernel `pdem.kernels.contact.pair_geometry` directly.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pdem.kernels.broadphase import cell_list_pairs, grid_extent
+from pdem.kernels.contact import AREA, CPX, CPY, DVDT, GN, NCOL, SX, SY, VOL, pair_geometry
+from pdem.kernels.contact import clip_pair as _clip_pair
+
+
+class CellList:
+    """Reusable broad phase: owns its work arrays and grows them when needed."""
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self.head = np.empty(0, dtype=np.int64)
+        self.nxt = np.empty(0, dtype=np.int64)
+        self.pair_i = np.empty(capacity, dtype=np.int64)
+        self.pair_j = np.empty(capacity, dtype=np.int64)
+
+    def pairs(
+        self, x: np.ndarray, y: np.ndarray, r: np.ndarray, n: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate pairs (i < j, sorted) among the first n floes; views into owned arrays."""
+        n = len(x) if n is None else n
+        if n < 2:
+            return self.pair_i[:0], self.pair_j[:0]
+        xmin, ymin, xmax, ymax, rmax = grid_extent(x, y, r, n)
+        cell = max(2.0 * rmax, 1e-12 * max(xmax - xmin, ymax - ymin, 1.0))
+        ncx = int((xmax - xmin) / cell) + 1
+        ncy = int((ymax - ymin) / cell) + 1
+        # Keep the grid no larger than ~4 cells per floe (a few far-flung floes
+        # must not blow up memory); wider cells only cost more distance checks.
+        while ncx * ncy > 4 * n + 16:
+            cell *= 1.5
+            ncx = int((xmax - xmin) / cell) + 1
+            ncy = int((ymax - ymin) / cell) + 1
+        if self.head.shape[0] < ncx * ncy:
+            self.head = np.empty(2 * ncx * ncy, dtype=np.int64)
+        if self.nxt.shape[0] < n:
+            self.nxt = np.empty(2 * n, dtype=np.int64)
+        while True:
+            count = cell_list_pairs(
+                x, y, r, n, xmin, ymin, cell, ncx, ncy, self.head, self.nxt,
+                self.pair_i, self.pair_j,
+            )
+            if count <= self.pair_i.shape[0]:
+                return self.pair_i[:count], self.pair_j[:count]
+            self.pair_i = np.empty(count + count // 2, dtype=np.int64)
+            self.pair_j = np.empty(count + count // 2, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class ContactGeometry:
+    """Geometry of the contact of two prisms A and B (paper eqs 7-13).
+
+    overlap: the overlap polygon (k, 2) in m, CCW; on_a: True for each edge
+    k -> k+1 that lies on A's boundary (else on B's); area: a_c (m^2);
+    volume: V_c = a_c min(h_A, h_B) (m^3, eq 11); s_n: the contact-surface
+    vector (m^2, eqs 7/12), pointing from A into B; normal: n = S_n/|S_n| (eq 8);
+    g_n: the moment of S_n about the origin (m^3, eqs 10/13); contact_point:
+    on the line of action x × S_n = G_n, nearest the overlap centroid (m, eq 9);
+    ridge_length: L_r = |S_n|/h (m); ridge_width: W_r = V_c/(h L_r) (m);
+    dvdt: dV_c/dt from the rigid velocities (m^3/s).
+    """
+
+    overlap: np.ndarray
+    on_a: np.ndarray
+    area: float
+    volume: float
+    s_n: np.ndarray
+    normal: np.ndarray
+    g_n: float
+    contact_point: np.ndarray
+    ridge_length: float
+    ridge_width: float
+    dvdt: float
+
+    @property
+    def in_contact(self) -> bool:
+        """True when the prisms overlap with positive volume."""
+        return self.area > 0.0
+
+
+def _centroid(p: np.ndarray) -> np.ndarray:
+    x, y = p[:, 0] - p[0, 0], p[:, 1] - p[0, 1]
+    x1, y1 = np.roll(x, -1), np.roll(y, -1)
+    cr = x * y1 - x1 * y
+    a = cr.sum()
+    return p[0] + np.array([((x + x1) * cr).sum(), ((y + y1) * cr).sum()]) / (3.0 * a)
+
+
+def _as_polygon(poly, name: str) -> np.ndarray:
+    p = np.ascontiguousarray(np.asarray(poly, dtype=np.float64))
+    if p.ndim != 2 or p.shape[1] != 2 or p.shape[0] < 3:
+        raise ValueError(f"{name}: expected an (n >= 3, 2) vertex array, got shape {p.shape}")
+    x, y = p[:, 0], p[:, 1]
+    if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() <= 0.0:
+        raise ValueError(f"{name}: vertices must be counter-clockwise with positive area")
+    return p
+
+
+def contact_geometry(
+    poly_a,
+    poly_b,
+    h_a: float,
+    h_b: float,
+    vel_a: tuple[float, float, float] | None = None,
+    vel_b: tuple[float, float, float] | None = None,
+) -> ContactGeometry:
+    """Contact geometry of two convex prisms of thickness h_a, h_b (m).
+
+    poly_a, poly_b: (n, 2) CCW convex vertices (m). vel_a, vel_b: rigid
+    velocity (u m/s, v m/s, omega rad/s) about each polygon's centroid; None is rest.
+    """
+    a = _as_polygon(poly_a, "poly_a")
+    b = _as_polygon(poly_b, "poly_b")
+    verts = np.concatenate([a, b])
+    offsets = np.array([0, len(a), len(a) + len(b)], dtype=np.int64)
+    ca, cb = _centroid(a), _centroid(b)
+    va = np.zeros(3) if vel_a is None else np.asarray(vel_a, dtype=np.float64)
+    vb = np.zeros(3) if vel_b is None else np.asarray(vel_b, dtype=np.float64)
+    out = np.zeros((1, NCOL))
+    count = np.zeros(1, dtype=np.int64)
+    one = np.zeros(1, dtype=np.int64)
+    pair_geometry(
+        offsets, verts, np.array([ca[0], cb[0]]), np.array([ca[1], cb[1]]),
+        np.array([va[0], vb[0]]), np.array([va[1], vb[1]]), np.array([va[2], vb[2]]),
+        np.array([h_a, h_b], dtype=np.float64), one, one + 1, 1, False, out, count,
+    )
+    # The overlap polygon itself, in the caller's coordinates.
+    xy = np.empty((len(a) + len(b) + 1, 2))
+    tag = np.empty(len(a) + len(b) + 1, dtype=np.int64)
+    m = _clip_pair(a - ca, b - ca, xy, tag)
+    row = out[0]
+    s_n = np.array([row[SX], row[SY]])
+    ss = float(np.hypot(*s_n))
+    h = min(h_a, h_b)
+    length = ss / h if h > 0 else 0.0
+    return ContactGeometry(
+        overlap=xy[:m] + ca if count[0] else np.empty((0, 2)),
+        on_a=tag[:m] < len(a) if count[0] else np.empty(0, dtype=bool),
+        area=float(row[AREA]),
+        volume=float(row[VOL]),
+        s_n=s_n,
+        normal=s_n / ss if ss > 0 else np.zeros(2),
+        g_n=float(row[GN]),
+        contact_point=np.array([row[CPX], row[CPY]]),
+        ridge_length=length,
+        ridge_width=float(row[VOL]) / (h * length) if length > 0 else 0.0,
+        dvdt=float(row[DVDT]),
+    )

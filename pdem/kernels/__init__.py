@@ -1,0 +1,1 @@
+"""Numba kernels: plain arrays in, arrays out; no MPI, no I/O."""

@@ -1,0 +1,153 @@
+"""Narrow phase: exact convex clipping and the contact quantities of a prism pair.
+
+``clip_convex`` intersects convex polygon A with convex polygon B
+(Sutherland–Hodgman, A clipped by each edge line of B) and tags every edge of
+the overlap polygon with the floe boundary it lies on: tag k < na for A's edge
+k, tag na + b for B's edge b. Edges of A that coincide with an edge of B keep
+A's tag (A is the floe with the smaller global id in the simulation, so the
+choice is canonical).
+
+``overlap_properties`` turns the tagged overlap polygon into the quantities of
+the energy-conserving contact theory for two prisms (paper eqs 7-13), all in
+the coordinates the polygons were given in (m):
+
+- a_c, the overlap area (m^2), and V_c = a_c min(h_A, h_B) (eq 11, m^3);
+- S_n = h Σ_{edges on A} n_e l_e (eqs 7/12 for a prism, m^2): the outward
+  normals of the overlap polygon along A's boundary, pointing from A into B;
+  dV_c/dx_B = -dV_c/dx_A = -S_n;
+- G_n = h Σ_{edges on A} ∫ x × n dl = -(h/2) Σ (|q|^2 - |p|^2) (eqs 10/13,
+  m^3): the moment of S_n about the origin, so the line of action of the
+  normal force is {x : x × S_n = G_n};
+- dV_c/dt from the rigid velocities (u, v, ω) of both floes on their own
+  boundary edges (m^3/s): h Σ_{edges of F} ∫ (u_F + ω_F k × (x - c_F))·n dl.
+"""
+
+from numba import njit
+
+
+@njit(cache=True)
+def clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt):
+    """Overlap polygon of convex CCW polygons A and B; returns its vertex count m.
+
+    px, py, pt / qx, qy, qt: two work buffers of length >= na + nb + 1; the
+    overlap polygon (CCW) ends in buffer p: vertex k in (px[k], py[k]) and
+    pt[k] the tag of edge k -> k+1. m == 0 means no overlap of positive area.
+    """
+    m = na
+    for k in range(na):
+        px[k] = ax[k]
+        py[k] = ay[k]
+        pt[k] = k
+    for b in range(nb):
+        b1 = b + 1 if b + 1 < nb else 0
+        ex = bx[b1] - bx[b]
+        ey = by[b1] - by[b]
+        ox = bx[b]
+        oy = by[b]
+        tag_b = na + b
+        # Signed (scaled) distance to the left of edge b: >= 0 is inside B.
+        mq = 0
+        d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
+        dk = d0
+        for k in range(m):
+            k1 = k + 1 if k + 1 < m else 0
+            dk1 = d0 if k1 == 0 else ex * (py[k1] - oy) - ey * (px[k1] - ox)
+            if dk >= 0.0:
+                qx[mq] = px[k]
+                qy[mq] = py[k]
+                qt[mq] = pt[k]
+                mq += 1
+                if dk1 < 0.0:
+                    t = dk / (dk - dk1)
+                    if t > 0.0:
+                        qx[mq] = px[k] + t * (px[k1] - px[k])
+                        qy[mq] = py[k] + t * (py[k1] - py[k])
+                        qt[mq] = tag_b
+                        mq += 1
+                    else:
+                        qt[mq - 1] = tag_b
+            elif dk1 >= 0.0:
+                t = dk / (dk - dk1)
+                if t < 1.0:
+                    qx[mq] = px[k] + t * (px[k1] - px[k])
+                    qy[mq] = py[k] + t * (py[k1] - py[k])
+                    qt[mq] = pt[k]
+                    mq += 1
+            dk = dk1
+        # The clipped polygon becomes the current one.
+        for k in range(mq):
+            px[k] = qx[k]
+            py[k] = qy[k]
+            pt[k] = qt[k]
+        m = mq
+        if m < 3:
+            return 0
+    return m
+
+
+@njit(cache=True)
+def polygon_area(px, py, m):
+    """Signed area (m^2) of polygon (px, py)[:m] by the shoelace formula."""
+    s = 0.0
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        s += (px[k] - px[0]) * (py[k1] - py[0]) - (px[k1] - px[0]) * (py[k] - py[0])
+    return 0.5 * s
+
+
+@njit(cache=True)
+def overlap_properties(px, py, pt, m, na, h, ua, va, wa, cax, cay, ub, vb, wb, cbx, cby):
+    """Contact quantities of the tagged overlap polygon (see module docstring).
+
+    h: the contact height min(h_A, h_B) (m); (u, v, w): rigid velocity (m/s)
+    and spin (rad/s) of floes A and B about their centroids (c_x, c_y) (m).
+    Returns (a_c, s_x, s_y, g, centroid_x, centroid_y, dV/dt).
+    """
+    area2 = 0.0
+    cx6 = 0.0
+    cy6 = 0.0
+    sx = 0.0
+    sy = 0.0
+    g = 0.0
+    rate = 0.0
+    sabs = 0.0
+    ox = px[0]
+    oy = py[0]
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        p0x = px[k]
+        p0y = py[k]
+        p1x = px[k1]
+        p1y = py[k1]
+        cr = (p0x - ox) * (p1y - oy) - (p1x - ox) * (p0y - oy)
+        area2 += cr
+        cx6 += (p0x + p1x - 2.0 * ox) * cr
+        cy6 += (p0y + p1y - 2.0 * oy) * cr
+        # Outward normal times length of a CCW edge: (dy, -dx).
+        nx = p1y - p0y
+        ny = -(p1x - p0x)
+        if pt[k] < na:
+            sabs += abs(nx) + abs(ny)
+            sx += nx
+            sy += ny
+            g -= 0.5 * ((p1x * p1x + p1y * p1y) - (p0x * p0x + p0y * p0y))
+            u, v, w, cx, cy = ua, va, wa, cax, cay
+        else:
+            u, v, w, cx, cy = ub, vb, wb, cbx, cby
+        # ∫ (u + w k×(x-c))·n dl = u·N + w ∫ (x-c)×n dl, the latter -(|q-c|^2-|p-c|^2)/2.
+        r1 = (p1x - cx) * (p1x - cx) + (p1y - cy) * (p1y - cy)
+        r0 = (p0x - cx) * (p0x - cx) + (p0y - cy) * (p0y - cy)
+        rate += u * nx + v * ny - 0.5 * w * (r1 - r0)
+    area = 0.5 * area2
+    if area2 != 0.0:
+        cenx = ox + cx6 / (3.0 * area2)
+        ceny = oy + cy6 / (3.0 * area2)
+    else:
+        cenx = ox
+        ceny = oy
+    # A floe nested in the other has S_n = 0 up to rounding: make it exact.
+    if sx * sx + sy * sy <= (1e-12 * sabs) ** 2:
+        sx = 0.0
+        sy = 0.0
+        g = 0.0
+    return area, h * sx, h * sy, h * g, cenx, ceny, h * rate

@@ -1,0 +1,154 @@
+"""Contact geometry of candidate floe pairs: GJK, then clipping, then eqs 7-13.
+
+One kernel call handles every candidate pair of a step. Vertices are moved to
+an origin at floe A's centroid before the geometry (precision: floes sit
+~1e5 m from the basin origin while overlaps are metres wide); S_n, G_n and
+the contact point are returned about the basin origin.
+"""
+
+import numpy as np
+from numba import njit
+
+from pdem.kernels.clip import clip_convex, overlap_properties
+from pdem.kernels.gjk import gjk_overlap
+
+#: Number of float64 columns in a contact-geometry row (see ``pair_geometry``).
+NCOL = 8
+#: Column indices of a contact-geometry row.
+AREA, SX, SY, GN, CPX, CPY, DVDT, VOL = range(NCOL)
+
+
+@njit(cache=True)
+def _load(offsets, verts, f, ox, oy, bx, by):
+    """Copy floe f's world vertices into (bx, by) relative to (ox, oy); returns the count."""
+    s = offsets[f]
+    n = offsets[f + 1] - s
+    for k in range(n):
+        bx[k] = verts[s + k, 0] - ox
+        by[k] = verts[s + k, 1] - oy
+    return n
+
+
+@njit(cache=True)
+def max_vertex_count(offsets):
+    """Largest vertex count of a CSR polygon set."""
+    m = 0
+    for f in range(offsets.shape[0] - 1):
+        m = max(m, offsets[f + 1] - offsets[f])
+    return m
+
+
+@njit(cache=True)
+def gjk_pairs(offsets, verts, x, y, pair_i, pair_j, npairs, hit):
+    """hit[p] = 1 when GJK finds floes pair_i[p], pair_j[p] overlapping, else 0."""
+    nmax = max_vertex_count(offsets)
+    ax = np.empty(nmax)
+    ay = np.empty(nmax)
+    bx = np.empty(nmax)
+    by = np.empty(nmax)
+    nhit = 0
+    for p in range(npairs):
+        i = pair_i[p]
+        j = pair_j[p]
+        na = _load(offsets, verts, i, x[i], y[i], ax, ay)
+        nb = _load(offsets, verts, j, x[i], y[i], bx, by)
+        hit[p] = 1 if gjk_overlap(ax, ay, na, bx, by, nb) else 0
+        nhit += hit[p]
+    return nhit
+
+
+@njit(cache=True)
+def pair_geometry(
+    offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count
+):
+    """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
+
+    offsets, verts: CSR world vertices (m); x, y: centroids (m); u, v (m/s),
+    omega (rad/s): rigid velocities; h: thickness (m). use_gjk: run the GJK
+    test before clipping. out[p, :] receives (a_c m^2, S_x m^2, S_y m^2,
+    G_n m^3, contact point x, y m, dV_c/dt m^3/s, V_c m^3); a pair without
+    positive overlap gets a zero row and overlap_count[p] = 0, otherwise the
+    overlap polygon's vertex count.
+    """
+    nmax = max_vertex_count(offsets)
+    nbuf = 2 * nmax + 1
+    ax = np.empty(nmax)
+    ay = np.empty(nmax)
+    bx = np.empty(nmax)
+    by = np.empty(nmax)
+    px = np.empty(nbuf)
+    py = np.empty(nbuf)
+    pt = np.empty(nbuf, dtype=np.int64)
+    qx = np.empty(nbuf)
+    qy = np.empty(nbuf)
+    qt = np.empty(nbuf, dtype=np.int64)
+    ncontact = 0
+    for p in range(npairs):
+        for c in range(NCOL):
+            out[p, c] = 0.0
+        overlap_count[p] = 0
+        i = pair_i[p]
+        j = pair_j[p]
+        ox = x[i]
+        oy = y[i]
+        na = _load(offsets, verts, i, ox, oy, ax, ay)
+        nb = _load(offsets, verts, j, ox, oy, bx, by)
+        if use_gjk and not gjk_overlap(ax, ay, na, bx, by, nb):
+            continue
+        m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
+        if m == 0:
+            continue
+        hc = min(h[i], h[j])
+        area, sx, sy, g, cenx, ceny, rate = overlap_properties(
+            px, py, pt, m, na, hc, u[i], v[i], omega[i], 0.0, 0.0,
+            u[j], v[j], omega[j], x[j] - ox, y[j] - oy,
+        )
+        if area <= 0.0:
+            continue
+        ss = sx * sx + sy * sy
+        # Line of action {r : r × S = G} (eq 9); the contact point is the point
+        # of that line nearest the overlap centroid (the paper's free λ).
+        if ss > 0.0:
+            lx = g * sy / ss
+            ly = -g * sx / ss
+            t = ((cenx - lx) * sx + (ceny - ly) * sy) / ss
+            cpx = lx + t * sx
+            cpy = ly + t * sy
+        else:
+            cpx = cenx
+            cpy = ceny
+        out[p, AREA] = area
+        out[p, SX] = sx
+        out[p, SY] = sy
+        out[p, GN] = g + ox * sy - oy * sx  # moment about the basin origin
+        out[p, CPX] = cpx + ox
+        out[p, CPY] = cpy + oy
+        out[p, DVDT] = rate
+        out[p, VOL] = area * hc
+        overlap_count[p] = m
+        ncontact += 1
+    return ncontact
+
+
+@njit(cache=True)
+def clip_pair(axy, bxy, out_xy, out_tag):
+    """Overlap polygon of two single polygons (n, 2) arrays; returns its vertex count."""
+    na = axy.shape[0]
+    nb = bxy.shape[0]
+    nbuf = na + nb + 1
+    px = np.empty(nbuf)
+    py = np.empty(nbuf)
+    pt = np.empty(nbuf, dtype=np.int64)
+    qx = np.empty(nbuf)
+    qy = np.empty(nbuf)
+    qt = np.empty(nbuf, dtype=np.int64)
+    ax = axy[:, 0].copy()
+    ay = axy[:, 1].copy()
+    bx = bxy[:, 0].copy()
+    by = bxy[:, 1].copy()
+    m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
+    for k in range(m):
+        out_xy[k, 0] = px[k]
+        out_xy[k, 1] = py[k]
+        out_tag[k] = pt[k]
+    return m
