@@ -132,7 +132,7 @@ def test_touching_and_separated_have_no_overlap():
 def test_squares_overlapping_along_x(d, h):
     side = 20e3
     a = np.array([[0, 0], [side, 0], [side, side], [0, side]], dtype=float)
-    b = a + [side * (1 - d), 0.0]
+    b = a + np.array([side * (1 - d), 0.0])
     geo = contact_geometry(a, b, h, h + 1.0)
     np.testing.assert_allclose(geo.s_n, [h * side, 0.0], rtol=1e-12, atol=1e-9 * h * side)
     np.testing.assert_allclose(geo.normal, [1.0, 0.0], atol=1e-12)

@@ -1,0 +1,558 @@
+"""Every parameter of pdem in one tree of frozen dataclasses; TOML in, TOML out.
+
+Each field carries metadata: ``doc`` (short meaning), ``units`` (SI; ``"1"`` for a
+dimensionless number, ``"-"`` for a flag, name or list of names) and its allowed range
+(``lo``/``hi``/``lo_open``/``hi_open``/``choices``), which drive validation, error
+messages and ``docs/config.md``. An unset (None) value is written to TOML by leaving
+its key out, so every optional field has the default None and round trips exactly.
+"""
+
+import difflib
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+
+__all__ = [
+    "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Ice",
+    "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
+    "preset", "reference", "save", "to_dict", "validate",
+]
+
+
+class ConfigError(ValueError):
+    """A bad configuration value; ``key``, ``value`` and ``source`` say which and where."""
+
+    def __init__(self, message, *, key=None, value=None, source=None):
+        super().__init__(message)
+        self.key, self.value, self.source = key, value, source
+
+
+def _f(default, units, doc, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None,
+       zero_is_none=False):
+    md = dict(doc=doc, units=units, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
+              choices=choices, zero_is_none=zero_is_none)
+    return field(default=default, metadata=md)
+
+
+def _pos(default, units, doc, **kw):
+    return _f(default, units, doc, 0.0, lo_open=True, **kw)
+
+
+def _nonneg(default, units, doc):
+    return _f(default, units, doc, 0.0)
+
+
+@dataclass(frozen=True)
+class Ice:
+    """Material of the floes (paper Table 1)."""
+
+    rho_i: float = _pos(920.0, "kg/m^3", "ice density")
+    thickness: float = _pos(1.0, "m", "floe thickness h")
+    youngs_modulus: float = _pos(1e9, "Pa", "Young's modulus E")
+    poisson_ratio: float = _f(0.3, "1", "Poisson ratio nu", -1.0, 0.5, lo_open=True, hi_open=True)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Normal (viscoelastic / ridging) and tangential contact law, eqs. (5)-(16)."""
+
+    k_ne: float = _pos(1e7, "N/m^3", "elastic stiffness")
+    k_np: float = _nonneg(5e5, "N/m^3", "plastic stiffness")
+    k_r: float = _nonneg(8e6, "N/m^3", "ridge strength")
+    eta: float = _nonneg(5e6, "N s/m^3", "damping coefficient")
+    m: float = _f(3.0, "1", "energy exponent, omega = k_ne V_c^m", 1.0)
+    mu: float = _nonneg(0.1, "1", "Coulomb friction coefficient")
+    mindlin_kappa: float = _f(1.5, "1", "Mindlin exponent kappa", 1.0)
+    k_s: float = _nonneg(1e7, "N/m^kappa", "tangential (Mindlin) stiffness")
+    ridging: bool = _f(True, "-", "use the plastic ridging branch (15)")
+
+
+@dataclass(frozen=True)
+class Bond:
+    """Freeze-fracture bonds between floes sharing a face, eqs. (17)-(19)."""
+
+    enabled: bool = _f(False, "-", "freeze touching floes together at t = 0")
+    sigma_n: float = _pos(50e3, "Pa", "normal bond strength")
+    cohesion_ratio: float = _nonneg(2.0, "1", "cohesion C as a multiple of sigma_n")
+    tan_theta: float = _nonneg(0.3, "1", "internal friction tan(theta)")
+    stress_scale: float = _pos(1.0, "1", "factor on bond stresses before the failure test")
+    freeze_tolerance: float = _nonneg(1e-3, "m", "largest face gap bridged at freezing")
+
+
+@dataclass(frozen=True)
+class Drag:
+    """Air and water drag (2)-(3) and Coriolis (4)."""
+
+    enabled: bool = _f(True, "-", "apply air and water drag")
+    c_a: float = _nonneg(0.001, "1", "air drag coefficient")
+    c_w: float = _nonneg(0.005, "1", "water drag coefficient")
+    rho_a: float = _pos(1.293, "kg/m^3", "air density")
+    rho_w: float = _pos(1000.0, "kg/m^3", "sea water density")
+    coriolis: bool = _f(False, "-", "apply the Coriolis force")
+    latitude_deg: float = _f(75.0, "deg", "latitude for f = 2 Omega sin(lat)", -90.0, 90.0)
+    omega_earth: float = _pos(7.2921e-5, "rad/s", "Earth's rotation rate Omega")
+
+
+@dataclass(frozen=True)
+class Flow:
+    """A synthetic wind or current field."""
+
+    kind: str = _f("uniform", "-", "field shape", choices=("uniform", "shear"))
+    speed: float = _nonneg(0.0, "m/s", "speed (shear: at the top and bottom edges)")
+    direction_deg: float = _f(0.0, "deg", "direction blown toward, counter-clockwise from +x")
+
+
+@dataclass(frozen=True)
+class Domain:
+    """Basin and initial floe field; the basin is [0, Lx] x [0, Ly]."""
+
+    size: tuple[float, float] = _pos((100e3, 100e3), "m", "basin size (Lx, Ly)")
+    layout: str = _f("voronoi", "-", "initial floe field", choices=("voronoi", "two_squares"))
+    n_floes: int = _f(1000, "1", "number of floes", 1)
+    mean_floe_area: float = _pos(10e6, "m^2", "nominal mean floe area")
+    floe_size: float = _pos(20e3, "m", "side of each square (two_squares)")
+    initial_speed: float = _nonneg(0.0, "m/s", "speed of each square toward the other")
+    seed: int = _f(1, "1", "random seed of the floe field", 0)
+    shrink: float = _f(0.0, "1", "each Voronoi floe scaled by (1 - shrink) about its centroid",
+                       0.0, 1.0, hi_open=True)
+    walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
+                               choices=("left", "right", "bottom", "top"))
+
+
+@dataclass(frozen=True)
+class Time:
+    """Run length, time step and reporting intervals."""
+
+    t_end: float = _pos(14000.0, "s", "simulated time")
+    dt: float | None = _pos(None, "s", "fixed time step; unset or 0 = adaptive", zero_is_none=True)
+    dt_safety: float = _f(0.2, "1", "fraction of the critical step", 0.0, 1.0, lo_open=True)
+    output_interval: float = _pos(100.0, "s", "interval between progress log lines")
+    diagnostics_interval: float = _pos(10.0, "s", "interval between diagnostics records")
+
+
+@dataclass(frozen=True)
+class Parallel:
+    """MPI decomposition and load balance."""
+
+    dims: tuple[int, int] = _f((0, 0), "1", "ranks along x and y; 0 = MPI chooses", 0)
+    rebalance_every: int = _f(100, "1", "steps between load-balance checks; 0 = never", 0)
+    imbalance_threshold: float = _nonneg(0.1, "1", "max/mean floe count - 1 that triggers it")
+    halo_skin: float = _nonneg(500.0, "m", "halo width beyond 2 R_max")
+
+
+@dataclass(frozen=True)
+class Output:
+    """The HDF5 output file."""
+
+    path: str = _f("output/pdem.h5", "-", "HDF5 output file")
+    snapshot_interval: float = _pos(1000.0, "s", "interval between floe-state snapshots")
+    checkpoint_interval: float | None = _pos(None, "s", "interval between checkpoints; unset: none")
+
+
+def _md(doc):
+    return dict(doc=doc, units="-")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole configuration of a run."""
+
+    name: str = field(default="default", metadata=_md("run name"))
+    ice: Ice = field(default_factory=Ice, metadata=_md("ice material"))
+    contact: Contact = field(default_factory=Contact, metadata=_md("contact law"))
+    bond: Bond = field(default_factory=Bond, metadata=_md("freeze-fracture bonds"))
+    drag: Drag = field(default_factory=Drag, metadata=_md("drag and Coriolis"))
+    wind: Flow = field(default_factory=Flow, metadata=_md("wind field"))
+    current: Flow = field(default_factory=Flow, metadata=_md("ocean current field"))
+    domain: Domain = field(default_factory=Domain, metadata=_md("basin and floe field"))
+    time: Time = field(default_factory=Time, metadata=_md("time stepping"))
+    parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
+    output: Output = field(default_factory=Output, metadata=_md("output file"))
+
+
+_SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}
+_TOP = ("name", "preset", *_SECTIONS)
+
+# ---------------------------------------------------------------------------- presets
+
+
+def _collision():
+    return Config(
+        name="collision", contact=Contact(k_r=2e6), drag=Drag(enabled=False),
+        domain=Domain(layout="two_squares", n_floes=2, mean_floe_area=400e6, floe_size=20e3,
+                      initial_speed=1.0, walls=()),
+        time=Time(t_end=200.0, output_interval=10.0, diagnostics_interval=0.1),
+        output=Output(path="output/collision.h5", snapshot_interval=1.0))
+
+
+def _ridging():
+    return Config(name="ridging", wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
+                  time=Time(t_end=14000.0), output=Output(path="output/ridging.h5"))
+
+
+def _shear():
+    return Config(name="shear", bond=Bond(enabled=True),
+                  wind=Flow(kind="shear", speed=10.0, direction_deg=0.0),
+                  domain=Domain(walls=("left", "right")),
+                  time=Time(t_end=10000.0), output=Output(path="output/shear.h5"))
+
+
+_PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear}
+PRESETS = tuple(_PRESETS)
+
+
+def preset(name: str, source: str = "preset") -> Config:
+    """The named paper experiment: ``collision`` (3.1), ``ridging`` (3.2), ``shear`` (3.3)."""
+    if not isinstance(name, str) or name not in _PRESETS:
+        close = difflib.get_close_matches(str(name), PRESETS, n=1)
+        hint = f"did you mean {close[0]!r}? " if close else ""
+        raise ConfigError(f"{source}: unknown preset {name!r}; {hint}known presets: "
+                          f"{', '.join(PRESETS)}", key="preset", value=name, source=source)
+    return _PRESETS[name]()
+
+
+_preset = preset
+
+# ---------------------------------------------------------------------- type checking
+
+
+def _optional(tp):
+    return typing.get_origin(tp) in (types.UnionType, typing.Union)
+
+
+def _tname(tp):
+    if _optional(tp):
+        return _tname(_inner(tp)) + " or unset"
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"array of {_tname(args[0])}s"
+        return f"array of {len(args)} {_tname(args[0])}s"
+    return {float: "float", int: "integer", bool: "boolean", str: "string"}[tp]
+
+
+def _vname(v):
+    for t, n in ((bool, "boolean"), (int, "integer"), (float, "float"), (str, "string"),
+                 ((list, tuple), "array"), (Mapping, "table")):
+        if isinstance(v, t):
+            return n
+    return type(v).__name__
+
+
+def _inner(tp):
+    return next(a for a in typing.get_args(tp) if a is not type(None))
+
+
+def _convert(v, tp):
+    """(ok, converted): int to float, integral float to int; bool is not a number."""
+    if typing.get_origin(tp) is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(v, list | tuple):
+            return False, None
+        if len(args) == 2 and args[1] is Ellipsis:
+            args = (args[0],) * len(v)
+        if len(v) != len(args):
+            return False, None
+        out = [_convert(x, a) for x, a in zip(v, args, strict=True)]
+        return all(ok for ok, _ in out), tuple(x for _, x in out)
+    if tp is bool or tp is str:
+        return isinstance(v, tp), v
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False, None
+    if tp is float:
+        return True, float(v)
+    if isinstance(v, int):
+        return True, v
+    return (True, int(v)) if v.is_integer() else (False, None)
+
+
+def _coerce(v, tp, key, source):
+    """``v`` converted to the declared type ``tp``, or a ConfigError."""
+    if v is None and _optional(tp):
+        return None
+    ok, out = _convert(v, _inner(tp) if _optional(tp) else tp)
+    if not ok:
+        raise ConfigError(f"{source}: {key} = {_show(v)} has the wrong type: expected "
+                          f"{_tname(tp)}, got {_vname(v)}", key=key, value=v, source=source)
+    return out
+
+# ------------------------------------------------------------------------- validation
+
+
+def _num(x):
+    return f"{x:g}"
+
+
+def describe_range(f) -> str:
+    """The allowed values of field ``f`` in words, as in docs/config.md."""
+    md, tp = f.metadata, f.type
+    each = "each " if typing.get_origin(tp) is tuple else ""
+    if md.get("choices"):
+        names = ", ".join(f'"{c}"' for c in md["choices"])
+        return f"each one of {names}, no repeats" if each else f"one of {names}"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "non-empty"
+    lo, hi = md.get("lo"), md.get("hi")
+    if lo is not None and hi is not None:
+        a, b = "(" if md["lo_open"] else "[", ")" if md["hi_open"] else "]"
+        text = f"in {a}{_num(lo)}, {_num(hi)}{b}"
+    elif lo is not None:
+        text = f"{'>' if md['lo_open'] else '>='} {_num(lo)}"
+    elif hi is not None:
+        text = f"{'<' if md['hi_open'] else '<='} {_num(hi)}"
+    else:
+        text = "finite" if tp is float else "any"
+    if _optional(tp):
+        text += ", or unset"
+    return each + text
+
+
+def _ok(x, md):
+    if md.get("choices"):
+        return x in md["choices"]
+    if isinstance(x, str):
+        return x != ""
+    if isinstance(x, bool):
+        return True
+    lo, hi = md.get("lo"), md.get("hi")
+    return ((lo is None or (x > lo if md["lo_open"] else x >= lo))
+            and (hi is None or (x < hi if md["hi_open"] else x <= hi)))
+
+
+def _range_error(key, value, rule, md, source):
+    return ConfigError(f"{source}: {key} = {_show(value)} is out of range: must be {rule} "
+                       f"({md['doc']}, {md['units']})", key=key, value=value, source=source)
+
+
+def _fields(sec):
+    return {f.name: f for f in fields(_SECTIONS[sec])}
+
+
+def validate(cfg: Config, source: str = "<config>") -> Config:
+    """Check types, ranges and cross-field rules of ``cfg``; return it or raise ConfigError."""
+    if not _coerce(cfg.name, str, "name", source):
+        raise _range_error("name", cfg.name, "non-empty", fields(Config)[0].metadata, source)
+    for sec, cls in _SECTIONS.items():
+        obj = getattr(cfg, sec)
+        if not isinstance(obj, cls):
+            raise ConfigError(f"{source}: [{sec}] must be a {cls.__name__}, got {obj!r}",
+                              key=sec, value=obj, source=source)
+        for f in fields(obj):
+            key, v = f"{sec}.{f.name}", getattr(obj, f.name)
+            v = _coerce(v, f.type, key, source)
+            items = v if isinstance(v, tuple) else () if v is None else (v,)
+            if any(isinstance(x, float) and not math.isfinite(x) for x in items):
+                raise _range_error(key, v, "finite", f.metadata, source)
+            if not all(_ok(x, f.metadata) for x in items) or (
+                    f.metadata["choices"] and isinstance(v, tuple) and len(set(v)) < len(v)):
+                raise _range_error(key, v, describe_range(f), f.metadata, source)
+    _cross_checks(cfg, source)
+    return cfg
+
+
+def _cross_checks(cfg, source):
+    c, d, b = cfg.contact, cfg.domain, cfg.bond
+
+    def fail(sec, name, rule):
+        md = _fields(sec)[name].metadata
+        raise _range_error(f"{sec}.{name}", getattr(getattr(cfg, sec), name), rule, md, source)
+
+    if c.ridging and c.k_np <= 0:
+        fail("contact", "k_np", "> 0 when contact.ridging = true")
+    lx, ly = d.size
+    if d.layout == "two_squares":
+        if d.n_floes != 2:
+            fail("domain", "n_floes", '2 when domain.layout = "two_squares"')
+        if 2 * d.floe_size > lx or d.floe_size > ly:
+            fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
+    if b.enabled and d.shrink > 0:
+        fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
+
+# --------------------------------------------------------------------- dict and TOML
+
+
+def _unknown(sec, key, source):
+    dotted = [f"{s}.{n}" for s in _SECTIONS for n in _fields(s)]
+    if sec is None:
+        where, names = f"section or key {key!r}", list(_TOP)
+        close = [f"[{c}]" if c in _SECTIONS else c
+                 for c in difflib.get_close_matches(key, names, n=1)]
+        close = close or [s for s in dotted if s.endswith("." + key)][:1]
+    else:
+        where, names = f"key {sec}.{key}", list(_fields(sec))
+        close = [f"{sec}.{c}" for c in difflib.get_close_matches(key, names, n=1)]
+        close = (close or [s for s in dotted if s.endswith("." + key)][:1]
+                 or difflib.get_close_matches(f"{sec}.{key}", dotted, n=1))
+    hint = f"did you mean {close[0]}?" if close else f"valid: {', '.join(names)}"
+    full = key if sec is None else f"{sec}.{key}"
+    return ConfigError(f"{source}: unknown {where}; {hint}", key=full, value=None, source=source)
+
+
+def _merge(base, d, source):
+    if not isinstance(d, Mapping):
+        raise ConfigError(f"{source}: expected a table, got {_show(d)}", value=d, source=source)
+    changes = {}
+    for k, v in d.items():
+        if k == "name":
+            changes["name"] = _coerce(v, str, "name", source)
+        elif k not in _SECTIONS:
+            raise _unknown(None, k, source)
+        elif not isinstance(v, Mapping):
+            raise ConfigError(f"{source}: {k} = {_show(v)} must be a table [{k}]",
+                              key=k, value=v, source=source)
+        else:
+            fmap, vals = _fields(k), {}
+            for name, x in v.items():
+                if name not in fmap:
+                    raise _unknown(k, name, source)
+                f = fmap[name]
+                x = _coerce(x, f.type, f"{k}.{name}", source)
+                vals[name] = None if f.metadata["zero_is_none"] and x == 0 else x
+            changes[k] = replace(getattr(base, k), **vals)
+    return replace(base, **changes)
+
+
+def to_dict(cfg: Config) -> dict:
+    """Nested plain dict of ``cfg`` (tuples stay tuples, unset values are None)."""
+    out = {"name": cfg.name}
+    for sec in _SECTIONS:
+        obj = getattr(cfg, sec)
+        out[sec] = {f.name: getattr(obj, f.name) for f in fields(obj)}
+    return out
+
+
+def from_dict(d: Mapping, source: str = "<dict>", preset: str | None = None) -> Config:
+    """Config from nested dict ``d`` over a base: ``d["preset"]``, ``preset`` or the defaults.
+
+    Missing keys keep the base value; the result is validated.
+    """
+    d = dict(d) if isinstance(d, Mapping) else d
+    named = d.pop("preset", None) if isinstance(d, dict) else None
+    if named is not None and not isinstance(named, str):
+        raise ConfigError(f"{source}: preset = {_show(named)} has the wrong type: expected "
+                          f"string, got {_vname(named)}", key="preset", value=named, source=source)
+    if named and preset and named != preset:
+        raise ConfigError(f"{source}: preset = {_show(named)} conflicts with the requested "
+                          f"preset {preset!r}", key="preset", value=named, source=source)
+    name = named or preset
+    base = _preset(name, source) if name else Config()
+    return validate(_merge(base, d, source), source)
+
+
+def load(path, preset: str | None = None) -> Config:
+    """Config from TOML file ``path``; ``preset`` (or the file's ``preset`` key) is the base."""
+    source = str(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as e:
+        raise ConfigError(f"{source}: cannot read: {e.strerror}", source=source) from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML: {e}", source=source) from e
+    return from_dict(data, source, preset)
+
+
+_ESC = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b", "\f": "\\f"}
+
+
+def _toml(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + "".join(_ESC.get(c) or (f"\\u{ord(c):04X}" if ord(c) < 0x20 or c == "\x7f"
+                                            else c) for c in v) + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    raise TypeError(f"no TOML form for {v!r}")
+
+
+def _show(v):
+    try:
+        return _toml(v)
+    except TypeError:
+        return repr(v)
+
+
+def dump(cfg: Config) -> str:
+    """TOML text of ``cfg``; floats by repr so ``load`` gives back the same bits.
+
+    An unset (None) value is written as a comment only, so loading gives the default None.
+    """
+    lines = ["# pdem configuration; units and meaning after each value",
+             f"name = {_toml(cfg.name)}"]
+    for sec in _SECTIONS:
+        obj = getattr(cfg, sec)
+        lines += ["", f"[{sec}]"]
+        for f in fields(obj):
+            v, note = getattr(obj, f.name), f"# {f.metadata['units']}; {f.metadata['doc']}"
+            if v is None:
+                lines.append(f"# {f.name} is unset  {note}")
+            else:
+                try:
+                    v = _coerce(v, f.type, f.name, "dump")
+                except ConfigError:
+                    pass
+                lines.append(f"{f.name} = {_toml(v)}  {note}")
+    return "\n".join(lines) + "\n"
+
+
+def save(cfg: Config, path) -> Path:
+    """Write ``dump(cfg)`` to ``path`` and return the path."""
+    path = Path(path)
+    path.write_text(dump(cfg), encoding="utf-8")
+    return path
+
+
+def _parse_value(text, tp):
+    """A command-line value: TOML if it parses, else a bare word (comma list for arrays)."""
+    try:
+        parsed = tomllib.loads(f"v = {text}")
+        if list(parsed) == ["v"]:
+            return parsed["v"]
+    except tomllib.TOMLDecodeError:
+        pass
+    word = text.strip()
+    if _optional(tp) and word.lower() in ("none", "null", "unset"):
+        return None
+    if typing.get_origin(tp) is tuple:
+        inner = word.removeprefix("[").removesuffix("]").strip()
+        return [_parse_value(x.strip(), str) for x in inner.split(",")] if inner else []
+    return word
+
+
+def apply_overrides(cfg: Config, items: Iterable[str], source: str = "--set") -> Config:
+    """``cfg`` with ``section.key=value`` items applied (values as in a TOML file)."""
+    d: dict = {}
+    for item in items:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise ConfigError(f"{source}: {item!r} is not of the form section.key=value",
+                              value=item, source=source)
+        sec, _, name = key.partition(".")
+        f = _fields(sec).get(name) if sec in _SECTIONS else None
+        tp = f.type if f else str
+        if name:
+            d.setdefault(sec, {})[name] = _parse_value(text, tp)
+        else:
+            d[sec] = _parse_value(text, tp)
+    return validate(_merge(cfg, d, source), source)
+
+
+def reference() -> list[tuple[str, str, str, str, str]]:
+    """Rows (key, default, units, allowed range, meaning) for every field, as in docs."""
+    rows = [("name", _toml(Config().name), "-", "non-empty", "run name")]
+    for sec, cls in _SECTIONS.items():
+        for f in fields(cls):
+            md = f.metadata
+            default = "unset" if f.default is None else _toml(f.default)
+            rows.append((f"{sec}.{f.name}", default, md["units"], describe_range(f), md["doc"]))
+    return rows
