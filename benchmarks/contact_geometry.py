@@ -35,14 +35,15 @@ def packed_floes(n: int, seed: int = 1) -> FloeSet:
     return floes
 
 
-def median_time(fn, repeat: int) -> float:
+def best_time(fn, repeat: int) -> float:
+    """Fastest of ``repeat`` calls (s): the least disturbed by other work on a shared machine."""
     fn()  # compile and warm caches
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return float(np.median(times))
+    return float(np.min(times))
 
 
 def bench(n: int, repeat: int) -> dict:
@@ -71,10 +72,10 @@ def bench(n: int, repeat: int) -> dict:
         return pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj,
                              npairs, True, out, cnt)
 
-    t_broad = median_time(broad, repeat)
-    t_gjk = median_time(gjk, repeat)
-    t_clip = median_time(clip, repeat)
-    t_narrow = median_time(narrow, repeat)
+    t_broad = best_time(broad, repeat)
+    t_gjk = best_time(gjk, repeat)
+    t_clip = best_time(clip, repeat)
+    t_narrow = best_time(narrow, repeat)
     return dict(n=n, pairs=npairs, hits=int(hit.sum()), contacts=int(narrow()),
                 broad=t_broad, gjk=t_gjk, clip=t_clip, narrow=t_narrow)
 
@@ -82,10 +83,10 @@ def bench(n: int, repeat: int) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 16000])
-    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--repeat", type=int, default=15)
     args = ap.parse_args()
     print(f"machine: {platform.machine()} {platform.processor() or ''}, one core, "
-          f"median of {args.repeat}")
+          f"best of {args.repeat}")
     rows = [bench(n, args.repeat) for n in args.sizes]
     print(f"{'floes':>7} {'pairs':>7} {'GJK hits':>8} {'contacts':>8} | "
           f"{'stage':<8} {'pairs/s':>10} {'us/pair':>8} {'floe-steps/s':>13}")

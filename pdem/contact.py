@@ -18,8 +18,10 @@ class CellList:
     """Reusable broad phase: owns its work arrays and grows them when needed."""
 
     def __init__(self, capacity: int = 1024) -> None:
-        self.head = np.empty(0, dtype=np.int64)
-        self.nxt = np.empty(0, dtype=np.int64)
+        self.start = np.empty(0, dtype=np.int64)
+        self.cell_of = np.empty(0, dtype=np.int64)
+        self.sidx = np.empty(0, dtype=np.int64)
+        self.sxyr = np.empty((3, 0))
         self.pair_i = np.empty(capacity, dtype=np.int64)
         self.pair_j = np.empty(capacity, dtype=np.int64)
 
@@ -31,7 +33,9 @@ class CellList:
         if n < 2:
             return self.pair_i[:0], self.pair_j[:0]
         xmin, ymin, xmax, ymax, rmax = grid_extent(x, y, r, n)
-        cell = max(2.0 * rmax, 1e-12 * max(xmax - xmin, ymax - ymin, 1.0))
+        # Cells of half the largest radius: floe i scans a box of side
+        # 2 (r_i + r_max) + cell, a third of the 3x3 stencil of 2 r_max cells.
+        cell = max(0.5 * rmax, 1e-12 * max(xmax - xmin, ymax - ymin, 1.0))
         ncx = int((xmax - xmin) / cell) + 1
         ncy = int((ymax - ymin) / cell) + 1
         # Keep the grid no larger than ~4 cells per floe (a few far-flung floes
@@ -40,14 +44,17 @@ class CellList:
             cell *= 1.5
             ncx = int((xmax - xmin) / cell) + 1
             ncy = int((ymax - ymin) / cell) + 1
-        if self.head.shape[0] < ncx * ncy:
-            self.head = np.empty(2 * ncx * ncy, dtype=np.int64)
-        if self.nxt.shape[0] < n:
-            self.nxt = np.empty(2 * n, dtype=np.int64)
+        if self.start.shape[0] < ncx * ncy + 1:
+            self.start = np.empty(2 * ncx * ncy + 1, dtype=np.int64)
+        if self.sidx.shape[0] < n:
+            self.cell_of = np.empty(2 * n, dtype=np.int64)
+            self.sidx = np.empty(2 * n, dtype=np.int64)
+            self.sxyr = np.empty((3, 2 * n))
+        sx, sy, sr = self.sxyr
         while True:
             count = cell_list_pairs(
-                x, y, r, n, xmin, ymin, cell, ncx, ncy, self.head, self.nxt,
-                self.pair_i, self.pair_j,
+                x, y, r, n, rmax, xmin, ymin, cell, ncx, ncy, self.start, self.cell_of,
+                sx, sy, sr, self.sidx, self.pair_i, self.pair_j,
             )
             if count <= self.pair_i.shape[0]:
                 return self.pair_i[:count], self.pair_j[:count]

@@ -358,6 +358,13 @@ def _check_domain(domain: Any, origin: Any) -> tuple[float, float, float, float]
     return lx, ly, x0, y0
 
 
+def _serpentine_order(pts: np.ndarray, x0: float, y0: float, row: float) -> np.ndarray:
+    """Order of points along rows of height ``row`` (m), alternately left-right and right-left."""
+    r = np.floor((pts[:, 1] - y0) / row)
+    x = np.where(r % 2 == 0, pts[:, 0] - x0, x0 - pts[:, 0])
+    return np.lexsort((x, r))
+
+
 def voronoi_field(
     domain: tuple[float, float] = (1000.0, 1000.0),
     n_floes: int | None = None,
@@ -369,8 +376,10 @@ def voronoi_field(
 ) -> FloeField:
     """A Voronoi tessellation of the rectangle origin + [0, Lx] x [0, Ly] (m).
 
-    Seed points are uniform in the rectangle from ``numpy.random.default_rng(seed)``;
-    cell i belongs to seed point i (same seed: bit-identical polygons). Give
+    Seed points are uniform in the rectangle from ``numpy.random.default_rng(seed)``
+    (same seed: bit-identical polygons), then numbered along serpentine rows about
+    one mean floe width high, so floes close in number are close in space (memory
+    locality in the contact kernels); cell i belongs to the i-th point in that order. Give
     exactly one of ``n_floes`` or ``mean_area`` (m^2; n = round(Lx*Ly/mean_area)).
     ``thickness`` (m): scalar or one per cell.
 
@@ -398,6 +407,7 @@ def voronoi_field(
 
     rng = np.random.default_rng(seed)
     pts = rng.random((n, 2)) * np.array([lx, ly]) + np.array([x0, y0])
+    pts = pts[_serpentine_order(pts, x0, y0, np.sqrt(lx * ly / n))]
     rect = shapely.box(x0, y0, x0 + lx, y0 + ly)
     if n == 1:
         cells = np.array([rect])

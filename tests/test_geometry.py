@@ -164,11 +164,17 @@ def test_voronoi_cells_clean(vfield):
         assert kp.ring_clean_mask(v, 0, len(v), f.tol, keep) == len(v)
 
 
-def test_voronoi_cells_ordered_by_seed_points():
+def test_voronoi_cells_hold_one_seed_point_each_in_row_order():
     f = g.voronoi_field((500.0, 500.0), n_floes=40, seed=11)
     pts = np.random.default_rng(11).random((40, 2)) * 500.0
     polys = f.to_shapely()
-    assert shapely.contains_xy(polys, pts[:, 0], pts[:, 1]).all()
+    inside = shapely.contains_xy(polys[:, None], pts[None, :, 0], pts[None, :, 1])
+    np.testing.assert_array_equal(inside.sum(axis=1), 1)
+    np.testing.assert_array_equal(inside.sum(axis=0), 1)
+    # Numbered along rows one mean floe width high: row index never decreases.
+    seeds = pts[np.argmax(inside, axis=1)]
+    rows = np.floor(seeds[:, 1] / np.sqrt(500.0 * 500.0 / 40))
+    assert np.all(np.diff(rows) >= 0)
 
 
 def test_voronoi_reproducible():

@@ -2,9 +2,9 @@
 
 Candidate pairs are the pairs (i < j) whose bounding circles overlap or touch,
 ``(x_i - x_j)^2 + (y_i - y_j)^2 <= (r_i + r_j)^2``, found in O(N) with a
-uniform grid of cells at least as wide as the largest bounding diameter, so
-every candidate of a floe lies in its own or one of the eight neighbouring
-cells. Pairs come out sorted by (i, j).
+uniform grid: floes are counting-sorted by cell (contiguous in memory), and
+floe i scans the cells that hold any point within r_i + r_max of its centre.
+Pairs come out sorted by (i, j).
 """
 
 from numba import njit
@@ -28,50 +28,73 @@ def grid_extent(x, y, r, n):
 
 
 @njit(cache=True)
-def cell_list_pairs(x, y, r, n, x0, y0, cell, ncx, ncy, head, nxt, out_i, out_j):
+def cell_list_pairs(x, y, r, n, rmax, x0, y0, cell, ncx, ncy, start, cell_of, sx, sy, sr, sidx,
+                    out_i, out_j):
     """Fill ``out_i, out_j`` with the candidate pairs of floes ``0..n-1``.
 
-    x, y: circle centres (m); r: bounding radii (m); (x0, y0): grid origin (m);
-    cell: cell width (m, >= 2 max r); ncx, ncy: cell counts; head (ncx*ncy,),
-    nxt (n,): int64 work arrays. Returns the number of pairs; when it exceeds
+    x, y: circle centres (m); r: bounding radii (m), rmax their maximum;
+    (x0, y0): grid origin (m); cell: cell width (m, any size: floe i scans the
+    cells within r_i + rmax of its centre); ncx, ncy: cell counts. Work arrays:
+    start (ncx*ncy + 1,), cell_of (n,), sidx (n,) int64 and sx, sy, sr (n,)
+    float64: the floes counting-sorted by cell, so that a cell's floes are
+    contiguous in memory. Returns the number of pairs; when it exceeds
     ``len(out_i)`` only the first ``len(out_i)`` are written and the caller
     grows the outputs and calls again.
     """
     cap = out_i.shape[0]
-    for c in range(ncx * ncy):
-        head[c] = -1
-    # Insert in decreasing order so that every cell's list runs in increasing index.
-    for i in range(n - 1, -1, -1):
-        cx = min(max(int((x[i] - x0) / cell), 0), ncx - 1)
-        cy = min(max(int((y[i] - y0) / cell), 0), ncy - 1)
-        c = cy * ncx + cx
-        nxt[i] = head[c]
-        head[c] = i
-    count = 0
+    ncell = ncx * ncy
+    for c in range(ncell + 1):
+        start[c] = 0
     for i in range(n):
         cx = min(max(int((x[i] - x0) / cell), 0), ncx - 1)
         cy = min(max(int((y[i] - y0) / cell), 0), ncy - 1)
-        start = count
-        for gy in range(max(cy - 1, 0), min(cy + 2, ncy)):
-            for gx in range(max(cx - 1, 0), min(cx + 2, ncx)):
-                j = head[gy * ncx + gx]
-                while j >= 0:
-                    if j > i:
-                        dx = x[i] - x[j]
-                        dy = y[i] - y[j]
-                        rr = r[i] + r[j]
-                        if dx * dx + dy * dy <= rr * rr:
-                            if count < cap:
-                                out_i[count] = i
-                                out_j[count] = j
-                            count += 1
-                    j = nxt[j]
+        c = cy * ncx + cx
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    # Counting sort by cell; within a cell floes stay in increasing index.
+    for i in range(n):
+        c = cell_of[i]
+        k = start[c]
+        start[c] = k + 1
+        sx[k] = x[i]
+        sy[k] = y[i]
+        sr[k] = r[i]
+        sidx[k] = i
+    for c in range(ncell, 0, -1):
+        start[c] = start[c - 1]
+    start[0] = 0
+    count = 0
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        ri = r[i]
+        reach = ri + rmax
+        gx0 = min(max(int((xi - reach - x0) / cell), 0), ncx - 1)
+        gx1 = min(max(int((xi + reach - x0) / cell), 0), ncx - 1)
+        gy0 = min(max(int((yi - reach - y0) / cell), 0), ncy - 1)
+        gy1 = min(max(int((yi + reach - y0) / cell), 0), ncy - 1)
+        first = count
+        for gy in range(gy0, gy1 + 1):
+            row = gy * ncx
+            for k in range(start[row + gx0], start[row + gx1 + 1]):
+                j = sidx[k]
+                if j > i:
+                    dx = xi - sx[k]
+                    dy = yi - sy[k]
+                    rr = ri + sr[k]
+                    if dx * dx + dy * dy <= rr * rr:
+                        if count < cap:
+                            out_i[count] = i
+                            out_j[count] = j
+                        count += 1
         # Sort this floe's partners (a handful) so pairs come out in (i, j) order.
         if count <= cap:
-            for a in range(start + 1, count):
+            for a in range(first + 1, count):
                 v = out_j[a]
                 b = a - 1
-                while b >= start and out_j[b] > v:
+                while b >= first and out_j[b] > v:
                     out_j[b + 1] = out_j[b]
                     b -= 1
                 out_j[b + 1] = v
