@@ -1,3 +1,18 @@
-"""pdem: a polyhedral discrete element model of polar sea ice."""
+"""pdem: a polyhedral discrete element model of polar sea ice.
+
+The model follows Li, Wang, Wang & Ji (2024); see README.md and docs/.
+"""
 
 __version__ = "0.1.0"
+
+from pdem.output import open_diagnostics, open_output  # noqa: E402
+from pdem.simulation import IterationInterval, Simulation, TimeInterval  # noqa: E402
+
+__all__ = [
+    "IterationInterval",
+    "Simulation",
+    "TimeInterval",
+    "__version__",
+    "open_diagnostics",
+    "open_output",
+]

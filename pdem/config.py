@@ -130,6 +130,7 @@ class Time:
     t_end: float = _pos(14000.0, "s", "simulated time")
     dt: float | None = _pos(None, "s", "fixed time step; unset or 0 = adaptive", zero_is_none=True)
     dt_safety: float = _f(0.2, "1", "fraction of the critical step", 0.0, 1.0, lo_open=True)
+    dt_max: float = _pos(1.0, "s", "largest adaptive time step")
     output_interval: float = _pos(100.0, "s", "interval between progress log lines")
     diagnostics_interval: float = _pos(10.0, "s", "interval between diagnostics records")
 

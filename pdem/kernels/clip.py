@@ -26,6 +26,47 @@ from numba import njit
 
 
 @njit(cache=True)
+def clip_by_line(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
+    """Clip polygon p (m vertices, edge tags pt) to the left of the line through
+    (ox, oy) along (ex, ey); the result (with the new edge on the line tagged
+    ``tag``) replaces p. Returns its vertex count (0 when fewer than 3 remain).
+    """
+    mq = 0
+    d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
+    dk = d0
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        dk1 = d0 if k1 == 0 else ex * (py[k1] - oy) - ey * (px[k1] - ox)
+        if dk >= 0.0:
+            qx[mq] = px[k]
+            qy[mq] = py[k]
+            qt[mq] = pt[k]
+            mq += 1
+            if dk1 < 0.0:
+                t = dk / (dk - dk1)
+                if t > 0.0:
+                    qx[mq] = px[k] + t * (px[k1] - px[k])
+                    qy[mq] = py[k] + t * (py[k1] - py[k])
+                    qt[mq] = tag
+                    mq += 1
+                else:
+                    qt[mq - 1] = tag
+        elif dk1 >= 0.0:
+            t = dk / (dk - dk1)
+            if t < 1.0:
+                qx[mq] = px[k] + t * (px[k1] - px[k])
+                qy[mq] = py[k] + t * (py[k1] - py[k])
+                qt[mq] = pt[k]
+                mq += 1
+        dk = dk1
+    for k in range(mq):
+        px[k] = qx[k]
+        py[k] = qy[k]
+        pt[k] = qt[k]
+    return mq if mq >= 3 else 0
+
+
+@njit(cache=True)
 def clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt):
     """Overlap polygon of convex CCW polygons A and B; returns its vertex count m.
 
@@ -40,47 +81,9 @@ def clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt):
         pt[k] = k
     for b in range(nb):
         b1 = b + 1 if b + 1 < nb else 0
-        ex = bx[b1] - bx[b]
-        ey = by[b1] - by[b]
-        ox = bx[b]
-        oy = by[b]
-        tag_b = na + b
-        # Signed (scaled) distance to the left of edge b: >= 0 is inside B.
-        mq = 0
-        d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
-        dk = d0
-        for k in range(m):
-            k1 = k + 1 if k + 1 < m else 0
-            dk1 = d0 if k1 == 0 else ex * (py[k1] - oy) - ey * (px[k1] - ox)
-            if dk >= 0.0:
-                qx[mq] = px[k]
-                qy[mq] = py[k]
-                qt[mq] = pt[k]
-                mq += 1
-                if dk1 < 0.0:
-                    t = dk / (dk - dk1)
-                    if t > 0.0:
-                        qx[mq] = px[k] + t * (px[k1] - px[k])
-                        qy[mq] = py[k] + t * (py[k1] - py[k])
-                        qt[mq] = tag_b
-                        mq += 1
-                    else:
-                        qt[mq - 1] = tag_b
-            elif dk1 >= 0.0:
-                t = dk / (dk - dk1)
-                if t < 1.0:
-                    qx[mq] = px[k] + t * (px[k1] - px[k])
-                    qy[mq] = py[k] + t * (py[k1] - py[k])
-                    qt[mq] = pt[k]
-                    mq += 1
-            dk = dk1
-        # The clipped polygon becomes the current one.
-        for k in range(mq):
-            px[k] = qx[k]
-            py[k] = qy[k]
-            pt[k] = qt[k]
-        m = mq
-        if m < 3:
+        m = clip_by_line(px, py, pt, m, bx[b], by[b], bx[b1] - bx[b], by[b1] - by[b], na + b,
+                         qx, qy, qt)
+        if m == 0:
             return 0
     return m
 

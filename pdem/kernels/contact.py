@@ -9,7 +9,7 @@ the contact point are returned about the basin origin.
 import numpy as np
 from numba import njit
 
-from pdem.kernels.clip import clip_convex, overlap_properties
+from pdem.kernels.clip import clip_by_line, clip_convex, overlap_properties
 from pdem.kernels.gjk import gjk_overlap
 
 #: Number of float64 columns in a contact-geometry row (see ``pair_geometry``).
@@ -105,26 +105,79 @@ def pair_geometry(
         )
         if area <= 0.0:
             continue
-        ss = sx * sx + sy * sy
-        # Line of action {r : r × S = G} (eq 9); the contact point is the point
-        # of that line nearest the overlap centroid (the paper's free λ).
-        if ss > 0.0:
-            lx = g * sy / ss
-            ly = -g * sx / ss
-            t = ((cenx - lx) * sx + (ceny - ly) * sy) / ss
-            cpx = lx + t * sx
-            cpy = ly + t * sy
-        else:
-            cpx = cenx
-            cpy = ceny
-        out[p, AREA] = area
-        out[p, SX] = sx
-        out[p, SY] = sy
-        out[p, GN] = g + ox * sy - oy * sx  # moment about the basin origin
-        out[p, CPX] = cpx + ox
-        out[p, CPY] = cpy + oy
-        out[p, DVDT] = rate
-        out[p, VOL] = area * hc
+        _store(out, p, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy)
+        overlap_count[p] = m
+        ncontact += 1
+    return ncontact
+
+
+@njit(cache=True)
+def _store(out, p, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy):
+    """Write one contact row (module layout) from quantities about the local origin (ox, oy)."""
+    ss = sx * sx + sy * sy
+    # Line of action {r : r × S = G} (eq 9); the contact point is the point
+    # of that line nearest the overlap centroid (the paper's free λ).
+    if ss > 0.0:
+        lx = g * sy / ss
+        ly = -g * sx / ss
+        t = ((cenx - lx) * sx + (ceny - ly) * sy) / ss
+        cpx = lx + t * sx
+        cpy = ly + t * sy
+    else:
+        cpx = cenx
+        cpy = ceny
+    out[p, AREA] = area
+    out[p, SX] = sx
+    out[p, SY] = sy
+    out[p, GN] = g + ox * sy - oy * sx  # moment about the basin origin
+    out[p, CPX] = cpx + ox
+    out[p, CPY] = cpy + oy
+    out[p, DVDT] = rate
+    out[p, VOL] = area * hc
+
+
+@njit(cache=True)
+def wall_geometry(offsets, verts, x, y, u, v, omega, h, wall_px, wall_py, wall_nx, wall_ny,
+                  floe, wall, npairs, out, overlap_count):
+    """Contact geometry of floe ``floe[p]`` (A) with the half-plane wall ``wall[p]`` (B).
+
+    A wall is the region (r - p)·n >= 0 beyond the line through p = (wall_px,
+    wall_py) (m) with unit normal n = (wall_nx, wall_ny) pointing out of the
+    basin. Rows as in ``pair_geometry``; S_n points from the floe into the wall
+    and dV_c/dt comes from the floe's motion alone (walls do not move).
+    Returns the number of floes in contact with a wall.
+    """
+    nmax = max_vertex_count(offsets)
+    nbuf = nmax + 2
+    px = np.empty(nbuf)
+    py = np.empty(nbuf)
+    pt = np.empty(nbuf, dtype=np.int64)
+    qx = np.empty(nbuf)
+    qy = np.empty(nbuf)
+    qt = np.empty(nbuf, dtype=np.int64)
+    ncontact = 0
+    for p in range(npairs):
+        for c in range(NCOL):
+            out[p, c] = 0.0
+        overlap_count[p] = 0
+        f = floe[p]
+        w = wall[p]
+        ox = x[f]
+        oy = y[f]
+        na = _load(offsets, verts, f, ox, oy, px, py)
+        for k in range(na):
+            pt[k] = k
+        # Keep the left side of the line directed along (n_y, -n_x): the wall side.
+        m = clip_by_line(px, py, pt, na, wall_px[w] - ox, wall_py[w] - oy,
+                         wall_ny[w], -wall_nx[w], na, qx, qy, qt)
+        if m == 0:
+            continue
+        area, sx, sy, g, cenx, ceny, rate = overlap_properties(
+            px, py, pt, m, na, h[f], u[f], v[f], omega[f], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        )
+        if area <= 0.0:
+            continue
+        _store(out, p, area, sx, sy, g, cenx, ceny, rate, h[f], ox, oy)
         overlap_count[p] = m
         ncontact += 1
     return ncontact

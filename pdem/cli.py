@@ -1,0 +1,180 @@
+"""The shared command line of every driver.
+
+A driver does::
+
+    args, cfg = cli.parse(__doc__.splitlines()[0], preset="shear")
+    ...                                   # build, run, write args.output
+    cli.announce_output(args.output)
+
+and gets the same options everywhere:
+
+``--config FILE``      TOML configuration over the driver's preset (``config.load``)
+``--set KEY=VALUE``    override one parameter after the file (repeatable)
+``--t-end SECONDS``    simulated time, overrides ``time.t_end``
+``--output PATH``      output file (default ``output/<name>.h5``)
+``--quiet``            no progress bar, fewer messages
+``--overwrite``        allow replacing an existing output file
+
+Every error (an unknown key, a value out of range, a missing or malformed file, a bad
+``--t-end``, an existing output without ``--overwrite``) ends the program with one line
+``<prog>: error: <message>`` on stderr and exit status 2 before anything runs. Under MPI
+every rank parses the same command line and every rank exits the same way; only rank 0
+prints.
+"""
+
+import argparse
+import sys
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+from mpi4py import MPI
+
+from . import config
+from .config import Config, ConfigError
+
+__all__ = ["announce_output", "parse", "progress_enabled"]
+
+
+def _comm(comm=None):
+    return MPI.COMM_WORLD if comm is None else comm
+
+
+def _rank(comm=None) -> int:
+    return _comm(comm).Get_rank()
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that prints (help, usage, errors) on rank 0 only.
+
+    Every rank still exits with the same status, so no rank is left waiting.
+    """
+
+    def _print_message(self, message, file=None):
+        if _rank() == 0:
+            super()._print_message(message, file)
+
+    def fail(self, message: str):
+        """Exit with status 2 after one line ``<prog>: error: <message>`` (rank 0 only)."""
+        one_line = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {one_line}\n")
+
+
+def _default_name(preset: str) -> str:
+    """The driver script's stem (``drivers/shear.py`` -> ``shear``), else the preset."""
+    stem = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else ""
+    if not stem or stem.startswith("-") or stem == "__main__":
+        return preset
+    return stem
+
+
+def _file_sets_output_path(path) -> bool:
+    """Whether the TOML file (already loaded without error) has ``[output] path``."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except (OSError, tomllib.TOMLDecodeError):
+        return False
+    out = data.get("output")
+    return isinstance(out, dict) and "path" in out
+
+
+def _sets_output_path(items) -> bool:
+    return any(item.partition("=")[0].strip() == "output.path" for item in items)
+
+
+def _build(args, preset: str, name: str) -> Config:
+    """The configuration of the command line; raises ConfigError."""
+    if args.config is not None:
+        cfg = config.load(args.config, preset=preset)
+    else:
+        cfg = config.preset(preset)
+    if args.set:
+        cfg = config.apply_overrides(cfg, args.set, source="--set")
+    if args.t_end is not None:
+        cfg = config.apply_overrides(cfg, [f"time.t_end={args.t_end!r}"], source="--t-end")
+
+    # --output, else output.path from the file or --set, else output/<name>.h5
+    if args.output is not None:
+        source = "--output"
+    elif _sets_output_path(args.set):
+        args.output, source = Path(cfg.output.path), "--set"
+    elif args.config is not None and _file_sets_output_path(args.config):
+        args.output, source = Path(cfg.output.path), str(args.config)
+    else:
+        args.output, source = Path("output") / f"{name}.h5", "--output"
+    if args.output.is_dir():
+        raise ConfigError(f"{source}: output path {str(args.output)!r} is a directory",
+                          key="output.path", value=str(args.output), source=source)
+    return config.validate(replace(cfg, output=replace(cfg.output, path=str(args.output))),
+                           source)
+
+
+def parse(description: str, preset: str, argv: list[str] | None = None, *,
+          name: str | None = None, add_arguments=None) -> tuple[argparse.Namespace, Config]:
+    """Parse a driver's command line into ``(args, cfg)``.
+
+    ``preset`` is the driver's experiment (the base of ``--config`` files without a
+    ``preset`` key; a file naming a different preset is an error). ``name`` (default:
+    the driver script's stem) names the default output ``output/<name>.h5`` and the
+    program in messages. ``add_arguments(parser)`` adds the driver's own options.
+
+    ``args`` has ``config`` (Path or None), ``set`` (list of items), ``t_end`` (float or
+    None), ``output`` (Path: the file to write, also stored in ``cfg.output.path``),
+    ``quiet``, ``overwrite``, plus ``name`` and ``preset``. Any error exits with status 2
+    (see the module docstring).
+    """
+    name = name or _default_name(preset)
+    parser = _Parser(prog=name if name else None, description=description)
+    parser.add_argument("--config", type=Path, metavar="FILE",
+                        help=f"TOML configuration over the {preset!r} preset "
+                             "(or over the file's own preset key)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one parameter after the file, e.g. "
+                             "--set domain.n_floes=500 (repeatable)")
+    parser.add_argument("--t-end", type=float, metavar="SECONDS", dest="t_end",
+                        help="simulated time in s (> 0); overrides time.t_end")
+    parser.add_argument("--output", type=Path, metavar="PATH",
+                        help=f"output file (default: output.path of the file or --set, "
+                             f"else output/{name}.h5)")
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress bar, fewer messages")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="allow replacing an existing output file")
+    if add_arguments is not None:
+        add_arguments(parser)
+    args = parser.parse_args(argv)
+    args.name, args.preset = name, preset
+
+    comm = _comm()
+    error, cfg = None, None
+    try:
+        cfg = _build(args, preset, name)
+    except ConfigError as e:
+        error = str(e)
+    if error is None and not args.overwrite and comm.Get_rank() == 0 and args.output.exists():
+        error = f"{args.output} exists; pass --overwrite to replace it"
+    if comm.Get_size() > 1:
+        # every rank exits if any rank failed (a file missing on one node, say)
+        errors = comm.allgather(error)
+        if error is None:
+            error = next((f"rank {r}: {m}" for r, m in enumerate(errors) if m), None)
+    if error is not None:
+        parser.fail(error)
+    return args, cfg
+
+
+def announce_output(path, *, comm=None) -> None:
+    """Rank 0 prints ``output written to <path>`` (every driver calls it at the end)."""
+    if _rank(comm) == 0:
+        print(f"output written to {path}", flush=True)
+
+
+def progress_enabled(args, *, comm=None) -> bool:
+    """Whether to show a progress bar: rank 0, no ``--quiet`` and stdout a terminal."""
+    if getattr(args, "quiet", False) or _rank(comm) != 0:
+        return False
+    try:
+        return bool(sys.stdout.isatty())
+    except (AttributeError, ValueError):
+        return False

@@ -1,0 +1,323 @@
+"""Contact force law per contact: normal (eqs 5, 6, 14, 15) and tangential (eq 16).
+
+Units follow docs/model.md. With h the contact thickness min(h_A, h_B) (m),
+V the contact volume (m^3) and S = |S_n| (m^2):
+
+- elastic energy  ω(V) = k_ne h^(4-3m) V^m (J), so the elastic force is
+  F_e(V) = ω'(V) S = m k_ne h^(4-3m) V^(m-1) S (N); for h = 1 m this is the
+  paper's eq 6 with its SI values verbatim;
+- viscoelastic branch (eq 14): F_ve = F_e(V) + η dV/dt;
+- ridging branch (eq 15): the same Kelvin–Voigt element (k_ne, η) in series
+  with a hardening ratchet that yields at F_y = k_r h S + k_np V_p, where V_p
+  (m^3) is the ridged volume; V_p only grows (the ratchet) and is integrated
+  implicitly (backward Euler) while the contact yields;
+- applied normal force F_n = max(0, min(F_ve, F_r)) along n = S_n/|S_n|;
+- tangential (eq 16): a Mindlin spring k_t = k_s L_r δ_n^(κ-1) on the
+  accumulated tangential displacement δ_s, capped at μ F_n (Coulomb), with
+  δ_n = V/(h L_r) the mean overlap width and L_r = S/h the contact length.
+"""
+
+from numba import njit
+
+from pdem.kernels.contact import AREA, CPX, CPY, DVDT, SX, SY, VOL
+
+#: Columns of a contact-force row.
+NFCOL = 9
+FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK = range(NFCOL)
+
+
+@njit(cache=True)
+def _elastic(ve, c, m, s):
+    """F_e(V_e) = c V_e^(m-1) S for V_e > 0, else 0 (N)."""
+    if ve <= 0.0:
+        return 0.0
+    if m == 3.0:
+        return c * ve * ve * s
+    return c * ve ** (m - 1.0) * s
+
+
+@njit(cache=True)
+def _elastic_slope(ve, c, m, s):
+    """dF_e/dV at V_e (N/m^3)."""
+    if ve <= 0.0 or m <= 1.0:
+        return 0.0
+    if m == 3.0:
+        return 2.0 * c * ve * s
+    return (m - 1.0) * c * ve ** (m - 2.0) * s
+
+
+@njit(cache=True)
+def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
+    """Backward-Euler ridged volume V_p at the end of a yielding step (m^3).
+
+    Root of g(x) = F_e(V - x) + η (dV/dt - (x - V_p)/dt) - (F_y0 + k_np x),
+    decreasing in x, with g(V_p) > 0: safeguarded Newton on a bracket.
+    """
+    g_lo = _elastic(v - vp, c, m, s) + eta * dvdt - (f_yield0 + k_np * vp)
+    lo = vp
+    d = eta / dt + k_np
+    hi = vp + g_lo / d if d > 0.0 else v
+    if hi < v and d <= 0.0:
+        hi = v
+    x = lo
+    scale = abs(f_yield0) + abs(g_lo) + 1e-300
+    for _ in range(80):
+        g = _elastic(v - x, c, m, s) + eta * (dvdt - (x - vp) / dt) - (f_yield0 + k_np * x)
+        if abs(g) <= 1e-13 * scale:
+            break
+        if g > 0.0:
+            lo = x
+        else:
+            hi = x
+        dg = -_elastic_slope(v - x, c, m, s) - d
+        xn = x - g / dg if dg < 0.0 else 0.5 * (lo + hi)
+        if not (lo < xn < hi):
+            xn = 0.5 * (lo + hi)
+        if xn == x:
+            break
+        x = xn
+    return x
+
+
+@njit(cache=True)
+def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
+                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, dt, out):
+    """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
+
+    geom: contact-geometry rows (pdem.kernels.contact layout); state per
+    contact, updated in place: vp ridged volume (m^3), (dsx, dsy) tangential
+    displacement (m). Parameters in the units of docs/model.md; ridging: use
+    the ridging branch; dt: the step (s). out[p, :]: force on B (FX, FY, N;
+    A gets the opposite, both at the contact point), FN applied normal force,
+    FVE viscoelastic branch, FRG ridging branch, FT tangential force
+    magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
+    contact (s), WORK the power of the contact force on the pair (W).
+    """
+    for p in range(n):
+        for c_ in range(NFCOL):
+            out[p, c_] = 0.0
+        out[p, DTC] = 1e300
+        a = ia[p]
+        b = ib[p]
+        vol = geom[p, VOL]
+        area = geom[p, AREA]
+        sx = geom[p, SX]
+        sy = geom[p, SY]
+        s = (sx * sx + sy * sy) ** 0.5
+        if vol <= 0.0 or s <= 0.0:
+            dsx[p] = 0.0
+            dsy[p] = 0.0
+            continue
+        h = vol / area
+        nx = sx / s
+        ny = sy / s
+        dvdt = geom[p, DVDT]
+        c = m * k_ne * h ** (4.0 - 3.0 * m)
+        f_ve = _elastic(vol, c, m, s) + eta * dvdt
+        f_n = f_ve
+        ve = vol
+        if ridging:
+            ve = vol - vp[p]
+            f_tr = _elastic(ve, c, m, s) + eta * dvdt if ve > 0.0 else 0.0
+            f_y0 = k_r * h * s
+            if f_tr > f_y0 + k_np * vp[p]:
+                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta, dt, k_np, f_y0)
+                vp[p] = vpn
+                f_rg = f_y0 + k_np * vpn
+                ve = vol - vpn
+                out[p, PLASTIC] = 1.0
+            else:
+                f_rg = f_tr
+            out[p, FRG] = f_rg
+            f_n = min(f_ve, f_rg)
+        f_n = max(f_n, 0.0)
+        out[p, FVE] = f_ve
+        out[p, FN] = f_n
+
+        # Relative velocity of B with respect to A at the contact point.
+        cx = geom[p, CPX]
+        cy = geom[p, CPY]
+        rax = cx - x[a]
+        ray = cy - y[a]
+        vax = u[a] - omega[a] * ray
+        vay = v[a] + omega[a] * rax
+        if b >= 0:
+            rbx = cx - x[b]
+            rby = cy - y[b]
+            vbx = u[b] - omega[b] * rby
+            vby = v[b] + omega[b] * rbx
+        else:
+            rbx = 0.0
+            rby = 0.0
+            vbx = 0.0
+            vby = 0.0
+        vrx = vbx - vax
+        vry = vby - vay
+        vn = vrx * nx + vry * ny
+        vtx = vrx - vn * nx
+        vty = vry - vn * ny
+
+        # Tangential spring: turn the stored displacement into the current
+        # tangent plane (keeping its length), add this step's slip, cap (eq 16).
+        ddx = dsx[p]
+        ddy = dsy[p]
+        dn = ddx * nx + ddy * ny
+        if dn != 0.0:
+            mag = (ddx * ddx + ddy * ddy) ** 0.5
+            ddx -= dn * nx
+            ddy -= dn * ny
+            pm = (ddx * ddx + ddy * ddy) ** 0.5
+            scale = mag / pm if pm > 0.0 else 0.0
+            ddx *= scale
+            ddy *= scale
+        ddx += vtx * dt
+        ddy += vty * dt
+        length = s / h
+        width = area / length
+        k_t = k_s * length * width ** (kappa - 1.0)
+        ftx = -k_t * ddx
+        fty = -k_t * ddy
+        ft = (ftx * ftx + fty * fty) ** 0.5
+        cap = mu * f_n
+        if f_n <= 0.0 or k_t <= 0.0:
+            ftx = 0.0
+            fty = 0.0
+            ddx = 0.0
+            ddy = 0.0
+            ft = 0.0
+        elif ft > cap:
+            ftx *= cap / ft
+            fty *= cap / ft
+            ddx = -ftx / k_t
+            ddy = -fty / k_t
+            ft = cap
+        dsx[p] = ddx
+        dsy[p] = ddy
+
+        fx = f_n * nx + ftx
+        fy = f_n * ny + fty
+        out[p, FX] = fx
+        out[p, FY] = fy
+        out[p, FT] = ft
+        out[p, WORK] = fx * vrx + fy * vry
+
+        # Critical step: elastic stiffness at the volume one step ahead (capped
+        # at the yield volume while ridging), with the pair's effective mass
+        # including rotation about both centroids.
+        inv_m = 1.0 / mass[a] + (rax * ny - ray * nx) ** 2 / inertia[a]
+        if b >= 0:
+            inv_m += 1.0 / mass[b] + (rbx * ny - rby * nx) ** 2 / inertia[b]
+        v_eval = max(ve, 0.0) + abs(dvdt) * dt
+        if ridging and m > 1.0:
+            f_cap = k_r * h * s + k_np * vp[p]
+            v_y = (f_cap / (c * s)) ** (1.0 / (m - 1.0))
+            v_eval = min(v_eval, v_y)
+        out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, m, s) * s + k_t, eta * s, inv_m)
+
+
+@njit(cache=True)
+def _critical_step(k, c_d, inv_m):
+    """Stability limit (s) of an explicit step for a damped spring k (N/m), dashpot
+    c_d (N s/m) and effective inverse mass inv_m (1/kg)."""
+    if k > 0.0:
+        w0 = (k * inv_m) ** 0.5
+        zeta = 0.5 * c_d * (inv_m / k) ** 0.5
+        return 2.0 / w0 * ((1.0 + zeta * zeta) ** 0.5 - zeta)
+    if c_d > 0.0:
+        return 2.0 / (c_d * inv_m)
+    return 1e300
+
+
+@njit(cache=True)
+def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging):
+    """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
+
+    The deepest contact volume they can reach, V_max, takes all their relative
+    kinetic energy into elastic energy (k_ne h^(4-3m) V^m = ½ v² / inv_m), or
+    stops at the yield volume while ridging; the contact surface is at most s (m^2).
+    """
+    e = 0.5 * speed * speed / inv_m
+    kh = k_ne * h ** (4.0 - 3.0 * m)
+    if e <= 0.0:
+        return 1e300
+    v_max = (e / kh) ** (1.0 / m)
+    c = m * kh
+    if ridging and m > 1.0:
+        v_max = min(v_max, (k_r * h / c) ** (1.0 / (m - 1.0)))
+    width = v_max / s
+    k_t = k_s * (s / h) * width ** (kappa - 1.0)
+    return _critical_step(_elastic_slope(v_max, c, m, s) * s + k_t, eta * s, inv_m)
+
+
+@njit(cache=True)
+def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, omega,
+                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging):
+    """Smallest critical step (s) of the contacts that candidate pairs (and floes
+    near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
+    the contact surface is bounded by the smaller bounding diameter times h."""
+    best = 1e300
+    for p in range(npairs):
+        i = pi[p]
+        j = pj[p]
+        du = u[i] - u[j]
+        dv = v[i] - v[j]
+        speed = (du * du + dv * dv) ** 0.5 + abs(omega[i]) * r[i] + abs(omega[j]) * r[j]
+        hc = min(h[i], h[j])
+        s = hc * 2.0 * min(r[i], r[j])
+        inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
+                 + r[j] * r[j] / inertia[j])
+        best = min(best, _approach_step(hc, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa,
+                                        k_s, ridging))
+    for k in range(nwall):
+        f = wf[k]
+        speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
+        inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
+        best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, k_ne, k_np, k_r,
+                                        eta, m, kappa, k_s, ridging))
+    return best
+
+
+@njit(cache=True)
+def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, fx, fy, mz):
+    """Add the contact forces to the floes, each floe's sum in partner-id order.
+
+    Contacts must be sorted by (gid A, gid B) with gid A < gid B, so listing
+    them in table order gives every floe its partners in increasing global id
+    (lower ids, where it is B, come first). Walls (ib = -1) add to A only, in
+    table order. count (nfloe,), start (nfloe + 1,), entry (2 ncontact,):
+    int64 work arrays. fx, fy (N) and mz (N m) are added to, not reset.
+    """
+    for f in range(nfloe):
+        count[f] = 0
+    for p in range(ncontact):
+        count[ia[p]] += 1
+        if ib[p] >= 0:
+            count[ib[p]] += 1
+    start[0] = 0
+    for f in range(nfloe):
+        start[f + 1] = start[f] + count[f]
+        count[f] = start[f]
+    for p in range(ncontact):
+        a = ia[p]
+        entry[count[a]] = -(p + 1)  # A receives minus the force
+        count[a] += 1
+        b = ib[p]
+        if b >= 0:
+            entry[count[b]] = p + 1
+            count[b] += 1
+    for f in range(nfloe):
+        sfx = fx[f]
+        sfy = fy[f]
+        smz = mz[f]
+        for k in range(start[f], start[f + 1]):
+            e = entry[k]
+            p = e - 1 if e > 0 else -e - 1
+            sign = 1.0 if e > 0 else -1.0
+            gx = sign * force[p, FX]
+            gy = sign * force[p, FY]
+            sfx += gx
+            sfy += gy
+            smz += (geom[p, CPX] - x[f]) * gy - (geom[p, CPY] - y[f]) * gx
+        fx[f] = sfx
+        fy[f] = sfy
+        mz[f] = smz

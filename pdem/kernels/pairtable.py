@@ -1,0 +1,96 @@
+"""Pair tables: contacts keyed by (global id A, global id B), A < B, kept sorted.
+
+Persistent pair state (ridged volume, tangential displacement) is carried
+from one step's table to the next by a merge of two sorted key lists: no
+dictionaries, and the same order on every rank.
+"""
+
+from numba import njit
+
+from pdem.kernels.contact import NCOL
+
+
+@njit(cache=True)
+def orient_pairs(gid, pi, pj, n):
+    """Swap pairs so that gid[pi] < gid[pj]; returns True when the pairs are then
+    sorted by (gid[pi], gid[pj])."""
+    ordered = True
+    pa = -1
+    pb = -1
+    for p in range(n):
+        if gid[pi[p]] > gid[pj[p]]:
+            t = pi[p]
+            pi[p] = pj[p]
+            pj[p] = t
+        ga = gid[pi[p]]
+        gb = gid[pj[p]]
+        if ga < pa or (ga == pa and gb < pb):
+            ordered = False
+        pa = ga
+        pb = gb
+    return ordered
+
+
+@njit(cache=True)
+def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
+                     ia, ib, ga, gb, cgeom):
+    """Keep the pairs with positive overlap: local ids ia, ib, keys ga, gb and their
+    geometry rows. key_b_is_wall: B is a wall index (key gb = wall index, ib = -1).
+    Returns the number kept (the outputs must hold npairs rows)."""
+    k = 0
+    for p in range(npairs):
+        if overlap_count[p] == 0:
+            continue
+        ia[k] = pi[p]
+        ga[k] = gid[pi[p]]
+        if key_b_is_wall:
+            ib[k] = -1
+            gb[k] = pj[p]
+        else:
+            ib[k] = pj[p]
+            gb[k] = gid[pj[p]]
+        for c in range(NCOL):
+            cgeom[k, c] = geom[p, c]
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def carry_state(old_a, old_b, old_state, nold, new_a, new_b, nnew, state):
+    """state[k, :] = the old row with the same key (new_a[k], new_b[k]), or zeros.
+
+    Both key lists sorted by (a, b). Returns the number of contacts carried over.
+    """
+    ncol = state.shape[1]
+    j = 0
+    kept = 0
+    for k in range(nnew):
+        a = new_a[k]
+        b = new_b[k]
+        while j < nold and (old_a[j] < a or (old_a[j] == a and old_b[j] < b)):
+            j += 1
+        if j < nold and old_a[j] == a and old_b[j] == b:
+            for c in range(ncol):
+                state[k, c] = old_state[j, c]
+            kept += 1
+        else:
+            for c in range(ncol):
+                state[k, c] = 0.0
+    return kept
+
+
+@njit(cache=True)
+def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, out_f, out_w):
+    """Floes whose bounding circle reaches a wall's half-plane, as (floe, wall)
+    pairs in floe-then-wall order; returns the count (outputs hold n * walls)."""
+    k = 0
+    nw = wall_px.shape[0]
+    for f in range(n):
+        for w in range(nw):
+            d = (x[f] - wall_px[w]) * wall_nx[w] + (y[f] - wall_py[w]) * wall_ny[w]
+            if d + r[f] >= 0.0:
+                out_f[k] = f
+                out_w[k] = w
+                k += 1
+    return k
+

@@ -1,0 +1,167 @@
+"""ContactMechanics: contact detection and contact forces for one step.
+
+Pipeline per step (kernels in pdem.kernels, no physics here beyond the order):
+world vertices → broad phase → orient pairs by global id → GJK + clipping →
+keep overlapping pairs → carry pair state by key → force law → the same for
+walls → per-floe sums in partner-id order.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pdem.config import Config
+from pdem.contact import CellList
+from pdem.floes import FloeSet
+from pdem.kernels.contact import NCOL, pair_geometry, wall_geometry
+from pdem.kernels.forces import (
+    DTC,
+    FN,
+    FRG,
+    FVE,
+    NFCOL,
+    PLASTIC,
+    WORK,
+    accumulate,
+    approach_time_step,
+    contact_forces,
+)
+from pdem.kernels.pairtable import (
+    compact_contacts,
+    orient_pairs,
+    wall_candidates,
+)
+from pdem.kernels.polygon import csr_to_world
+from pdem.pairs import DSX, DSY, VP, ContactTable
+from pdem.walls import Walls
+
+
+@dataclass
+class ContactStats:
+    """Global-free summary of one step's contacts (sums over this rank's table)."""
+
+    n_contacts: int = 0
+    n_wall_contacts: int = 0
+    n_ridges: int = 0
+    n_yielding: int = 0
+    normal_force: float = 0.0
+    viscoelastic_force: float = 0.0
+    ridging_force: float = 0.0
+    contact_power: float = 0.0
+    dt_critical: float = np.inf
+
+
+class _Grow:
+    """Arrays that grow (never shrink) to the size asked for."""
+
+    def __init__(self) -> None:
+        self._a: dict[str, np.ndarray] = {}
+
+    def get(self, name: str, n: int, dtype=np.float64, cols: int | None = None) -> np.ndarray:
+        a = self._a.get(name)
+        if a is None or a.shape[0] < n:
+            rows = max(n + n // 2, 16)
+            a = np.zeros((rows, cols) if cols else rows, dtype=dtype)
+            self._a[name] = a
+        return a
+
+
+class ContactMechanics:
+    """Floe–floe and floe–wall contacts with persistent state (paper §2.2–2.3)."""
+
+    def __init__(self, config: Config, walls: Walls) -> None:
+        c = config.contact
+        self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
+                       bool(c.ridging))
+        self.walls = walls
+        self.cells = CellList()
+        self.pairs = ContactTable()
+        self.wall_pairs = ContactTable()
+        self.buf = _Grow()
+        self.n = 0  # floe–floe contacts of the last step
+        self.nw = 0
+
+    def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
+               mz: np.ndarray) -> ContactStats:
+        """Add this step's contact forces (N) and moments (N m) to fx, fy, mz."""
+        f = floes
+        nf = f.n
+        verts = self.buf.get("verts", f.offsets[-1], cols=2)
+        csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
+        pi, pj = self.cells.pairs(f.x, f.y, f.radius)
+        npair = len(pi)
+        ordered = orient_pairs(f.gid, pi, pj, npair)
+        if not ordered:
+            order = np.lexsort((f.gid[pj], f.gid[pi]))
+            pi[:] = pi[order]
+            pj[:] = pj[order]
+        geom = self.buf.get("geom", npair, cols=NCOL)
+        cnt = self.buf.get("cnt", npair, dtype=np.int64)
+        pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
+                      geom, cnt)
+        self.n, self.geom, self.ia, self.ib = self._table(
+            "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
+        stats = ContactStats()
+        self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f, dt,
+                                 fx, fy, mz, stats)
+        stats.n_contacts = self.n
+
+        wl = self.walls
+        nwc = 0
+        wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
+        if wl.n:
+            ww = self.buf.get("ww", nf * wl.n, dtype=np.int64)
+            nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, wf, ww)
+            wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
+            wcnt = self.buf.get("wcnt", nwc, dtype=np.int64)
+            wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
+                          wl.nx, wl.ny, wf, ww, nwc, wgeom, wcnt)
+            self.nw, self.wgeom, self.wia, self.wib = self._table(
+                "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
+            wstats = ContactStats()
+            self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
+                                      self.wib, f, dt, fx, fy, mz, wstats)
+            stats.n_wall_contacts = self.nw
+            for name in ("n_ridges", "n_yielding", "normal_force", "viscoelastic_force",
+                         "ridging_force", "contact_power"):
+                setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
+            stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
+        k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging = self.params
+        dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
+                                    f.u, f.v, f.omega, k_ne, k_np, k_r, eta, m, kappa, k_s,
+                                    ridging)
+        stats.dt_critical = min(stats.dt_critical, dt_app)
+        return stats
+
+    def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
+        ia = self.buf.get(tag + "ia", npair, dtype=np.int64)
+        ib = self.buf.get(tag + "ib", npair, dtype=np.int64)
+        ga = self.buf.get(tag + "ga", npair, dtype=np.int64)
+        gb = self.buf.get(tag + "gb", npair, dtype=np.int64)
+        cgeom = self.buf.get(tag + "cgeom", npair, cols=NCOL)
+        n = compact_contacts(pi, pj, npair, cnt, geom, gid, wall, ia, ib, ga, gb, cgeom)
+        table.update(ga, gb, n)
+        return n, cgeom, ia, ib
+
+    def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats):
+        out = self.buf.get(tag + "force", n, cols=NFCOL)
+        st = table.state
+        k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging = self.params
+        contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
+                       st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
+                       k_s, ridging, dt, out)
+        nfl = f.n
+        count = self.buf.get("count", nfl, dtype=np.int64)
+        start = self.buf.get("start", nfl + 1, dtype=np.int64)
+        entry = self.buf.get("entry", 2 * n, dtype=np.int64)
+        accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
+        if n:
+            rows = out[:n]
+            stats.n_ridges = int(np.count_nonzero(st[:n, VP] > 0.0))
+            stats.n_yielding = int(np.count_nonzero(rows[:, PLASTIC]))
+            stats.normal_force = float(rows[:, FN].sum())
+            stats.viscoelastic_force = float(rows[:, FVE].sum())
+            stats.ridging_force = float(rows[:, FRG].sum())
+            stats.contact_power = float(rows[:, WORK].sum())
+            stats.dt_critical = float(rows[:, DTC].min())
+        return out

@@ -1,0 +1,445 @@
+"""The run's HDF5 output file: one writer for 1 or many ranks, and xarray readers.
+
+Layout (see docs/output.md): ``/floe`` static data of shape (n_floes,) and the
+body-frame polygons in CSR form, ``/snapshot`` floe states (T, n_floes), and
+``/diagnostics`` time series (T_d,). Everything is indexed by global floe id,
+so the file does not depend on the number of ranks that wrote it. On P > 1
+ranks the file is opened with h5py's ``mpio`` driver: dataset creation and
+resizing are collective, and each rank writes only the floes it owns.
+
+The writer works on ``<path>.partial`` and renames it onto ``path`` in
+``close()``, so a crash or a kill never damages an earlier file at ``path``.
+"""
+
+from __future__ import annotations
+
+import os
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+import xarray as xr
+from h5py import h5fd, h5p, h5s
+
+__all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_diagnostics", "open_output"]
+
+#: Value of the root attribute ``format``.
+FORMAT = "pdem-output-1"
+
+#: Units of known diagnostics series; other names get "1" unless the writer is told.
+DIAGNOSTIC_UNITS = {
+    "time": "s",
+    "step": "1",
+    "dt": "s",
+    "kinetic_energy": "J",
+    "kinetic_energy_translational": "J",
+    "kinetic_energy_rotational": "J",
+    "n_contacts": "1",
+    "n_wall_contacts": "1",
+    "n_ridges": "1",
+    "n_yielding": "1",
+    "normal_force": "N",
+    "viscoelastic_force": "N",
+    "ridging_force": "N",
+    "contact_power": "W",
+}
+
+# dataset name -> (units, long_name)
+_STATIC = {
+    "thickness": ("m", "floe thickness"),
+    "area": ("m2", "floe area"),
+    "mass": ("kg", "floe mass"),
+    "inertia": ("kg m2", "moment of inertia about the centroid"),
+    "floe_id": ("1", "parent floe id"),
+}
+_STATE = {
+    "x": ("m", "centroid x"),
+    "y": ("m", "centroid y"),
+    "theta": ("rad", "heading, counter-clockwise"),
+    "u": ("m s-1", "velocity x"),
+    "v": ("m s-1", "velocity y"),
+    "omega": ("rad s-1", "angular velocity, counter-clockwise"),
+}
+_CSR = {
+    "vertex_offset": ("1", "index of each floe's first vertex in vertex_xy"),
+    "vertex_xy": ("m", "polygon vertex relative to the centroid, body frame"),
+}
+_LIBVER = ("v108", "v108")  # readable by HDF5 >= 1.8; allows attributes > 64 KiB
+_MAX_RUNS = 1000  # a union of k hyperslabs costs O(k^2) in HDF5 1.10: beyond, a point list
+
+
+def _label(obj: Any, units: str, long_name: str) -> None:
+    obj.attrs["units"] = units
+    obj.attrs["long_name"] = long_name
+
+
+def _runs(gid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """First id and length of each run of consecutive ids in the increasing ``gid``."""
+    first = np.flatnonzero(np.diff(gid, prepend=-2) != 1)
+    return gid[first], np.diff(np.append(first, len(gid)))
+
+
+def _select(space: h5s.SpaceID, row: tuple[int, ...], start: np.ndarray, count: np.ndarray,
+            width: int | None) -> None:
+    """Select the runs [start, start+count) of the floe axis, at the leading index ``row``
+    (a snapshot) or over a trailing axis of length ``width`` (the vertex xy pairs)."""
+    lead = (row, (1,) * len(row))  # start and count before the floe axis
+    tail = ((), ()) if width is None else ((0,), (width,))  # and after it
+    if len(start) == 0:
+        space.select_none()
+    elif len(start) <= _MAX_RUNS:
+        for i, (a, c) in enumerate(zip(start.tolist(), count.tolist(), strict=True)):
+            space.select_hyperslab((*lead[0], a, *tail[0]), (*lead[1], c, *tail[1]),
+                                   op=h5s.SELECT_OR if i else h5s.SELECT_SET)
+    else:  # points in the order of the data (C order)
+        idx = np.repeat(start - np.cumsum(count) + count, count) + np.arange(count.sum())
+        cols = [np.full(len(idx), r) for r in row] + [idx]
+        if width is not None:
+            cols = [np.repeat(c, width) for c in cols] + [np.tile(np.arange(width), len(idx))]
+        space.select_elements(np.stack(cols, axis=1).astype(np.uint64))
+
+
+class OutputFile:
+    """Writer of one run's output file, collective over ``comm`` (a context manager).
+
+    path: the final file; data go to ``<path>.partial`` until ``close()``.
+    n_floes: total number of floes (global ids 0..n_floes-1). comm: an mpi4py
+    communicator (None: this process alone). overwrite: allow replacing an
+    existing ``path`` (kept intact until ``close()``). attrs: root attributes
+    (e.g. ``config`` TOML text, ``pdem_version``, ``driver``); identical on all
+    ranks. units: units of diagnostics series beyond ``DIAGNOSTIC_UNITS``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        n_floes: int,
+        comm: Any = None,
+        overwrite: bool = False,
+        attrs: dict[str, Any] | None = None,
+        units: dict[str, str] | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.n_floes = int(n_floes)
+        if self.n_floes < 1 or self.n_floes != n_floes:
+            raise ValueError(f"n_floes must be a positive integer, got {n_floes!r}")
+        self.comm = comm
+        self.size = 1 if comm is None else comm.Get_size()
+        self.rank = 0 if comm is None else comm.Get_rank()
+        self.units = {**DIAGNOSTIC_UNITS, **(units or {})}
+        self._diag: dict[str, h5py.Dataset] | None = None
+        self._static_written = False
+        self._f: h5py.File | None = None
+        self._dxpl = None  # collective transfers on many ranks
+
+        if self.size > 1 and not h5py.get_config().mpi:
+            raise RuntimeError(
+                f"writing {self.path} on {self.size} ranks needs h5py built with MPI "
+                "(h5py.get_config().mpi is False); rebuild it with `make setup`"
+            )
+        # rank 0 decides, every rank acts on the same decision before anything is opened
+        exists = self.path.exists() if self.rank == 0 else None
+        created = datetime.now(UTC).isoformat(timespec="seconds") if self.rank == 0 else None
+        if self.size > 1:
+            exists, created, attrs = comm.bcast((exists, created, attrs), root=0)
+        if exists and not overwrite:
+            raise FileExistsError(f"{self.path} exists; pass --overwrite to replace it")
+        if self.rank == 0:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.size > 1:
+            comm.Barrier()
+            f = h5py.File(self.partial, "w", driver="mpio", comm=comm, libver=_LIBVER)
+            self._dxpl = h5p.create(h5p.DATASET_XFER)
+            self._dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
+        else:
+            f = h5py.File(self.partial, "w", libver=_LIBVER)
+        self._f = f
+
+        for key, value in (attrs or {}).items():
+            f.attrs[key] = value
+        f.attrs.update(format=FORMAT, Conventions="CF-1.10", n_ranks=self.size,
+                       n_floes=self.n_floes, created=created)
+        f.create_group("floe")
+        f.create_group("diagnostics")
+        snap = f.create_group("snapshot")
+        n = self.n_floes
+        t = snap.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(1024,), dtype="f8")
+        _label(t, "s", "model time")
+        for name, (unit, long_name) in _STATE.items():
+            d = snap.create_dataset(name, shape=(0, n), maxshape=(None, n),
+                                    chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan)
+            _label(d, unit, long_name)
+        self.flush()
+
+    @property
+    def _h5(self) -> h5py.File:
+        if self._f is None:
+            raise ValueError(f"{self.partial}: the output file is closed")
+        return self._f
+
+    # -- writing ---------------------------------------------------------------
+
+    def _put(self, dset: h5py.Dataset, start: np.ndarray, count: np.ndarray, data: Any,
+             row: tuple[int, ...] = (), width: int | None = None) -> None:
+        """Write ``data`` (in order) to the runs [start, start+count) of dset's floe axis.
+
+        Collective on many ranks: every rank calls it for the same datasets in the
+        same order, a rank with nothing to write with empty runs.
+        """
+        space = dset.id.get_space()
+        _select(space, row, start, count, width)
+        data = np.ascontiguousarray(data, dtype=dset.dtype)
+        mem = h5s.create_simple(data.shape if data.size else (1,))
+        if not data.size:
+            mem.select_none()
+            data = np.zeros(1, dtype=dset.dtype)
+        dset.id.write(mem, space, data, dxpl=self._dxpl)
+
+    def _put_root(self, dset: h5py.Dataset, index: int, values: Any) -> None:
+        """Rank 0 writes the 1-D ``values`` at dset[index:] (collective)."""
+        values = np.atleast_1d(values)
+        k = int(self.rank == 0)
+        start, count = np.array([index])[:k], np.array([len(values)])[:k]
+        self._put(dset, start, count, values[: k * len(values)])
+
+    def _check_gid(self, gid: Any) -> np.ndarray:
+        gid = np.asarray(gid, dtype=np.int64)
+        if gid.ndim != 1:
+            raise ValueError(f"gid must be 1-D, got shape {gid.shape}")
+        if len(gid) and (gid[0] < 0 or gid[-1] >= self.n_floes or np.any(np.diff(gid) <= 0)):
+            raise ValueError(f"gid must be strictly increasing in [0, {self.n_floes}), "
+                             f"got {gid.min()}..{gid.max()} (n={len(gid)})")
+        return gid
+
+    def _per_floe(self, gid: np.ndarray, **arrays: Any) -> dict[str, np.ndarray]:
+        out = {}
+        for name, a in arrays.items():
+            a = np.ascontiguousarray(a, dtype=np.int64 if name == "floe_id" else np.float64)
+            if a.shape != gid.shape:
+                raise ValueError(f"{name} must have shape {gid.shape} like gid, got {a.shape}")
+            out[name] = a
+        return out
+
+    def write_static(
+        self,
+        gid: Any,
+        h: Any,
+        area: Any,
+        mass: Any,
+        inertia: Any,
+        offsets: Any,
+        body_verts: Any,
+        floe_id: Any,
+    ) -> None:
+        """Write the owned floes' static data, once (collective).
+
+        gid: this rank's global ids, increasing; h: thickness (m); area (m2);
+        mass (kg); inertia (kg m2); offsets (len(gid)+1,) and body_verts (V, 2) (m):
+        CSR polygons relative to the centroid; floe_id: parent floe (int64).
+        Every gid 0..n_floes-1 must be owned by exactly one rank.
+        """
+        if self._static_written:
+            raise RuntimeError(f"{self.partial}: write_static was already called")
+        gid = self._check_gid(gid)
+        a = self._per_floe(gid, thickness=h, area=area, mass=mass, inertia=inertia,
+                           floe_id=floe_id)
+        offsets = np.asarray(offsets, dtype=np.int64)
+        body_verts = np.ascontiguousarray(body_verts, dtype=np.float64).reshape(-1, 2)
+        if offsets.shape != (len(gid) + 1,) or offsets[0] != 0 or offsets[-1] != len(body_verts):
+            raise ValueError(f"offsets must have shape ({len(gid) + 1},), start at 0 and end "
+                             f"at len(body_verts) = {len(body_verts)}")
+        # row 0: vertices per gid, row 1: owners per gid, summed over ranks
+        table = np.zeros((2, self.n_floes), dtype=np.int64)
+        table[0, gid] = np.diff(offsets)
+        table[1, gid] = 1
+        if self.size > 1:
+            from mpi4py import MPI
+
+            self.comm.Allreduce(MPI.IN_PLACE, table, op=MPI.SUM)
+        bad = np.flatnonzero(table[1] != 1)
+        if len(bad):
+            raise ValueError(f"write_static: {len(bad)} floe ids are owned by no rank or by "
+                             f"several (first: gid {bad[0]}, {table[1, bad[0]]} owners)")
+        voff = np.concatenate(([0], np.cumsum(table[0])))
+
+        g = self._h5["floe"]
+        dsets = {}
+        for name, (unit, long_name) in _STATIC.items():
+            dsets[name] = g.create_dataset(name, shape=(self.n_floes,), dtype=a[name].dtype)
+            _label(dsets[name], unit, long_name)
+        off = g.create_dataset("vertex_offset", shape=voff.shape, dtype="i8")
+        xy = g.create_dataset("vertex_xy", shape=(int(voff[-1]), 2), dtype="f8")
+        _label(off, *_CSR["vertex_offset"])
+        _label(xy, *_CSR["vertex_xy"])
+        self._put_root(off, 0, voff)  # identical on every rank
+        start, count = _runs(gid)
+        for name, d in dsets.items():
+            self._put(d, start, count, a[name])
+        rows, n_rows = voff[start], voff[start + count] - voff[start]
+        self._put(xy, rows[n_rows > 0], n_rows[n_rows > 0], body_verts, width=2)
+        self._static_written = True
+        self.flush()
+
+    def write_snapshot(
+        self, time: float, gid: Any, x: Any, y: Any, theta: Any, u: Any, v: Any, omega: Any
+    ) -> None:
+        """Append one snapshot of the owned floes (collective), then flush.
+
+        time: model time (s; rank 0's value is written); gid: this rank's global
+        ids, increasing; x, y (m); theta (rad); u, v (m s-1); omega (rad s-1).
+        Floes no rank writes read back as NaN.
+        """
+        gid = self._check_gid(gid)
+        a = self._per_floe(gid, x=x, y=y, theta=theta, u=u, v=v, omega=omega)
+        snap = self._h5["snapshot"]
+        k = snap["time"].shape[0]
+        snap["time"].resize((k + 1,))
+        self._put_root(snap["time"], k, float(time))
+        start, count = _runs(gid)
+        for name in _STATE:
+            snap[name].resize((k + 1, self.n_floes))
+            self._put(snap[name], start, count, a[name], row=(k,))
+        self.flush()
+
+    def write_diagnostics(self, record: dict[str, float | int]) -> None:
+        """Append one row of global diagnostics (collective; rank 0 writes).
+
+        record: name -> value, identical on all ranks, with the model time
+        ``time`` (s) among them. The first call fixes the names and dtypes
+        (int64 for integers, float64 otherwise); later calls must give the same names.
+        """
+        if "time" not in record:
+            raise ValueError(f"{self.partial}: a diagnostics record needs 'time' (s), "
+                             f"got {sorted(record)}")
+        g = self._h5["diagnostics"]
+        if self._diag is None:
+            self._diag = {}
+            for name, value in record.items():
+                integer = isinstance(value, int | np.integer)
+                d = g.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(1024,),
+                                     dtype="i8" if integer else "f8")
+                _label(d, self.units.get(name, "1"), name.replace("_", " "))
+                self._diag[name] = d
+        if set(record) != set(self._diag):
+            missing = sorted(set(self._diag) - set(record))
+            extra = sorted(set(record) - set(self._diag))
+            raise ValueError(f"{self.partial}: diagnostics names differ from the first record's: "
+                             f"missing {missing}, unexpected {extra}")
+        for name, d in self._diag.items():
+            if d.dtype.kind == "i" and not isinstance(record[name], int | np.integer):
+                raise TypeError(f"diagnostics {name!r} is an integer series, got {record[name]!r}")
+        k = self._diag["time"].shape[0]
+        for name, d in self._diag.items():
+            d.resize((k + 1,))
+            self._put_root(d, k, record[name])
+
+    # -- closing ---------------------------------------------------------------
+
+    def flush(self) -> None:
+        """Flush the file (collective): it is readable up to here if the run dies later."""
+        self._h5.flush()
+
+    def close(self) -> None:
+        """Close the file (collective) and move ``<path>.partial`` onto ``path``."""
+        if self._f is None:
+            return
+        self._f.close()
+        self._f = None
+        if self.size > 1:
+            self.comm.Barrier()
+        if self.rank == 0:
+            with open(self.partial, "rb") as fh:
+                os.fsync(fh.fileno())
+            os.replace(self.partial, self.path)
+        if self.size > 1:
+            self.comm.Barrier()
+
+    def __enter__(self) -> OutputFile:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        elif self.size == 1 and self._f is not None:
+            # keep the earlier file at path and the .partial for inspection
+            self._f.close()
+            self._f = None
+        # on many ranks a collective close could wait forever for a rank that did not
+        # fail; the file stays open and the MPI abort that follows ends the job
+
+
+# -- reading -------------------------------------------------------------------
+
+
+def _open(path: str | os.PathLike, need: tuple[str, ...]) -> h5py.File:
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such file")
+    if not h5py.is_hdf5(path):
+        raise ValueError(f"{path} is not a pdem output: not an HDF5 file")
+    # no file lock: a running job's .partial can be looked at (as of its last flush)
+    f = h5py.File(path, "r", locking=False)
+    missing = [f"dataset /{n}" for n in need if not isinstance(f.get(n), h5py.Dataset)]
+    if not str(f.attrs.get("format", "")).startswith("pdem-output"):
+        missing.insert(0, "root attribute format = 'pdem-output-*'")
+    if missing:
+        f.close()
+        raise ValueError(f"{path} is not a pdem output: missing {', '.join(missing)}")
+    return f
+
+
+def _attrs(obj: Any) -> dict[str, Any]:
+    return {k: v.decode() if isinstance(v, bytes) else v for k, v in obj.attrs.items()}
+
+
+def _var(dims: str | tuple[str, ...], d: h5py.Dataset) -> xr.Variable:
+    return xr.Variable(dims, d[()], attrs=_attrs(d))
+
+
+def open_output(path: str | os.PathLike) -> xr.Dataset:
+    """The floe states and static data of an output file, loaded into memory.
+
+    Dims ``time`` (coordinate, s), ``floe`` (coordinate: global id), ``vertex``
+    and ``floe_offset`` (CSR polygons: floe i's body-frame vertices are
+    vertex_x/vertex_y[vertex_offset[i]:vertex_offset[i+1]], m). Attributes are
+    the file's root attributes (``config`` TOML text, ``n_ranks``, ...).
+    """
+    need = (*(f"snapshot/{n}" for n in ("time", *_STATE)),
+            *(f"floe/{n}" for n in (*_STATIC, *_CSR)))
+    with _open(path, need) as f:
+        s, g = f["snapshot"], f["floe"]
+        xy = g["vertex_xy"][()]
+        unit = g["vertex_xy"].attrs["units"]
+        data = {n: _var(("time", "floe"), s[n]) for n in _STATE}
+        data |= {n: _var("floe", g[n]) for n in _STATIC}
+        data["vertex_x"] = xr.Variable("vertex", xy[:, 0], {"units": unit,
+                                       "long_name": "polygon vertex x relative to the centroid"})
+        data["vertex_y"] = xr.Variable("vertex", xy[:, 1], {"units": unit,
+                                       "long_name": "polygon vertex y relative to the centroid"})
+        data["vertex_offset"] = _var("floe_offset", g["vertex_offset"])
+        n = g["thickness"].shape[0]
+        coords = {
+            "time": _var("time", s["time"]),
+            "floe": xr.Variable("floe", np.arange(n, dtype=np.int64),
+                                {"units": "1", "long_name": "global floe id"}),
+        }
+        return xr.Dataset(data, coords=coords, attrs=_attrs(f))
+
+
+def open_diagnostics(path: str | os.PathLike) -> xr.Dataset:
+    """The diagnostics time series of an output file, with coordinate ``time`` (s).
+
+    Every series is a variable along ``time`` with ``units``; a file without
+    diagnostics gives an empty Dataset of time length 0.
+    """
+    with _open(path, ()) as f:
+        g = f.get("diagnostics", {})
+        if "time" not in g:
+            return xr.Dataset(coords={"time": ("time", np.zeros(0), {"units": "s"})},
+                              attrs=_attrs(f))
+        data = {n: _var("time", d) for n, d in g.items() if n != "time"}
+        return xr.Dataset(data, coords={"time": _var("time", g["time"])}, attrs=_attrs(f))

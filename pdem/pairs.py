@@ -1,0 +1,54 @@
+"""ContactTable: persistent per-contact state keyed by sorted global-id pairs.
+
+State columns (``STATE``): the ridged volume V_p (m^3) of the ridging branch
+and the accumulated tangential displacement (δ_x, δ_y) (m) of the Mindlin
+spring. A contact exists while its floes overlap; its state is carried from
+step to step by key, and dropped when the overlap ends.
+"""
+
+import numpy as np
+
+from pdem.kernels.pairtable import carry_state
+
+#: State columns of a contact.
+STATE = ("ridged_volume", "slip_x", "slip_y")
+VP, DSX, DSY = range(len(STATE))
+
+
+class ContactTable:
+    """Keys (gid_a < gid_b, or floe gid and wall index) and state, sorted by key."""
+
+    def __init__(self, capacity: int = 256) -> None:
+        self.n = 0
+        self.key_a = np.zeros(capacity, dtype=np.int64)
+        self.key_b = np.zeros(capacity, dtype=np.int64)
+        self.state = np.zeros((capacity, len(STATE)))
+        self._spare_state = np.zeros((capacity, len(STATE)))
+
+    def _reserve(self, n: int) -> None:
+        if n > self.key_a.shape[0]:
+            cap = max(n + n // 2, 16)
+            for name in ("key_a", "key_b"):
+                new = np.zeros(cap, dtype=np.int64)
+                new[: self.n] = getattr(self, name)[: self.n]
+                setattr(self, name, new)
+            st = np.zeros((cap, len(STATE)))
+            st[: self.n] = self.state[: self.n]
+            self.state = st
+            self._spare_state = np.zeros((cap, len(STATE)))
+
+    def update(self, key_a: np.ndarray, key_b: np.ndarray, n: int) -> int:
+        """Make the first n (sorted) keys the table; state carried by key, zero for new
+        contacts. Returns the number of contacts that continue from the last step."""
+        self._reserve(n)
+        kept = carry_state(self.key_a, self.key_b, self.state, self.n, key_a, key_b, n,
+                           self._spare_state)
+        self.state, self._spare_state = self._spare_state, self.state
+        self.key_a[:n] = key_a[:n]
+        self.key_b[:n] = key_b[:n]
+        self.n = n
+        return kept
+
+    def column(self, k: int) -> np.ndarray:
+        """A contiguous copy of state column k of the current contacts."""
+        return np.ascontiguousarray(self.state[: self.n, k])

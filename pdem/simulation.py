@@ -1,0 +1,267 @@
+"""Simulation: the time loop that runs the model, with scheduled output and callbacks.
+
+One step is an explicit, ordered pipeline (no physics in this module):
+contacts (detection, forces, pair state) → drag → integration (leapfrog with
+Coriolis) → finiteness check → the next time step. Callbacks and output
+writers run on schedules (`TimeInterval`, `IterationInterval`).
+
+    sim = Simulation(floes, cfg, walls=walls.box(bounds), wind=UniformFlow(0, -5))
+    sim.add_callback(recorder, TimeInterval(10.0))
+    sim.run(t_end=14_000.0)
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time as wallclock
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from pdem import diagnostics
+from pdem.config import Config
+from pdem.floes import FloeSet
+from pdem.forcing import Flow, ZeroFlow
+from pdem.kernels.drag import add_drag
+from pdem.kernels.integrate import leapfrog
+from pdem.mechanics import ContactMechanics, ContactStats
+from pdem.walls import Walls
+from pdem.walls import none as no_walls
+
+
+class NonFiniteStateError(RuntimeError):
+    """The state became NaN or infinite; the message names the step, floes and likely cause."""
+
+
+@dataclass(frozen=True)
+class TimeInterval:
+    """Every `interval` seconds of simulated time (and at the start)."""
+
+    interval: float
+
+    def __post_init__(self) -> None:
+        if not (self.interval > 0 and math.isfinite(self.interval)):
+            raise ValueError(f"TimeInterval needs a positive interval, got {self.interval!r}")
+
+
+@dataclass(frozen=True)
+class IterationInterval:
+    """Every `interval` steps (and at the start)."""
+
+    interval: int
+
+    def __post_init__(self) -> None:
+        if int(self.interval) < 1:
+            raise ValueError(f"IterationInterval needs interval >= 1, got {self.interval!r}")
+
+
+class _Scheduled:
+    def __init__(self, fn: Callable[[Simulation], None], schedule) -> None:
+        self.fn = fn
+        self.schedule = schedule
+        self.next = 0.0
+
+    def due(self, sim: Simulation) -> bool:
+        now = sim.time if isinstance(self.schedule, TimeInterval) else sim.iteration
+        return now >= self.next * (1 - 1e-12) if isinstance(self.schedule, TimeInterval) \
+            else now >= self.next
+
+    def fire(self, sim: Simulation) -> None:
+        self.fn(sim)
+        iv = self.schedule.interval
+        now = sim.time if isinstance(self.schedule, TimeInterval) else sim.iteration
+        while self.next <= now * (1 + 1e-12) if isinstance(self.schedule, TimeInterval) \
+                else self.next <= now:
+            self.next += iv
+
+
+class Simulation:
+    """Floes, their pair state, forcing and walls, advanced in time.
+
+    floes: the FloeSet (owned by this rank); config: the parameter tree;
+    walls: fixed boundaries (default none); wind, current: velocity fields
+    (default still); comm: an MPI communicator for global reductions (None:
+    this process alone).
+    """
+
+    def __init__(self, floes: FloeSet, config: Config, *, walls: Walls | None = None,
+                 wind: Flow | None = None, current: Flow | None = None, comm=None) -> None:
+        self.floes = floes
+        self.config = config
+        self.walls = walls if walls is not None else no_walls()
+        self.wind = wind if wind is not None else ZeroFlow()
+        self.current = current if current is not None else ZeroFlow()
+        self.comm = comm
+        self.mechanics = ContactMechanics(config, self.walls)
+        d = config.drag
+        self.c_air = 0.5 * d.c_a * d.rho_a if d.enabled else 0.0
+        self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
+        lat = math.radians(d.latitude_deg)
+        self.f_coriolis = 2.0 * d.omega_earth * math.sin(lat) if d.coriolis else 0.0
+        n = floes.n
+        self._fx, self._fy, self._mz = np.zeros(n), np.zeros(n), np.zeros(n)
+        self._ua, self._va, self._uw, self._vw = (np.zeros(n) for _ in range(4))
+        self.time = 0.0
+        self.iteration = 0
+        self.contact_stats = ContactStats()
+        self._callbacks: list[_Scheduled] = []
+        self.dt = self._first_dt()
+
+    # ----------------------------------------------------------------- set-up
+
+    @property
+    def owned_floes(self) -> FloeSet:
+        """The floes this rank owns (all of them on one rank)."""
+        return self.floes
+
+    def add_callback(self, fn: Callable[[Simulation], None], schedule) -> None:
+        """Call fn(sim) at the start and then on the schedule."""
+        self._callbacks.append(_Scheduled(fn, schedule))
+
+    def add_output(self, out, *, snapshots=None, diagnostics=None, keep: list | None = None,
+                   ) -> None:
+        """Write to `out` (a pdem.output.OutputFile): the static floe data now, floe
+        states on the `snapshots` schedule, diagnostics records on the `diagnostics`
+        schedule (each record is also appended to `keep`, when given)."""
+        f = self.owned_floes
+        out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
+                         f.floe_id)
+
+        def snapshot(sim: Simulation) -> None:
+            g = sim.owned_floes
+            out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega)
+
+        def record(sim: Simulation) -> None:
+            rec = sim.diagnostics()
+            out.write_diagnostics(rec)
+            if keep is not None:
+                keep.append(rec)
+
+        if snapshots is not None:
+            self.add_callback(snapshot, snapshots)
+        if diagnostics is not None:
+            self.add_callback(record, diagnostics)
+
+    def reduce_sum(self, values: list[float]) -> list[float]:
+        """Element-wise sum over ranks (identity on one process)."""
+        if self.comm is None or self.comm.Get_size() == 1:
+            return list(values)
+        return list(self.comm.allreduce(np.asarray(values, dtype=np.float64)))
+
+    def _reduce_min(self, value: float) -> float:
+        if self.comm is None or self.comm.Get_size() == 1:
+            return value
+        from mpi4py import MPI
+
+        return self.comm.allreduce(value, op=MPI.MIN)
+
+    # ------------------------------------------------------------- time step
+
+    def _first_dt(self) -> float:
+        """The first step: the contact forces of a zero-length step give the limits."""
+        t = self.config.time
+        if t.dt:
+            return float(t.dt)
+        f = self.floes
+        scratch = np.zeros(f.n), np.zeros(f.n), np.zeros(f.n)
+        stats = ContactMechanics(self.config, self.walls).forces(f.copy(), 1e-300, *scratch)
+        return self._reduce_min(min(t.dt_max, t.dt_safety * stats.dt_critical))
+
+    def _next_dt(self) -> float:
+        """dt_safety × the smallest critical step of the contacts and of the contacts
+        that candidate pairs could form (see pdem.kernels.forces), at most dt_max and
+        at most twice the last step."""
+        t = self.config.time
+        if t.dt:
+            return float(t.dt)
+        dt = min(t.dt_max, t.dt_safety * self.contact_stats.dt_critical, 2.0 * self.dt)
+        return self._reduce_min(dt)
+
+    # ------------------------------------------------------------------ step
+
+    def step(self) -> None:
+        """Advance the state by one time step of length self.dt."""
+        f = self.floes
+        dt = self.dt
+        fx, fy, mz = self._fx, self._fy, self._mz
+        fx[:] = 0.0
+        fy[:] = 0.0
+        mz[:] = 0.0
+        self.contact_stats = self.mechanics.forces(f, dt, fx, fy, mz)
+        if self.c_air or self.c_water:
+            self.wind.sample(f.x, f.y, self.time, self._ua, self._va)
+            self.current.sample(f.x, f.y, self.time, self._uw, self._vw)
+            add_drag(f.n, f.area, f.u, f.v, f.omega, self._ua, self._va, self._uw, self._vw,
+                     self.c_air, self.c_water, fx, fy, mz)
+        bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
+                       f.x, f.y, f.theta, f.u, f.v, f.omega)
+        if bad >= 0:
+            self._fail(bad)
+        self.time += dt
+        self.iteration += 1
+        self.dt = self._next_dt()
+
+    def _fail(self, first: int) -> None:
+        f = self.floes
+        ok = (np.isfinite(f.x) & np.isfinite(f.y) & np.isfinite(f.u) & np.isfinite(f.v)
+              & np.isfinite(f.omega) & np.isfinite(f.theta))
+        gids = f.gid[~ok][:10].tolist()
+        st = self.contact_stats
+        crit = st.dt_critical
+        if self.config.time.dt and crit < self.config.time.dt:
+            cause = (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
+                     f"{crit:.3g} s of the contacts: use an adaptive step (unset time.dt) "
+                     f"or a smaller one")
+        elif not np.isfinite(self._fx[first]) or not np.isfinite(self._mz[first]):
+            cause = ("a contact or drag force became non-finite: check contact.k_ne, "
+                     "contact.m and contact.eta, and that no floes start deeply overlapped")
+        else:
+            cause = (f"the step dt = {self.dt:g} s is too large for the forces on these floes "
+                     f"(critical step {crit:.3g} s): lower time.dt_safety or time.dt_max")
+        raise NonFiniteStateError(
+            f"non-finite floe state at step {self.iteration + 1} (t = {self.time:g} s), "
+            f"floe gid(s) {gids}: {cause}")
+
+    # ------------------------------------------------------------------- run
+
+    def _fire(self) -> None:
+        for cb in self._callbacks:
+            if cb.due(self):
+                cb.fire(self)
+
+    def run(self, t_end: float | None = None, *, progress: bool | None = None) -> None:
+        """Step until time t_end (s; default config.time.t_end), firing the schedules.
+
+        progress: a tqdm bar on rank 0 (default: when stderr is a terminal).
+        """
+        t_end = self.config.time.t_end if t_end is None else float(t_end)
+        rank0 = self.comm is None or self.comm.Get_rank() == 0
+        if progress is None:
+            progress = sys.stderr.isatty()
+        bar = None
+        if progress and rank0:
+            from tqdm import tqdm
+
+            bar = tqdm(total=t_end, initial=self.time, unit="s", unit_scale=True,
+                       desc="simulated", dynamic_ncols=True)
+        self._fire()
+        t0 = wallclock.perf_counter()
+        steps0 = self.iteration
+        while self.time < t_end * (1 - 1e-12):
+            if self.time + self.dt > t_end:
+                self.dt = t_end - self.time
+            before = self.time
+            self.step()
+            self._fire()
+            if bar is not None:
+                bar.update(self.time - before)
+                rate = (self.iteration - steps0) / max(wallclock.perf_counter() - t0, 1e-9)
+                bar.set_postfix_str(f"{rate:.0f} steps/s, dt {self.dt:.3g} s", refresh=False)
+        if bar is not None:
+            bar.close()
+
+    def diagnostics(self) -> dict[str, float | int]:
+        """The current diagnostics record (see pdem.diagnostics)."""
+        return diagnostics.record(self)
