@@ -5,8 +5,8 @@ The model follows Li, Wang, Wang & Ji (2024); see README.md and docs/.
 
 __version__ = "0.1.0"
 
-from pdem.output import open_diagnostics, open_output  # noqa: E402
-from pdem.simulation import IterationInterval, Simulation, TimeInterval  # noqa: E402
+from pdem.output import open_diagnostics, open_output
+from pdem.simulation import IterationInterval, Simulation, TimeInterval
 
 __all__ = [
     "IterationInterval",

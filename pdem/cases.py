@@ -16,7 +16,8 @@ def two_squares(cfg: Config) -> FloeSet:
     a = d.floe_size
     x0, y0 = lx / 2 - a, ly / 2 - a / 2
     sq = np.array([[0.0, 0.0], [a, 0.0], [a, a], [0.0, a]])
-    field = field_from_polygons([sq + [x0, y0], sq + [x0 + a, y0]], thickness=cfg.ice.thickness,
+    field = field_from_polygons([sq + np.array([x0, y0]), sq + np.array([x0 + a, y0])],
+                                thickness=cfg.ice.thickness,
                                 source="two_squares")
     floes = FloeSet.from_field(field, density=cfg.ice.rho_i)
     floes.u[:] = [d.initial_speed, -d.initial_speed]

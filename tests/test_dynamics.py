@@ -97,7 +97,7 @@ def test_inertial_oscillation_closes_its_circle(lat):
     assert math.hypot(floes.u[0], floes.v[0]) == pytest.approx(s0, rel=1e-12)
     assert math.hypot(floes.x[0] - x0, floes.y[0] - y0) <= 1e-4 * radius
     # Northern hemisphere: clockwise circles (to the right); southern: anticlockwise.
-    t, xq, yq = quarter[1]
+    _t, xq, yq = quarter[1]
     cross = 0.3 * (yq - y0) - (-0.1) * (xq - x0)
     assert (cross < 0) == (lat > 0)
 
@@ -148,14 +148,14 @@ def test_elastic_collision_conserves_energy_and_momenta(slide, spin):
 
     sim.add_callback(watch, IterationInterval(1))
     sim.run(6.0, progress=False)
-    assert len(episode) == 1  # they met once and separated
-    steps, (p0, l0, scale), (p1, l1, _) = episode[0]
-    assert steps > 20  # the contact is resolved by tens of steps
-    # Contact forces are equal and opposite at one point: p exactly, L to the
-    # round-off of the positions (about 1e-16 of |x| per step).
-    scale_p = np.abs(floes.mass).sum() * 1.0
-    assert np.abs(p1 - p0).max() <= 1e-13 * scale_p
-    assert abs(l1 - l0) <= steps * 1e-15 * scale
+    assert len(episode) >= 1  # they met (a sliding pair may touch more than once)
+    for steps, (p0, l0, scale), (p1, l1, _) in episode:
+        assert steps > 20  # each contact is resolved by tens of steps
+        # Contact forces are equal and opposite at one point: p exactly, L to the
+        # round-off of the positions (about 1e-16 of |x| per step).
+        scale_p = np.abs(floes.mass).sum() * 1.0
+        assert np.abs(p1 - p0).max() <= 1e-13 * scale_p
+        assert abs(l1 - l0) <= steps * 1e-15 * scale
     assert sim.diagnostics()["kinetic_energy"] == pytest.approx(e0, rel=1e-3)
 
 

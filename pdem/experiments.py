@@ -1,0 +1,42 @@
+"""The paper's experiments as functions: build the case, run it, return its diagnostics.
+
+Drivers (drivers/*.py) add the command line, output files and figures; tests
+call these functions directly.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pdem import __version__, cases
+from pdem.config import Config, dump
+from pdem.output import OutputFile
+from pdem.simulation import Simulation, TimeInterval
+
+
+def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
+        progress: bool = False, driver: str = "pdem", comm=None) -> list[dict]:
+    """Run the case that cfg describes (no forcing beyond what cfg sets) to time.t_end.
+
+    Diagnostics are recorded every time.diagnostics_interval and returned; with
+    `output`, they and floe snapshots (every output.snapshot_interval) are written
+    to that HDF5 file.
+    """
+    from pdem.forcing import flow_from_config
+
+    floes = cases.initial_floes(cfg)
+    sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
+                     wind=flow_from_config(cfg.wind, cfg.domain.size),
+                     current=flow_from_config(cfg.current, cfg.domain.size), comm=comm)
+    records: list[dict] = []
+    every = TimeInterval(cfg.time.diagnostics_interval)
+    if output is None:
+        sim.add_callback(lambda s: records.append(s.diagnostics()), every)
+        sim.run(progress=progress)
+        return records
+    attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver}
+    with OutputFile(output, n_floes=floes.n, comm=comm, overwrite=overwrite, attrs=attrs) as out:
+        sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),
+                       diagnostics=every, keep=records)
+        sim.run(progress=progress)
+    return records
