@@ -15,16 +15,11 @@ from pdem.contact import CellList
 from pdem.floes import FloeSet
 from pdem.kernels.contact import NCOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
-    DTC,
-    FN,
-    FRG,
-    FVE,
     NFCOL,
-    PLASTIC,
-    WORK,
     accumulate,
     approach_time_step,
     contact_forces,
+    summarize,
 )
 from pdem.kernels.pairtable import (
     compact_contacts,
@@ -155,13 +150,6 @@ class ContactMechanics:
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
         entry = self.buf.get("entry", 2 * n, dtype=np.int64)
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
-        if n:
-            rows = out[:n]
-            stats.n_ridges = int(np.count_nonzero(st[:n, VP] > 0.0))
-            stats.n_yielding = int(np.count_nonzero(rows[:, PLASTIC]))
-            stats.normal_force = float(rows[:, FN].sum())
-            stats.viscoelastic_force = float(rows[:, FVE].sum())
-            stats.ridging_force = float(rows[:, FRG].sum())
-            stats.contact_power = float(rows[:, WORK].sum())
-            stats.dt_critical = float(rows[:, DTC].min())
+        (stats.n_ridges, stats.n_yielding, stats.normal_force, stats.viscoelastic_force,
+         stats.ridging_force, stats.contact_power, stats.dt_critical) = summarize(out, n, st[:, VP])
         return out

@@ -321,3 +321,27 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
         fx[f] = sfx
         fy[f] = sfy
         mz[f] = smz
+
+
+@njit(cache=True)
+def summarize(out, n, vp):
+    """Sums over n contact-force rows: (ridges with V_p > 0, contacts yielding,
+    ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W), smallest critical step (s))."""
+    ridges = 0
+    yielding = 0
+    fn = 0.0
+    fve = 0.0
+    frg = 0.0
+    work = 0.0
+    dtc = 1e300
+    for p in range(n):
+        if vp[p] > 0.0:
+            ridges += 1
+        if out[p, PLASTIC] != 0.0:
+            yielding += 1
+        fn += out[p, FN]
+        fve += out[p, FVE]
+        frg += out[p, FRG]
+        work += out[p, WORK]
+        dtc = min(dtc, out[p, DTC])
+    return ridges, yielding, fn, fve, frg, work, dtc
