@@ -71,3 +71,20 @@ def test_kinetic_energy_is_lost_in_both_cases_more_while_hardening(cases):
     hard, soft = cases[5e5], cases[10.0]
     during = plastic(hard) & (hard["time"] > 0.2)
     assert np.all(hard["kinetic_energy"][during] < soft["kinetic_energy"][during])
+
+
+def test_collision_output_opens_with_xarray(tmp_path):
+    import pdem
+
+    cfg = config.apply_overrides(config.preset("collision"), ["time.t_end=2"])
+    path = tmp_path / "collision.h5"
+    rec = run(cfg, output=path, driver="test")
+    ds = pdem.open_output(path)
+    assert ds.sizes["floe"] == 2 and ds.sizes["time"] == 3  # t = 0, 1, 2 s
+    assert ds["x"].attrs["units"] == "m" and ds["u"].attrs["units"] == "m s-1"
+    assert ds["u"].isel(time=0).values.tolist() == [1.0, -1.0]
+    assert "k_np" in ds.attrs["config"] and ds.attrs["n_ranks"] == 1
+    diag = pdem.open_diagnostics(path)
+    np.testing.assert_array_equal(diag["kinetic_energy"].values,
+                                  [r["kinetic_energy"] for r in rec])
+    assert diag["kinetic_energy"].attrs["units"] == "J"

@@ -179,3 +179,33 @@ def test_floe_pushed_against_a_wall_comes_to_rest():
     d = cfg.drag
     wind_drag = 0.5 * d.c_a * d.rho_a * side * side * 10.0**2
     assert sim.contact_stats.normal_force == pytest.approx(wind_drag, rel=1e-3)
+
+
+def test_a_non_finite_state_stops_the_run_at_once_with_a_clear_error():
+    """A wind field that turns NaN over one floe (a broken forcing file, say) stops the
+    run at that step, naming the step, the floe and the cause."""
+    from pdem.forcing import Flow
+    from pdem.simulation import NonFiniteStateError
+
+    class BadWind(Flow):
+        def sample(self, x, y, t, u_out, v_out):
+            u_out[:] = 5.0
+            v_out[:] = 0.0
+            if t >= 50.0:
+                u_out[1] = np.nan
+
+        def max_speed(self):
+            return 5.0
+
+        def describe(self):
+            return "uniform 5 m/s, NaN over floe 1 from t = 50 s"
+
+    cfg = cfg_with("drag.coriolis=false")
+    field = voronoi_field(domain=(20e3, 20e3), n_floes=4, seed=2, shrink=0.3)
+    sim = Simulation(FloeSet.from_field(field), cfg, wind=BadWind())
+    with pytest.raises(NonFiniteStateError) as err:
+        sim.run(1000.0, progress=False)
+    msg = str(err.value)
+    assert f"non-finite floe state at step {sim.iteration + 1}" in msg
+    assert "floe gid(s) [1]" in msg and "drag force became non-finite" in msg
+    assert 50.0 <= sim.time < 52.0  # stopped at once
