@@ -12,19 +12,21 @@ compressed pack (x, y += N(0, 0.01 sqrt(10e6)) m, theta += N(0, 0.01)), and
 given small random velocities (u, v ~ N(0, 0.05) m/s); a few warm-up steps
 compile the Numba kernels before timing.
 
-The split of a step comes from a second set of repeats in which the Numba
-kernels that the pipeline calls are replaced, in the modules that call them,
-by timing wrappers (nothing in pdem is changed; the wrappers are removed
-afterwards):
+The split of a step comes from a second set of repeats (alternating with the
+plain ones) in which every Numba kernel in the modules the pipeline looks its
+kernels up in (pdem.mechanics, pdem.contact, pdem.pairs, pdem.simulation) is
+replaced there by a timing wrapper (nothing in pdem is changed; the wrappers
+are removed afterwards). Only the kernels a step calls are reported:
 
   broad phase      csr_to_world (world vertices), grid_extent + cell_list_pairs
                    (CellList), orient_pairs
   narrow phase     pair_geometry (GJK + clipping)
   contact forces   compact_contacts + carry_state (pair tables), contact_forces,
-                   accumulate, wall_candidates + wall_geometry (walls),
-                   approach_time_step (the contacts' critical step)
+                   accumulate, summarize (ContactStats sums), wall_candidates +
+                   wall_geometry (walls), approach_time_step (critical step)
   drag             add_drag
   integration      leapfrog
+  other kernels    any kernel a step calls that is not named above (new ones)
   Python overhead  the step time minus the sum of the above: the interpreter,
                    ContactStats, table bookkeeping, flow sampling, numpy glue
 
@@ -52,6 +54,7 @@ import tracemalloc
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba.core.dispatcher import Dispatcher
 
 import pdem.contact
 import pdem.mechanics
@@ -71,24 +74,30 @@ AIM_RATE, AIM_RATE_SIZE = 1e6, 16000  # floe-steps/s/core at 16,000 floes
 AIM_OVERHEAD, AIM_OVERHEAD_SIZE = 0.10, 1000  # fraction of a step at 1,000 floes
 
 STAGES = ("broad phase", "narrow phase", "contact forces", "drag", "integration")
+OTHER = "other kernels"  # kernels a step calls that STAGE_OF does not name
+OVERHEAD = "Python overhead"
 
-#: (module, kernel name, stage): the kernels the step pipeline calls, where it looks them up.
-KERNELS = (
-    (pdem.mechanics, "csr_to_world", "broad phase"),
-    (pdem.contact, "grid_extent", "broad phase"),
-    (pdem.contact, "cell_list_pairs", "broad phase"),
-    (pdem.mechanics, "orient_pairs", "broad phase"),
-    (pdem.mechanics, "pair_geometry", "narrow phase"),
-    (pdem.mechanics, "compact_contacts", "contact forces"),
-    (pdem.pairs, "carry_state", "contact forces"),
-    (pdem.mechanics, "contact_forces", "contact forces"),
-    (pdem.mechanics, "accumulate", "contact forces"),
-    (pdem.mechanics, "wall_candidates", "contact forces"),
-    (pdem.mechanics, "wall_geometry", "contact forces"),
-    (pdem.mechanics, "approach_time_step", "contact forces"),
-    (pdem.simulation, "add_drag", "drag"),
-    (pdem.simulation, "leapfrog", "integration"),
-)
+#: The modules in which the step pipeline looks up the Numba kernels it calls.
+PIPELINE_MODULES = (pdem.mechanics, pdem.contact, pdem.pairs, pdem.simulation)
+
+#: The stage of each kernel the pipeline calls, by name.
+STAGE_OF = {
+    "csr_to_world": "broad phase",
+    "grid_extent": "broad phase",
+    "cell_list_pairs": "broad phase",
+    "orient_pairs": "broad phase",
+    "pair_geometry": "narrow phase",
+    "compact_contacts": "contact forces",
+    "carry_state": "contact forces",
+    "contact_forces": "contact forces",
+    "accumulate": "contact forces",
+    "summarize": "contact forces",
+    "wall_candidates": "contact forces",
+    "wall_geometry": "contact forces",
+    "approach_time_step": "contact forces",
+    "add_drag": "drag",
+    "leapfrog": "integration",
+}
 
 
 # ------------------------------------------------------------------- set-up
@@ -129,11 +138,18 @@ def run_steps(sim: Simulation, steps: int) -> float:
 
 
 class KernelTimers:
-    """Timing wrappers around the pipeline's kernels, installed in the calling modules."""
+    """Timing wrappers around every Numba kernel of the pipeline's modules, installed in
+    those modules (so the step's own calls are timed); slots keyed "module.kernel"."""
 
     def __init__(self) -> None:
-        self.slots = {name: [0.0, 0] for _, name, _ in KERNELS}  # seconds, calls
-        self._saved: list[tuple[object, str, object]] = []
+        self.targets = [(m, name, fn) for m in PIPELINE_MODULES for name, fn in vars(m).items()
+                        if isinstance(fn, Dispatcher)]
+        self.slots = {self.key(m, name): [0.0, 0] for m, name, _ in self.targets}  # s, calls
+        self._installed = False
+
+    @staticmethod
+    def key(module, name: str) -> str:
+        return f"{module.__name__.removeprefix('pdem.')}.{name}"
 
     @staticmethod
     def wrap(fn, slot):
@@ -149,15 +165,15 @@ class KernelTimers:
         return timed
 
     def install(self) -> None:
-        for module, name, _ in KERNELS:
-            fn = getattr(module, name)
-            self._saved.append((module, name, fn))
-            setattr(module, name, self.wrap(fn, self.slots[name]))
+        for module, name, fn in self.targets:
+            setattr(module, name, self.wrap(fn, self.slots[self.key(module, name)]))
+        self._installed = True
 
     def remove(self) -> None:
-        for module, name, fn in reversed(self._saved):
-            setattr(module, name, fn)
-        self._saved.clear()
+        if self._installed:
+            for module, name, fn in self.targets:
+                setattr(module, name, fn)
+            self._installed = False
 
     def reset(self) -> None:
         for slot in self.slots.values():
@@ -255,14 +271,18 @@ class Trial:
 
     total: float
     raw: float  # as measured, wrappers' cost included
-    kernels: dict[str, tuple[float, float]]  # name -> (s per step, calls per step)
+    kernels: dict[str, tuple[float, float]]  # "module.kernel" -> (s/step, calls/step)
 
     def stages(self) -> dict[str, float]:
-        out = {s: 0.0 for s in STAGES}
-        for _, name, stage in KERNELS:
-            out[stage] += self.kernels[name][0]
-        out["Python overhead"] = self.total - sum(out.values())
+        out = {s: 0.0 for s in (*STAGES, OTHER)}
+        for key, (t, _) in self.kernels.items():
+            out[stage_of(key)] += t
+        out[OVERHEAD] = self.total - sum(out.values())
         return out
+
+
+def stage_of(key: str) -> str:
+    return STAGE_OF.get(key.rpartition(".")[2], OTHER)
 
 
 @dataclass
@@ -296,10 +316,15 @@ class Result:
     def wrapped_raw(self) -> float:
         return statistics.median(t.raw for t in self.trials)
 
-    def kernel(self, name: str) -> tuple[float, float]:
-        """Median s per step and calls per step of one kernel over the wrapped repeats."""
-        return (statistics.median(t.kernels[name][0] for t in self.trials),
-                statistics.median(t.kernels[name][1] for t in self.trials))
+    def kernels(self) -> dict[str, tuple[float, float]]:
+        """Median s per step and calls per step of each kernel a step called (wrapped
+        repeats), in pipeline order."""
+        called = {k for t in self.trials for k in t.kernels}
+        rank = {name: i for i, name in enumerate(STAGE_OF)}
+        keys = sorted(called, key=lambda k: (rank.get(k.rpartition(".")[2], len(rank)), k))
+        return {k: (statistics.median(t.kernels.get(k, (0.0, 0.0))[0] for t in self.trials),
+                    statistics.median(t.kernels.get(k, (0.0, 0.0))[1] for t in self.trials))
+                for k in keys}
 
     def stage_times(self) -> dict[str, float]:
         """Median s per step of each stage and of the Python overhead (wrapped repeats)."""
@@ -328,7 +353,7 @@ def bench(n: int, steps: int, repeat: int, dt: float, cost: tuple[float, float])
             raw = run_steps(sim, steps)
         calls = sum(c for _, c in timers.slots.values())
         kernels = {k: ((t - c * per_call_kernel) / steps, c / steps)
-                   for k, (t, c) in timers.slots.items()}
+                   for k, (t, c) in timers.slots.items() if c}
         trials.append(Trial((raw - calls * per_call_step) / steps, raw / steps, kernels))
 
     st = sim.contact_stats
@@ -360,14 +385,17 @@ def report(r: Result, repeat: int, dt: float) -> None:
     print(f"   {'stage':<16} {'us/step':>10} {'share':>7}")
     shares = r.shares()
     for name, t in r.stage_times().items():
+        if name == OTHER and t == 0.0:
+            continue
         print(f"   {name:<16} {us * t:>10.1f} {100 * shares[name]:>6.1f}%")
     print(f"   {'step (wrapped)':<16} {us * r.wrapped:>10.1f}   (as measured "
           f"{us * r.wrapped_raw:.1f}; plain median {us * r.step_time:.1f})")
 
-    print(f"   {'kernel':<20} {'stage':<15} {'calls/step':>10} {'us/step':>10} {'ns/floe':>8}")
-    for _, name, stage in KERNELS:
-        t, c = r.kernel(name)
-        print(f"   {name:<20} {stage:<15} {c:>10.2f} {us * t:>10.1f} {1e9 * t / r.n:>8.1f}")
+    print(f"   {'kernel':<30} {'stage':<15} {'calls/step':>10} {'us/step':>10} "
+          f"{'ns/floe':>8}")
+    for key, (t, c) in r.kernels().items():
+        print(f"   {key:<30} {stage_of(key):<15} {c:>10.2f} {us * t:>10.1f} "
+              f"{1e9 * t / r.n:>8.1f}")
     if not r.sorted_pairs:
         print("   note: the broad phase's pairs are not in gid order, so each step also "
               "lexsorts them (Python overhead)")
@@ -381,14 +409,18 @@ def report(r: Result, repeat: int, dt: float) -> None:
 
 
 def summary(rows: list[Result]) -> None:
-    labels = ("broad", "narrow", "forces", "drag", "integrate", "Python")
+    labels = {"broad phase": "broad", "narrow phase": "narrow", "contact forces": "forces",
+              "drag": "drag", "integration": "integrate", OTHER: "other", OVERHEAD: "Python"}
+    if not any(r.stage_times()[OTHER] for r in rows):
+        del labels[OTHER]
     print(f"\n{'floes':>7} {'contacts':>9} {'steps':>6} {'floe-steps/s':>13} {'us/step':>10} "
-          + " ".join(f"{s:>10}" for s in labels) + f" {'B/floe':>7}")
+          + " ".join(f"{s:>10}" for s in labels.values()) + f" {'B/floe':>7}")
     for r in rows:
         mem = (sum(r.state.values()) + r.transient) / r.n
+        shares = r.shares()
         print(f"{r.n:>7} {r.contacts:>9} {r.steps:>6} {r.rate:>13.3g} "
               f"{1e6 * r.step_time:>10.1f} "
-              + " ".join(f"{100 * t:>9.1f}%" for t in r.shares().values())
+              + " ".join(f"{100 * shares[s]:>9.1f}%" for s in labels)
               + f" {mem:>7.0f}")
 
     by_n = {r.n: r for r in rows}
@@ -404,7 +436,7 @@ def summary(rows: list[Result]) -> None:
     if r is None:
         print(f"  Python overhead at {AIM_OVERHEAD_SIZE} floes: not run")
     else:
-        share = r.shares()["Python overhead"]
+        share = r.shares()[OVERHEAD]
         ok = "met" if share < AIM_OVERHEAD else "not met"
         print(f"  Python overhead at {AIM_OVERHEAD_SIZE} floes: {100 * share:.1f} % "
               f"vs aim < {100 * AIM_OVERHEAD:.0f} %: {ok}")

@@ -23,28 +23,16 @@ import numpy as np
 import xarray as xr
 from h5py import h5fd, h5p, h5s
 
+from pdem.diagnostics import UNITS
+
 __all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_diagnostics", "open_output"]
 
 #: Value of the root attribute ``format``.
 FORMAT = "pdem-output-1"
 
-#: Units of known diagnostics series; other names get "1" unless the writer is told.
-DIAGNOSTIC_UNITS = {
-    "time": "s",
-    "step": "1",
-    "dt": "s",
-    "kinetic_energy": "J",
-    "kinetic_energy_translational": "J",
-    "kinetic_energy_rotational": "J",
-    "n_contacts": "1",
-    "n_wall_contacts": "1",
-    "n_ridges": "1",
-    "n_yielding": "1",
-    "normal_force": "N",
-    "viscoelastic_force": "N",
-    "ridging_force": "N",
-    "contact_power": "W",
-}
+#: Units of known diagnostics series (pdem.diagnostics.UNITS); other names get "1"
+#: unless the writer is told.
+DIAGNOSTIC_UNITS = UNITS
 
 # dataset name -> (units, long_name)
 _STATIC = {
