@@ -35,6 +35,7 @@ test-mpi: setup
 
 bench: setup
 	$(PY) benchmarks/contact_geometry.py
+	$(PY) benchmarks/step.py
 
 # Re-pin requirements/constraints.txt from the current venv (after a deliberate upgrade).
 lock:

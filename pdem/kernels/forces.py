@@ -234,19 +234,26 @@ def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridg
 
     The deepest contact volume they can reach, V_max, takes all their relative
     kinetic energy into elastic energy (k_ne h^(4-3m) V^m = ½ v² / inv_m), or
-    stops at the yield volume while ridging; the contact surface is at most s (m^2).
+    stops at the yield volume h^3 (k_r/(m k_ne))^(1/(m-1)) while ridging; the
+    contact surface is at most s (m^2).
     """
     e = 0.5 * speed * speed / inv_m
-    kh = k_ne * h ** (4.0 - 3.0 * m)
     if e <= 0.0:
         return 1e300
-    v_max = (e / kh) ** (1.0 / m)
-    c = m * kh
-    if ridging and m > 1.0:
-        v_max = min(v_max, (k_r * h / c) ** (1.0 / (m - 1.0)))
+    if m == 3.0:
+        kh = k_ne / (h * h * h * h * h)
+        v_max = (e / kh) ** (1.0 / 3.0)
+        if ridging:
+            v_max = min(v_max, h * h * h * (k_r / (3.0 * k_ne)) ** 0.5)
+    else:
+        kh = k_ne * h ** (4.0 - 3.0 * m)
+        v_max = (e / kh) ** (1.0 / m)
+        if ridging and m > 1.0:
+            v_max = min(v_max, h * h * h * (k_r / (m * k_ne)) ** (1.0 / (m - 1.0)))
     width = v_max / s
-    k_t = k_s * (s / h) * width ** (kappa - 1.0)
-    return _critical_step(_elastic_slope(v_max, c, m, s) * s + k_t, eta * s, inv_m)
+    wk = width ** 0.5 if kappa == 1.5 else width ** (kappa - 1.0)
+    k_t = k_s * (s / h) * wk
+    return _critical_step(_elastic_slope(v_max, m * kh, m, s) * s + k_t, eta * s, inv_m)
 
 
 @njit(cache=True)
