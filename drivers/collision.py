@@ -98,6 +98,12 @@ def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="collision", argv=argv)
     chosen = any(item.split("=", 1)[0].strip() == "contact.k_np" for item in args.set)
     cases = [cfg.contact.k_np] if chosen else list(PAPER_KNP)
+    existing = [str(case_path(args.output, k)) for k in cases
+                if case_path(args.output, k).exists()]
+    if existing and not args.overwrite:
+        sys.stderr.write(f"collision: error: {', '.join(existing)} exist(s); pass --overwrite "
+                         "to replace\n")
+        return 2
     results = {}
     for k_np in cases:
         case = config.apply_overrides(cfg, [f"contact.k_np={k_np!r}"], source="collision")

@@ -1,0 +1,43 @@
+"""The drivers run end to end from their command line and say where their output went."""
+
+import importlib.util
+from pathlib import Path
+
+import pdem
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load_driver(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "drivers" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_collision_driver_writes_files_and_figures_and_refuses_to_overwrite(tmp_path, capsys):
+    collision = load_driver("collision")
+    out = tmp_path / "c.h5"
+    argv = ["--t-end", "12", "--output", str(out), "--quiet"]
+    assert collision.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("c_knp10.h5", "c_knp500000.h5", "c_fig5.png", "c_fig6.png", "c_fig7.png"):
+        assert (tmp_path / name).stat().st_size > 0
+        assert f"output written to {tmp_path / name}" in printed
+    ds = pdem.open_output(tmp_path / "c_knp10.h5")
+    assert ds.sizes["floe"] == 2
+    before = (tmp_path / "c_knp10.h5").read_bytes()
+    assert collision.main(argv) == 2
+    assert "pass --overwrite" in capsys.readouterr().err
+    assert (tmp_path / "c_knp10.h5").read_bytes() == before
+    # One case only when k_np is set on the command line.
+    assert collision.main([*argv, "--overwrite", "--set", "contact.k_np=10"]) == 0
+    assert "c_knp10.h5" in capsys.readouterr().out
+
+
+def test_field_demo_runs_and_draws(tmp_path, capsys):
+    demo = load_driver("field_demo")
+    fig = tmp_path / "demo.png"
+    assert demo.main(["--set", "domain.n_floes=200", "--output", str(fig)]) == 0
+    text = capsys.readouterr().out
+    assert "floes            200" in text and fig.stat().st_size > 0
