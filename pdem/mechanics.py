@@ -23,6 +23,7 @@ from pdem.kernels.forces import (
 )
 from pdem.kernels.pairtable import (
     compact_contacts,
+    mark_known,
     orient_pairs,
     wall_candidates,
 )
@@ -92,8 +93,10 @@ class ContactMechanics:
             pj[:] = pj[order]
         geom = self.buf.get("geom", npair, cols=NCOL)
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
+        known = self.buf.get("known", npair, dtype=np.int8)
+        mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
         pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
-                      geom, cnt)
+                      geom, cnt, known)
         self.n, self.geom, self.ia, self.ib = self._table(
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
         stats = ContactStats()

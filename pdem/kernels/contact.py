@@ -59,16 +59,18 @@ def gjk_pairs(offsets, verts, x, y, pair_i, pair_j, npairs, hit):
 
 @njit(cache=True)
 def pair_geometry(
-    offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count
+    offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
+    known=None,
 ):
     """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
 
     offsets, verts: CSR world vertices (m); x, y: centroids (m); u, v (m/s),
     omega (rad/s): rigid velocities; h: thickness (m). use_gjk: run the GJK
-    test before clipping. out[p, :] receives (a_c m^2, S_x m^2, S_y m^2,
-    G_n m^3, contact point x, y m, dV_c/dt m^3/s, V_c m^3); a pair without
-    positive overlap gets a zero row and overlap_count[p] = 0, otherwise the
-    overlap polygon's vertex count.
+    test before clipping, except for pairs with known[p] != 0 (in contact at the
+    last step, so GJK would only confirm it; None: no such pairs). out[p, :]
+    receives (a_c m^2, S_x m^2, S_y m^2, G_n m^3, contact point x, y m,
+    dV_c/dt m^3/s, V_c m^3); a pair without positive overlap gets a zero row and
+    overlap_count[p] = 0, otherwise the overlap polygon's vertex count.
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -93,7 +95,8 @@ def pair_geometry(
         oy = y[i]
         na = _load(offsets, verts, i, ox, oy, ax, ay)
         nb = _load(offsets, verts, j, ox, oy, bx, by)
-        if use_gjk and not gjk_overlap(ax, ay, na, bx, by, nb):
+        skip = known is not None and known[p] != 0
+        if use_gjk and not skip and not gjk_overlap(ax, ay, na, bx, by, nb):
             continue
         m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
         if m == 0:

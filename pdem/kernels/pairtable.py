@@ -94,3 +94,16 @@ def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, out_f, out_w
                 k += 1
     return k
 
+
+
+@njit(cache=True)
+def mark_known(gid, pi, pj, npairs, key_a, key_b, nold, known):
+    """known[p] = 1 when pair p (oriented, sorted by global ids) is in the sorted table
+    key_a, key_b[:nold] (the last step's contacts), else 0."""
+    k = 0
+    for p in range(npairs):
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+            k += 1
+        known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0

@@ -1,0 +1,445 @@
+"""Cartesian block decomposition of the basin into per-rank subdomains.
+
+The basin ``bounds = (xmin, ymin, xmax, ymax)`` (m) is cut into a grid of
+``dims = (px, py)`` rectangular subdomains by ``x_cuts`` (px + 1 increasing
+positions, ``xmin`` first, ``xmax`` last) and ``y_cuts`` (py + 1). It is a true
+Cartesian grid: every column shares the same x cuts and every row the same y
+cuts, so each rank has at most 8 neighbours and a halo exchange touches only
+them.
+
+Conventions (every rank computes the same answers from the same inputs):
+
+* Rank ``r`` sits at grid coordinates ``(ix, iy) = (r % px, r // px)``, i.e.
+  ranks run along x first: ``r = ix + px * iy``.
+* A floe is *owned* by the subdomain that contains its centroid. A centroid
+  exactly on an interior cut belongs to the upper subdomain (the one on the
+  greater-x / greater-y side); one on ``xmax`` / ``ymax`` belongs to the last
+  subdomain. A centroid outside the basin belongs to the nearest edge
+  subdomain, i.e. the coordinate is clamped onto the basin first. The region a
+  rank owns is therefore its box, extended without limit across every side
+  that lies on the basin boundary.
+* A floe is a *ghost* on rank ``r`` where rank ``r`` does not own it and its
+  centroid lies within ``halo`` metres (Euclidean distance, inclusive) of the
+  region ``r`` owns. For a centroid inside the basin that region is just
+  ``box(r)``, so the test is the distance to the rectangle. With
+  ``halo = 2 R_max + skin`` every floe that can touch an owned floe is present.
+* Subdomains must be at least ``halo`` wide along every axis that is cut, so a
+  ghost always comes from one of the 8 neighbours (:func:`validate`).
+
+Everything here is plain numpy. Only :func:`choose_dims` (MPI_Dims_create) and
+:func:`allgather_centroids` (which takes a communicator) touch mpi4py, and both
+import it lazily; a decomposition can be built and tested without MPI.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "Decomposition",
+    "allgather_centroids",
+    "choose_dims",
+    "format_rebalance",
+    "rebalance",
+    "validate",
+]
+
+
+def choose_dims(n_ranks: int, dims: Sequence[int] = (0, 0)) -> tuple[int, int]:
+    """Grid shape ``(px, py)`` for ``n_ranks`` ranks, as MPI_Dims_create gives it.
+
+    A zero entry of ``dims`` is free and chosen by MPI (as square as possible,
+    non-increasing, so ``px >= py``: 2 ranks give ``(2, 1)``, 6 give ``(3, 2)``,
+    8 give ``(4, 2)``); a positive entry is kept. Raises ``ValueError`` when the
+    fixed entries cannot multiply to ``n_ranks``.
+    """
+    n_ranks = int(n_ranks)
+    dims = [int(d) for d in dims]
+    if n_ranks < 1:
+        raise ValueError(f"n_ranks must be >= 1, got {n_ranks}")
+    if len(dims) != 2 or any(d < 0 for d in dims):
+        raise ValueError(f"dims must be two non-negative integers (0 = free), got {dims}")
+    fixed = int(np.prod([d for d in dims if d > 0]))
+    if 0 not in dims and fixed != n_ranks:
+        raise ValueError(
+            f"decomposition dims {tuple(dims)} make {fixed} subdomains but there are "
+            f"{n_ranks} ranks; set dims whose product is {n_ranks}, or 0 to let MPI choose"
+        )
+    if n_ranks % fixed:
+        raise ValueError(
+            f"decomposition dims {tuple(dims)}: {n_ranks} ranks cannot be split with "
+            f"a fixed factor {fixed}"
+        )
+    from mpi4py import MPI
+
+    px, py = MPI.Compute_dims(n_ranks, dims)
+    return int(px), int(py)
+
+
+def _check_bounds(bounds: Sequence[float]) -> tuple[float, float, float, float]:
+    b = tuple(float(v) for v in bounds)
+    if len(b) != 4 or not all(np.isfinite(b)) or not (b[0] < b[2] and b[1] < b[3]):
+        raise ValueError(f"bounds must be finite (xmin, ymin, xmax, ymax) with min < max: {b}")
+    return b  # type: ignore[return-value]
+
+
+def _check_dims(dims: Sequence[int]) -> tuple[int, int]:
+    d = tuple(int(v) for v in dims)
+    if len(d) != 2 or min(d) < 1:
+        raise ValueError(f"dims must be two positive integers (px, py), got {tuple(dims)}")
+    return d  # type: ignore[return-value]
+
+
+def _points(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"x and y must be 1-d arrays of one length, got {x.shape}, {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("a floe centroid is not finite (NaN or inf); it has no owner")
+    return x, y
+
+
+def _weights(weights: Any, n: int) -> np.ndarray:
+    if weights is None:
+        return np.ones(n)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (n,) or not np.isfinite(w).all() or (w < 0).any():
+        raise ValueError(f"weights must be {n} finite non-negative values")
+    return w
+
+
+def _quantile_cuts(v: np.ndarray, w: np.ndarray, lo: float, hi: float, n: int) -> np.ndarray | None:
+    """The ``n - 1`` interior cuts splitting weight ``w`` at positions ``v`` into ``n`` slabs.
+
+    Each cut is the midpoint of the gap between two consecutive distinct values
+    whose cumulative weight is nearest to ``j * W / n`` (ties to the lower gap),
+    with the gaps forced distinct so cuts strictly increase. Sorting by
+    (value, weight) makes the result independent of the input order. Returns
+    ``None`` when it cannot be done (fewer distinct values than slabs, or no
+    weight).
+    """
+    v = np.clip(v, lo, hi)  # outside the basin = on its edge (nearest edge subdomain)
+    order = np.lexsort((w, v))
+    v, cw = v[order], np.cumsum(w[order])
+    if v.size == 0 or cw[-1] <= 0.0:
+        return None
+    last = np.flatnonzero(np.diff(v) > 0)  # index of the last element of each group but the last
+    n_gaps = last.size  # one gap between each pair of consecutive distinct values
+    if n_gaps < n - 1:
+        return None
+    left = cw[last]  # weight left of each gap
+    total = cw[-1]
+    cuts = np.empty(n - 1)
+    prev = -1
+    for j in range(1, n):
+        t = j * total / n
+        k = int(np.searchsorted(left, t, side="left"))  # first gap with left >= t
+        if k > 0 and (k == n_gaps or t - left[k - 1] <= left[k] - t):
+            k -= 1
+        k = min(max(k, prev + 1), n_gaps - (n - j))
+        a, b = v[last[k]], v[last[k] + 1]
+        cuts[j - 1] = a + 0.5 * (b - a)
+        prev = k
+    return cuts
+
+
+def _spread(inner: np.ndarray, lo: float, hi: float, min_width: float, axis: str) -> np.ndarray:
+    """Move interior cuts as little as a forward/backward pass needs for slabs >= min_width."""
+    n = inner.size + 1
+    if min_width <= 0.0 or n == 1:  # an uncut axis has no neighbour across it
+        return inner
+    if n * min_width > hi - lo:
+        raise ValueError(
+            f"{n} subdomains along {axis} of a {hi - lo:.6g} m basin cannot each be "
+            f"{min_width:.6g} m wide: the halo is wider than a subdomain; use fewer "
+            f"ranks along {axis} or a smaller skin"
+        )
+    c = np.concatenate(([lo], inner, [hi]))
+    for j in range(1, n):  # forward: each slab at least min_width after the previous cut
+        c[j] = max(c[j], c[j - 1] + min_width)
+        while c[j] - c[j - 1] < min_width:
+            c[j] = np.nextafter(c[j], np.inf)
+    for j in range(n - 1, 0, -1):  # backward: room for the slabs above
+        c[j] = min(c[j], c[j + 1] - min_width)
+        while c[j + 1] - c[j] < min_width:
+            c[j] = np.nextafter(c[j], -np.inf)
+    if (np.diff(c) < min_width).any():
+        raise ValueError(
+            f"{n} subdomains along {axis} only just fit the basin ({hi - lo:.6g} m) at a "
+            f"minimum width of {min_width:.6g} m; use fewer ranks along {axis} or a smaller skin"
+        )
+    return c[1:-1]
+
+
+@dataclass(frozen=True)
+class Decomposition:
+    """A Cartesian block grid over the basin; see the module docstring for conventions.
+
+    ``bounds`` (xmin, ymin, xmax, ymax) in m, ``dims`` (px, py), ``x_cuts``
+    (px + 1 floats, strictly increasing, xmin ... xmax) and ``y_cuts`` (py + 1).
+    Cuts are stored as tuples so a decomposition is immutable and ``==``
+    compares bit for bit.
+    """
+
+    bounds: tuple[float, float, float, float]
+    dims: tuple[int, int]
+    x_cuts: tuple[float, ...]
+    y_cuts: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        b = _check_bounds(self.bounds)
+        d = _check_dims(self.dims)
+        xc = tuple(float(v) for v in self.x_cuts)
+        yc = tuple(float(v) for v in self.y_cuts)
+        for name, cuts, n, lo, hi in (("x", xc, d[0], b[0], b[2]), ("y", yc, d[1], b[1], b[3])):
+            if len(cuts) != n + 1:
+                raise ValueError(f"{name}_cuts needs {n + 1} values for {n} slabs, got {len(cuts)}")
+            if cuts[0] != lo or cuts[-1] != hi:
+                raise ValueError(f"{name}_cuts must start at {lo} and end at {hi}: {cuts}")
+            if not (np.diff(cuts) > 0).all():
+                raise ValueError(f"{name}_cuts must be strictly increasing: {cuts}")
+        object.__setattr__(self, "bounds", b)
+        object.__setattr__(self, "dims", d)
+        object.__setattr__(self, "x_cuts", xc)
+        object.__setattr__(self, "y_cuts", yc)
+
+    # ---- construction -------------------------------------------------------------
+    @classmethod
+    def uniform(cls, bounds: Sequence[float], dims: Sequence[int]) -> Decomposition:
+        """Equal-width cuts."""
+        b, (px, py) = _check_bounds(bounds), _check_dims(dims)
+        return cls(b, (px, py), tuple(np.linspace(b[0], b[2], px + 1)),
+                   tuple(np.linspace(b[1], b[3], py + 1)))
+
+    @classmethod
+    def balanced(
+        cls,
+        bounds: Sequence[float],
+        dims: Sequence[int],
+        x: Any,
+        y: Any,
+        weights: Any = None,
+        previous: Decomposition | None = None,
+        min_width: float = 0.0,
+    ) -> Decomposition:
+        """Cuts at weighted quantiles of the global centroid distribution, per axis.
+
+        ``x_cuts`` split the x marginal of ``weights`` (default 1 per floe, i.e.
+        floe counts; pass a cost per floe to balance cost) into px equal-weight
+        slabs, ``y_cuts`` the y marginal into py slabs; every slab is at least
+        ``min_width`` (m, e.g. the halo) wide, or ``ValueError`` says the halo is
+        wider than a subdomain. A cut lies midway between two distinct centroid
+        coordinates, so no floe sits on it (unless ``min_width`` had to move it).
+
+        Deterministic: the same global arrays give the same cuts bit for bit on
+        every rank, whatever their order. The caller must pass the *global*
+        arrays, identical on every rank (e.g. from :func:`allgather_centroids`).
+        Where an axis cannot be balanced (fewer distinct coordinates than slabs,
+        or zero total weight) its cuts are kept from ``previous`` (the
+        decomposition in force, same bounds and dims) or else made uniform.
+        """
+        b, d = _check_bounds(bounds), _check_dims(dims)
+        x, y = _points(x, y)
+        w = _weights(weights, x.size)
+        min_width = float(min_width)
+        if previous is not None and (previous.bounds != b or previous.dims != d):
+            raise ValueError("previous decomposition has other bounds or dims")
+        fallback = previous if previous is not None else cls.uniform(b, d)
+        cuts = []
+        for axis, v, n, lo, hi, old in (
+            ("x", x, d[0], b[0], b[2], fallback.x_cuts),
+            ("y", y, d[1], b[1], b[3], fallback.y_cuts),
+        ):
+            inner = _quantile_cuts(v, w, lo, hi, n) if n > 1 else np.empty(0)
+            if inner is None:
+                inner = np.asarray(old[1:-1])
+            inner = _spread(inner, lo, hi, min_width, axis)
+            cuts.append((lo, *inner.tolist(), hi))
+        return cls(b, d, cuts[0], cuts[1])
+
+    # ---- grid ---------------------------------------------------------------------
+    @property
+    def n_ranks(self) -> int:
+        """Number of subdomains, px * py."""
+        return self.dims[0] * self.dims[1]
+
+    def coords(self, rank: int) -> tuple[int, int]:
+        """Grid coordinates ``(ix, iy) = (rank % px, rank // px)``."""
+        rank = int(rank)
+        if not 0 <= rank < self.n_ranks:
+            raise ValueError(f"rank {rank} outside 0..{self.n_ranks - 1}")
+        return rank % self.dims[0], rank // self.dims[0]
+
+    def rank_of(self, ix: int, iy: int) -> int:
+        """Rank at grid coordinates ``(ix, iy)``: ``ix + px * iy``."""
+        px, py = self.dims
+        if not (0 <= ix < px and 0 <= iy < py):
+            raise ValueError(f"grid coordinates ({ix}, {iy}) outside {px} x {py}")
+        return int(ix) + px * int(iy)
+
+    def box(self, rank: int) -> tuple[float, float, float, float]:
+        """Subdomain rectangle ``(x0, y0, x1, y1)`` of ``rank``."""
+        ix, iy = self.coords(rank)
+        return self.x_cuts[ix], self.y_cuts[iy], self.x_cuts[ix + 1], self.y_cuts[iy + 1]
+
+    def neighbours(self, rank: int) -> list[int]:
+        """The up to 8 ranks around ``rank`` in the grid (non-periodic), sorted, not itself."""
+        ix, iy = self.coords(rank)
+        px, py = self.dims
+        return sorted(
+            self.rank_of(i, j)
+            for j in range(max(iy - 1, 0), min(iy + 2, py))
+            for i in range(max(ix - 1, 0), min(ix + 2, px))
+            if (i, j) != (ix, iy)
+        )
+
+    # ---- floes --------------------------------------------------------------------
+    def owner(self, x: Any, y: Any) -> np.ndarray:
+        """Owning rank (int64) of each centroid; on a cut -> upper, outside -> nearest edge."""
+        x, y = _points(x, y)
+        ix = np.searchsorted(np.asarray(self.x_cuts[1:-1]), x, side="right")
+        iy = np.searchsorted(np.asarray(self.y_cuts[1:-1]), y, side="right")
+        return (ix + self.dims[0] * iy).astype(np.int64)
+
+    def ghost_mask(self, rank: int, x: Any, y: Any, halo: float) -> np.ndarray:
+        """True for floes not owned by ``rank`` whose centroid is within ``halo`` of its box.
+
+        Distance is Euclidean to the rectangle (0 inside), ``<= halo`` counts;
+        a side on the basin boundary is taken as open, matching ownership of
+        centroids outside the basin (identical to the box for centroids inside).
+        """
+        halo = float(halo)
+        if not (np.isfinite(halo) and halo >= 0.0):
+            raise ValueError(f"halo must be finite and >= 0, got {halo}")
+        x, y = _points(x, y)
+        ix, iy = self.coords(rank)
+        px, py = self.dims
+        x0, y0, x1, y1 = self.box(rank)
+        x0 = -np.inf if ix == 0 else x0
+        y0 = -np.inf if iy == 0 else y0
+        x1 = np.inf if ix == px - 1 else x1
+        y1 = np.inf if iy == py - 1 else y1
+        dx = np.maximum(np.maximum(x0 - x, x - x1), 0.0)
+        dy = np.maximum(np.maximum(y0 - y, y - y1), 0.0)
+        return (dx * dx + dy * dy <= halo * halo) & (self.owner(x, y) != rank)
+
+    def counts(self, x: Any, y: Any) -> np.ndarray:
+        """Owned floe count (int64) per rank."""
+        return np.bincount(self.owner(x, y), minlength=self.n_ranks).astype(np.int64)
+
+    def loads(self, x: Any, y: Any, weights: Any = None) -> np.ndarray:
+        """Owned weight (float64) per rank; floe counts when ``weights`` is None."""
+        x, y = _points(x, y)
+        w = _weights(weights, x.size)
+        return np.bincount(self.owner(x, y), weights=w, minlength=self.n_ranks)
+
+    @staticmethod
+    def imbalance(counts: Any) -> float:
+        """Load imbalance ``max / mean - 1`` (0 = perfect; 0 when there is no load)."""
+        c = np.asarray(counts, dtype=np.float64)
+        if c.size == 0:
+            raise ValueError("imbalance of no ranks")
+        mean = c.mean()
+        return float(c.max() / mean - 1.0) if mean > 0 else 0.0
+
+
+def validate(decomposition: Decomposition, halo: float, n_floes: int | None = None) -> None:
+    """Raise ``ValueError`` where ``decomposition`` cannot run with this halo or floe count.
+
+    Every subdomain must be at least ``halo`` (= 2 R_max + skin) wide along each
+    axis that is cut (px > 1 for x, py > 1 for y; an uncut axis has no
+    neighbour across it), so all ghosts of a rank come from its 8 neighbours.
+    With ``n_floes`` given there must be no more ranks than floes.
+    """
+    d = decomposition
+    halo = float(halo)
+    if not (np.isfinite(halo) and halo >= 0.0):
+        raise ValueError(f"halo must be finite and >= 0, got {halo}")
+    px, py = d.dims
+    for rank in range(d.n_ranks):
+        x0, y0, x1, y1 = d.box(rank)
+        for axis, cut, width in (("x", px > 1, x1 - x0), ("y", py > 1, y1 - y0)):
+            if cut and width < halo:
+                raise ValueError(
+                    f"rank {rank}: subdomain is {width:.6g} m wide in {axis}, narrower than "
+                    f"the halo {halo:.6g} m (2 R_max + skin); use fewer ranks (or other "
+                    f"dims) or a smaller skin"
+                )
+    if n_floes is not None and d.n_ranks > int(n_floes):
+        raise ValueError(
+            f"{d.n_ranks} ranks but only {int(n_floes)} floes: more ranks than the "
+            f"decomposition can use; run on at most {int(n_floes)} ranks"
+        )
+
+
+def rebalance(
+    decomposition: Decomposition,
+    x: Any,
+    y: Any,
+    threshold: float,
+    weights: Any = None,
+    min_width: float = 0.0,
+) -> tuple[Decomposition, dict[str, Any]]:
+    """Re-cut when the imbalance of owned load exceeds ``threshold``.
+
+    Call it every N steps with the global centroids (and costs). Returns the
+    decomposition to use and a log record ``{"imbalance_before",
+    "imbalance_after", "rebalanced", "threshold", "x_cuts", "y_cuts"}`` (the
+    cuts of the returned decomposition). New cuts are adopted only when they
+    lower the imbalance; otherwise the old decomposition is kept.
+    """
+    d = decomposition
+    before = Decomposition.imbalance(d.loads(x, y, weights))
+    new, after = d, before
+    if before > threshold:
+        cand = Decomposition.balanced(d.bounds, d.dims, x, y, weights, previous=d,
+                                      min_width=min_width)
+        cand_imb = Decomposition.imbalance(cand.loads(x, y, weights))
+        if cand_imb < before:
+            new, after = cand, cand_imb
+    record = {
+        "imbalance_before": before,
+        "imbalance_after": after,
+        "rebalanced": new is not d,
+        "threshold": float(threshold),
+        "x_cuts": list(new.x_cuts),
+        "y_cuts": list(new.y_cuts),
+    }
+    return new, record
+
+
+def format_rebalance(record: dict[str, Any]) -> str:
+    """One log line for a :func:`rebalance` record."""
+    what = "rebalanced" if record["rebalanced"] else "kept"
+    thr = record.get("threshold")
+    thr_s = f" (threshold {thr:.3f})" if thr is not None else ""
+    cuts = " ".join(f"{c:.6g}" for c in record["x_cuts"])
+    ycuts = " ".join(f"{c:.6g}" for c in record["y_cuts"])
+    return (
+        f"load balance: imbalance {record['imbalance_before']:.3f} -> "
+        f"{record['imbalance_after']:.3f}{thr_s}, {what}; x_cuts [{cuts}] y_cuts [{ycuts}]"
+    )
+
+
+def allgather_centroids(
+    comm: Any, x: Any, y: Any, weights: Any = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Global (x, y, weights) of all ranks' owned floes, identical on every rank.
+
+    Concatenated in rank order with ``Allgatherv``; the input to
+    :meth:`Decomposition.balanced` and :func:`rebalance`. Weights default to 1.
+    """
+    x, y = _points(x, y)
+    w = _weights(weights, x.size)
+    local = np.ascontiguousarray(np.stack([x, y, w], axis=1))
+    sizes = np.asarray(comm.allgather(local.size), dtype=np.int64)
+    out = np.empty((int(sizes.sum()) // 3, 3))
+    from mpi4py import MPI
+
+    comm.Allgatherv([local, MPI.DOUBLE], [out, (sizes, np.cumsum(sizes) - sizes), MPI.DOUBLE])
+    return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy()
