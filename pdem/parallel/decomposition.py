@@ -213,8 +213,12 @@ class Decomposition:
     def uniform(cls, bounds: Sequence[float], dims: Sequence[int]) -> Decomposition:
         """Equal-width cuts."""
         b, (px, py) = _check_bounds(bounds), _check_dims(dims)
-        return cls(b, (px, py), tuple(np.linspace(b[0], b[2], px + 1)),
-                   tuple(np.linspace(b[1], b[3], py + 1)))
+        return cls(
+            b,
+            (px, py),
+            tuple(np.linspace(b[0], b[2], px + 1)),
+            tuple(np.linspace(b[1], b[3], py + 1)),
+        )
 
     @classmethod
     def balanced(
@@ -397,8 +401,9 @@ def rebalance(
     before = Decomposition.imbalance(d.loads(x, y, weights))
     new, after = d, before
     if before > threshold:
-        cand = Decomposition.balanced(d.bounds, d.dims, x, y, weights, previous=d,
-                                      min_width=min_width)
+        cand = Decomposition.balanced(
+            d.bounds, d.dims, x, y, weights, previous=d, min_width=min_width
+        )
         cand_imb = Decomposition.imbalance(cand.loads(x, y, weights))
         if cand_imb < before:
             new, after = cand, cand_imb
