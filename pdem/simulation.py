@@ -58,23 +58,24 @@ class IterationInterval:
 
 
 class _Scheduled:
+    """A callback and the next time (s) or iteration at which it is due."""
+
     def __init__(self, fn: Callable[[Simulation], None], schedule) -> None:
         self.fn = fn
         self.schedule = schedule
+        self.by_time = isinstance(schedule, TimeInterval)
         self.next = 0.0
 
-    def due(self, sim: Simulation) -> bool:
-        now = sim.time if isinstance(self.schedule, TimeInterval) else sim.iteration
-        return now >= self.next * (1 - 1e-12) if isinstance(self.schedule, TimeInterval) \
-            else now >= self.next
+    def _now(self, sim: Simulation) -> float:
+        # A relative tolerance so that a time reached by summing steps counts as on time.
+        return sim.time * (1 + 1e-12) if self.by_time else float(sim.iteration)
 
-    def fire(self, sim: Simulation) -> None:
-        self.fn(sim)
-        iv = self.schedule.interval
-        now = sim.time if isinstance(self.schedule, TimeInterval) else sim.iteration
-        while self.next <= now * (1 + 1e-12) if isinstance(self.schedule, TimeInterval) \
-                else self.next <= now:
-            self.next += iv
+    def fire_if_due(self, sim: Simulation) -> None:
+        now = self._now(sim)
+        if now >= self.next:
+            self.fn(sim)
+            while self.next <= now:
+                self.next += self.schedule.interval
 
 
 class Simulation:
@@ -228,8 +229,7 @@ class Simulation:
 
     def _fire(self) -> None:
         for cb in self._callbacks:
-            if cb.due(self):
-                cb.fire(self)
+            cb.fire_if_due(self)
 
     def run(self, t_end: float | None = None, *, progress: bool | None = None) -> None:
         """Step until time t_end (s; default config.time.t_end), firing the schedules.
