@@ -23,6 +23,7 @@ from pdem.kernels.forces import (
 )
 from pdem.kernels.pairtable import (
     compact_contacts,
+    keep_owned_pairs,
     mark_known,
     orient_pairs,
     wall_candidates,
@@ -45,6 +46,7 @@ class ContactStats:
     ridging_force: float = 0.0
     contact_power: float = 0.0
     dt_critical: float = np.inf
+    counted: int = 0  # contacts of the table counted here (floe A owned)
 
 
 class _Grow:
@@ -78,10 +80,18 @@ class ContactMechanics:
         self.nw = 0
 
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
-               mz: np.ndarray) -> ContactStats:
-        """Add this step's contact forces (N) and moments (N m) to fx, fy, mz."""
+               mz: np.ndarray, owned: np.ndarray | None = None) -> ContactStats:
+        """Add this step's contact forces (N) and moments (N m) to fx, fy, mz.
+
+        owned (int8 per floe, None: all): the floes this rank owns; the others are
+        ghosts. Only pairs with an owned floe are computed, wall contacts only for
+        owned floes, and the statistics count a pair where its floe A is owned.
+        """
         f = floes
         nf = f.n
+        if owned is None:
+            owned = self.buf.get("owned", nf, dtype=np.int8)
+            owned[:nf] = 1
         verts = self.buf.get("verts", f.offsets[-1], cols=2)
         csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
         pi, pj = self.cells.pairs(f.x, f.y, f.radius)
@@ -91,6 +101,7 @@ class ContactMechanics:
             order = np.lexsort((f.gid[pj], f.gid[pi]))
             pi[:] = pi[order]
             pj[:] = pj[order]
+        npair = keep_owned_pairs(pi, pj, npair, owned)
         geom = self.buf.get("geom", npair, cols=NCOL)
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
         known = self.buf.get("known", npair, dtype=np.int8)
@@ -101,15 +112,16 @@ class ContactMechanics:
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
         stats = ContactStats()
         self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f, dt,
-                                 fx, fy, mz, stats)
-        stats.n_contacts = self.n
+                                 fx, fy, mz, stats, owned)
+        stats.n_contacts = stats.counted
 
         wl = self.walls
         nwc = 0
         wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
         if wl.n:
             ww = self.buf.get("ww", nf * wl.n, dtype=np.int64)
-            nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, wf, ww)
+            nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
+                                  wf, ww)
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
             wcnt = self.buf.get("wcnt", nwc, dtype=np.int64)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
@@ -118,8 +130,8 @@ class ContactMechanics:
                 "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
-                                      self.wib, f, dt, fx, fy, mz, wstats)
-            stats.n_wall_contacts = self.nw
+                                      self.wib, f, dt, fx, fy, mz, wstats, owned)
+            stats.n_wall_contacts = wstats.counted
             for name in ("n_ridges", "n_yielding", "normal_force", "viscoelastic_force",
                          "ridging_force", "contact_power"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
@@ -141,7 +153,7 @@ class ContactMechanics:
         table.update(ga, gb, n)
         return n, cgeom, ia, ib
 
-    def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats):
+    def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats, owned):
         out = self.buf.get(tag + "force", n, cols=NFCOL)
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging = self.params
@@ -154,5 +166,6 @@ class ContactMechanics:
         entry = self.buf.get("entry", 2 * n, dtype=np.int64)
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
         (stats.n_ridges, stats.n_yielding, stats.normal_force, stats.viscoelastic_force,
-         stats.ridging_force, stats.contact_power, stats.dt_critical) = summarize(out, n, st[:, VP])
+         stats.ridging_force, stats.contact_power, stats.counted,
+         stats.dt_critical) = summarize(out, n, st[:, VP], ia, owned)
         return out

@@ -331,9 +331,11 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
 
 
 @njit(cache=True)
-def summarize(out, n, vp):
-    """Sums over n contact-force rows: (ridges with V_p > 0, contacts yielding,
-    ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W), smallest critical step (s))."""
+def summarize(out, n, vp, ia, owned):
+    """Sums over the n contact-force rows whose floe A (ia) is owned (owned[a] != 0,
+    so a pair that two ranks both compute counts once): (ridges with V_p > 0,
+    contacts yielding, ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W)), the number counted,
+    and the smallest critical step of all n rows (s)."""
     ridges = 0
     yielding = 0
     fn = 0.0
@@ -341,7 +343,12 @@ def summarize(out, n, vp):
     frg = 0.0
     work = 0.0
     dtc = 1e300
+    counted = 0
     for p in range(n):
+        dtc = min(dtc, out[p, DTC])
+        if owned[ia[p]] == 0:
+            continue
+        counted += 1
         if vp[p] > 0.0:
             ridges += 1
         if out[p, PLASTIC] != 0.0:
@@ -350,5 +357,4 @@ def summarize(out, n, vp):
         fve += out[p, FVE]
         frg += out[p, FRG]
         work += out[p, WORK]
-        dtc = min(dtc, out[p, DTC])
-    return ridges, yielding, fn, fve, frg, work, dtc
+    return ridges, yielding, fn, fve, frg, work, counted, dtc

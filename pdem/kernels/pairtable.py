@@ -80,12 +80,15 @@ def carry_state(old_a, old_b, old_state, nold, new_a, new_b, nnew, state):
 
 
 @njit(cache=True)
-def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, out_f, out_w):
-    """Floes whose bounding circle reaches a wall's half-plane, as (floe, wall)
-    pairs in floe-then-wall order; returns the count (outputs hold n * walls)."""
+def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, owned, out_f, out_w):
+    """Owned floes (owned[f] != 0) whose bounding circle reaches a wall's half-plane,
+    as (floe, wall) pairs in floe-then-wall order; returns the count (outputs hold
+    n * walls)."""
     k = 0
     nw = wall_px.shape[0]
     for f in range(n):
+        if owned[f] == 0:
+            continue
         for w in range(nw):
             d = (x[f] - wall_px[w]) * wall_nx[w] + (y[f] - wall_py[w]) * wall_ny[w]
             if d + r[f] >= 0.0:
@@ -107,3 +110,16 @@ def mark_known(gid, pi, pj, npairs, key_a, key_b, nold, known):
         while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
             k += 1
         known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0
+
+
+@njit(cache=True)
+def keep_owned_pairs(pi, pj, npairs, owned):
+    """Compact the pairs in place to those with at least one owned floe (owned[i] != 0);
+    returns their number. Order is kept."""
+    k = 0
+    for p in range(npairs):
+        if owned[pi[p]] != 0 or owned[pj[p]] != 0:
+            pi[k] = pi[p]
+            pj[k] = pj[p]
+            k += 1
+    return k
