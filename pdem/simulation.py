@@ -31,6 +31,12 @@ from pdem.walls import Walls
 from pdem.walls import none as no_walls
 
 
+def _mpi_lor():
+    from mpi4py import MPI
+
+    return MPI.LOR
+
+
 class NonFiniteStateError(RuntimeError):
     """The state became NaN or infinite; the message names the step, floes and likely cause."""
 
@@ -84,12 +90,18 @@ class Simulation:
     floes: the FloeSet (owned by this rank); config: the parameter tree;
     walls: fixed boundaries (default none); wind, current: velocity fields
     (default still); comm: an MPI communicator for global reductions (None:
-    this process alone).
+    this process alone); exchange: a pdem.parallel.exchange.FloeExchange when
+    the basin is split over ranks (then `floes` are this rank's owned floes,
+    ghosts are refreshed and floes migrate every step).
     """
 
     def __init__(self, floes: FloeSet, config: Config, *, walls: Walls | None = None,
-                 wind: Flow | None = None, current: Flow | None = None, comm=None) -> None:
+                 wind: Flow | None = None, current: Flow | None = None, comm=None,
+                 exchange=None) -> None:
         self.floes = floes
+        self.exchange = exchange
+        if exchange is not None and comm is None:
+            comm = exchange.comm
         self.config = config
         self.walls = walls if walls is not None else no_walls()
         self.wind = wind if wind is not None else ZeroFlow()
@@ -101,9 +113,7 @@ class Simulation:
         self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
         lat = math.radians(d.latitude_deg)
         self.f_coriolis = 2.0 * d.omega_earth * math.sin(lat) if d.coriolis else 0.0
-        n = floes.n
-        self._fx, self._fy, self._mz = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._ua, self._va, self._uw, self._vw = (np.zeros(n) for _ in range(4))
+        self._work: dict[str, np.ndarray] = {}
         self.time = 0.0
         self.iteration = 0
         self.contact_stats = ContactStats()
@@ -165,9 +175,8 @@ class Simulation:
         t = self.config.time
         if t.dt:
             return float(t.dt)
-        f = self.floes
-        scratch = np.zeros(f.n), np.zeros(f.n), np.zeros(f.n)
-        stats = ContactMechanics(self.config, self.walls).forces(f.copy(), 1e-300, *scratch)
+        probe = ContactMechanics(self.config, self.walls)
+        *_, stats = self._contact_forces(1e-300, probe)
         return self._reduce_min(min(t.dt_max, t.dt_safety * stats.dt_critical))
 
     def _next_dt(self) -> float:
@@ -182,29 +191,65 @@ class Simulation:
 
     # ------------------------------------------------------------------ step
 
+    def _array(self, name: str, n: int) -> np.ndarray:
+        """A work array of length n (grown, never shrunk, so steps do not allocate)."""
+        a = self._work.get(name)
+        if a is None or a.shape[0] < n:
+            a = np.zeros(max(n + n // 4, 8))
+            self._work[name] = a
+        return a[:n]
+
+    def _contact_forces(self, dt: float, mechanics: ContactMechanics | None = None):
+        """Contact forces on the owned floes: (fx, fy, mz) of length floes.n and the stats."""
+        mech = self.mechanics if mechanics is None else mechanics
+        f = self.floes
+        if self.exchange is None:
+            fx, fy, mz = (self._array(k, f.n) for k in ("fx", "fy", "mz"))
+            fx[:] = 0.0
+            fy[:] = 0.0
+            mz[:] = 0.0
+            return fx, fy, mz, mech.forces(f, dt, fx, fy, mz)
+        ghosts = self.exchange.ghosts(f)
+        local, owned = self.exchange.local_view(f, ghosts)
+        lfx, lfy, lmz = (self._array(k, local.n) for k in ("lfx", "lfy", "lmz"))
+        lfx[:] = 0.0
+        lfy[:] = 0.0
+        lmz[:] = 0.0
+        stats = mech.forces(local, dt, lfx, lfy, lmz, owned.astype(np.int8))
+        idx = np.flatnonzero(owned)
+        return lfx[idx], lfy[idx], lmz[idx], stats
+
     def step(self) -> None:
         """Advance the state by one time step of length self.dt."""
-        f = self.floes
         dt = self.dt
-        fx, fy, mz = self._fx, self._fy, self._mz
-        fx[:] = 0.0
-        fy[:] = 0.0
-        mz[:] = 0.0
-        self.contact_stats = self.mechanics.forces(f, dt, fx, fy, mz)
+        fx, fy, mz, self.contact_stats = self._contact_forces(dt)
+        f = self.floes
         if self.c_air or self.c_water:
-            self.wind.sample(f.x, f.y, self.time, self._ua, self._va)
-            self.current.sample(f.x, f.y, self.time, self._uw, self._vw)
-            add_drag(f.n, f.area, f.u, f.v, f.omega, self._ua, self._va, self._uw, self._vw,
-                     self.c_air, self.c_water, fx, fy, mz)
+            ua, va, uw, vw = (self._array(k, f.n) for k in ("ua", "va", "uw", "vw"))
+            self.wind.sample(f.x, f.y, self.time, ua, va)
+            self.current.sample(f.x, f.y, self.time, uw, vw)
+            add_drag(f.n, f.area, f.u, f.v, f.omega, ua, va, uw, vw, self.c_air, self.c_water,
+                     fx, fy, mz)
         bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
-        if bad >= 0:
-            self._fail(bad)
+        self._check(bad, fx, mz)
+        if self.exchange is not None:
+            m = self.mechanics
+            self.floes = self.exchange.migrate(
+                self.floes, [(m.pairs, False), (m.wall_pairs, True)])
         self.time += dt
         self.iteration += 1
         self.dt = self._next_dt()
 
-    def _fail(self, first: int) -> None:
+    def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray) -> None:
+        """Stop every rank when any rank's state became non-finite."""
+        failed = bad >= 0
+        if self.comm is not None and self.comm.Get_size() > 1:
+            failed = self.comm.allreduce(failed, op=_mpi_lor())
+        if failed:
+            self._fail(bad, fx, mz)
+
+    def _fail(self, first: int, fx: np.ndarray, mz: np.ndarray) -> None:
         f = self.floes
         ok = (np.isfinite(f.x) & np.isfinite(f.y) & np.isfinite(f.u) & np.isfinite(f.v)
               & np.isfinite(f.omega) & np.isfinite(f.theta))
@@ -215,7 +260,7 @@ class Simulation:
             cause = (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
                      f"{crit:.3g} s of the contacts: use an adaptive step (unset time.dt) "
                      f"or a smaller one")
-        elif not np.isfinite(self._fx[first]) or not np.isfinite(self._mz[first]):
+        elif first >= 0 and (not np.isfinite(fx[first]) or not np.isfinite(mz[first])):
             cause = ("a contact or drag force became non-finite: check contact.k_ne, "
                      "contact.m and contact.eta, and that no floes start deeply overlapped")
         else:
