@@ -1,0 +1,89 @@
+"""The same bits on any number of ranks: a decomposed run against a one-rank run.
+
+Every rank also runs the whole field alone (COMM_SELF, no decomposition) as the
+reference, so one `mpirun -n P` job compares P ranks with one.
+"""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from pdem import config, walls
+from pdem.floes import FloeSet
+from pdem.forcing import ShearFlow
+from pdem.geometry import voronoi_field
+from pdem.parallel import Decomposition, choose_dims
+from pdem.parallel.exchange import FloeExchange
+from pdem.simulation import Simulation
+
+STATE = ("x", "y", "theta", "u", "v", "omega")
+
+
+def packed_field(n=1000, side=300.0, seed=3):
+    """A packed Voronoi field of small floes, jittered so neighbours overlap, moving fast
+    enough (about 1 m/s) that floes near a cut cross it within a few hundred steps."""
+    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=n, seed=seed))
+    rng = np.random.default_rng(seed)
+    floes.u[:] = rng.normal(0.0, 1.0, n)
+    floes.v[:] = rng.normal(0.0, 1.0, n)
+    floes.omega[:] = rng.normal(0.0, 0.02, n)
+    return floes
+
+
+def run(floes, cfg, box, wind, steps, exchange=None, comm=None):
+    sim = Simulation(floes, cfg, walls=box, wind=wind, exchange=exchange, comm=comm)
+    owners = []
+    for _ in range(steps):
+        sim.step()
+        if exchange is not None:
+            owners.append(set(sim.floes.gid.tolist()))
+    return sim, owners
+
+
+@pytest.mark.mpi
+def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
+    size = comm.Get_size()
+    side = 300.0
+    cfg = config.apply_overrides(config.preset("ridging"), ["drag.coriolis=true"])
+    box = walls.box((0.0, 0.0, side, side))
+    wind = ShearFlow(10.0, 0.0, side)
+    steps = 300
+
+    reference, _ = run(packed_field(side=side), cfg, box, wind, steps, comm=MPI.COMM_SELF)
+
+    floes = packed_field(side=side)
+    dims = choose_dims(size)
+    bounds = (0.0, 0.0, side, side)
+    dec = Decomposition.balanced(bounds, dims, floes.x, floes.y)
+    if dims[0] > 1:
+        # Steps are ~1e-5 s (sliver cells are light), so floes move millimetres: put
+        # the first cut 1 mm ahead of the fastest eastbound floe near it, so it migrates.
+        near = np.flatnonzero(np.abs(floes.x - dec.x_cuts[1]) < 20.0)
+        fast = near[np.argmax(floes.u[near])]
+        cuts = list(dec.x_cuts)
+        cuts[1] = float(floes.x[fast] + 1e-3)
+        dec = Decomposition(bounds, dims, tuple(cuts), dec.y_cuts)
+    halo = 2.0 * floes.radius.max() + 5.0
+    exchange = FloeExchange(comm, dec, halo)
+    sim, owners = run(exchange.scatter_initial(floes), cfg, box, wind, steps,
+                      exchange=exchange, comm=comm)
+
+    mine = sim.floes
+    ref_index = np.searchsorted(reference.floes.gid, mine.gid)
+    for name in STATE:
+        np.testing.assert_array_equal(getattr(mine, name),
+                                      getattr(reference.floes, name)[ref_index], err_msg=name)
+    # Every floe is owned exactly once, and by the owner of its centroid.
+    counts = comm.allreduce(np.bincount(mine.gid, minlength=floes.n))
+    np.testing.assert_array_equal(counts, 1)
+    np.testing.assert_array_equal(dec.owner(mine.x, mine.y), comm.Get_rank())
+    # Global diagnostics: counts exact, energies to summation order.
+    d_par, d_ref = sim.diagnostics(), reference.diagnostics()
+    for key in ("n_contacts", "n_wall_contacts", "n_ridges", "n_yielding", "step"):
+        assert d_par[key] == d_ref[key], key
+    for key in ("kinetic_energy", "normal_force"):
+        assert d_par[key] == pytest.approx(d_ref[key], rel=1e-12, abs=1e-300), key
+    assert d_par["dt"] == d_ref["dt"]
+    if size > 1:
+        migrated = comm.allreduce(len(set().union(*owners) - owners[0]))
+        assert migrated > 0, "no floe crossed a cut: the test does not exercise migration"
