@@ -15,6 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from mpi4py import MPI
 
 from pdem import cli, config
 from pdem.experiments import run
@@ -109,8 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         case = config.apply_overrides(cfg, [f"contact.k_np={k_np!r}"], source="collision")
         path = case_path(args.output, k_np)
         results[k_np] = run(case, output=path, overwrite=args.overwrite,
-                            progress=cli.progress_enabled(args), driver="collision")
+                            progress=cli.progress_enabled(args), driver="collision",
+                            comm=MPI.COMM_WORLD)
         cli.announce_output(path)
+    if MPI.COMM_WORLD.Get_rank() != 0:
+        return 0
     if not args.quiet:
         print("two-floe collision (paper §3.1):")
         for k_np, rec in results.items():

@@ -18,16 +18,24 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         progress: bool = False, driver: str = "pdem", comm=None) -> list[dict]:
     """Run the case that cfg describes (no forcing beyond what cfg sets) to time.t_end.
 
-    Diagnostics are recorded every time.diagnostics_interval and returned; with
-    `output`, they and floe snapshots (every output.snapshot_interval) are written
-    to that HDF5 file.
+    Diagnostics are recorded every time.diagnostics_interval and returned (the same
+    on every rank); with `output`, they and floe snapshots (every
+    output.snapshot_interval) are written to that HDF5 file. With a communicator of
+    more than one rank the basin is decomposed (pdem.parallel.setup.decompose).
     """
     from pdem.forcing import flow_from_config
 
     floes = cases.initial_floes(cfg)
+    n_floes = floes.n
+    exchange = None
+    if comm is not None and comm.Get_size() > 1:
+        from pdem.parallel.setup import decompose
+
+        floes, exchange = decompose(floes, cfg, comm)
     sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
                      wind=flow_from_config(cfg.wind, cfg.domain.size),
-                     current=flow_from_config(cfg.current, cfg.domain.size), comm=comm)
+                     current=flow_from_config(cfg.current, cfg.domain.size), comm=comm,
+                     exchange=exchange)
     records: list[dict] = []
     every = TimeInterval(cfg.time.diagnostics_interval)
     if output is None:
@@ -35,7 +43,7 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         sim.run(progress=progress)
         return records
     attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver}
-    with OutputFile(output, n_floes=floes.n, comm=comm, overwrite=overwrite, attrs=attrs) as out:
+    with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs) as out:
         sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),
                        diagnostics=every, keep=records)
         sim.run(progress=progress)
