@@ -118,6 +118,7 @@ class Simulation:
         self.iteration = 0
         self.contact_stats = ContactStats()
         self._callbacks: list[_Scheduled] = []
+        self.rebalance_log: list[dict] = []
         self.dt = self._first_dt()
 
     # ----------------------------------------------------------------- set-up
@@ -233,13 +234,38 @@ class Simulation:
         bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
         self._check(bad, fx, mz)
+        self.time += dt
+        self.iteration += 1
         if self.exchange is not None:
+            self._rebalance_if_due()
             m = self.mechanics
             self.floes = self.exchange.migrate(
                 self.floes, [(m.pairs, False), (m.wall_pairs, True)])
-        self.time += dt
-        self.iteration += 1
         self.dt = self._next_dt()
+
+    def _rebalance_if_due(self) -> None:
+        """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
+        counts are out of balance by more than parallel.imbalance_threshold; the record
+        (imbalance before and after, the decision, the cuts) goes to self.rebalance_log
+        and, on rank 0, to the "pdem.parallel" logger."""
+        p = self.config.parallel
+        if p.rebalance_every <= 0 or self.iteration % p.rebalance_every:
+            return
+        import logging
+
+        from pdem.parallel import allgather_centroids, format_rebalance, rebalance
+
+        ex = self.exchange
+        gx, gy, _ = allgather_centroids(self.comm, self.floes.x, self.floes.y)
+        new, record = rebalance(ex.decomposition, gx, gy, p.imbalance_threshold,
+                                min_width=ex.halo)
+        record["step"] = self.iteration
+        self.rebalance_log.append(record)
+        if self.comm.Get_rank() == 0:
+            logging.getLogger("pdem.parallel").info("step %d: %s", self.iteration,
+                                                    format_rebalance(record))
+        if record["rebalanced"]:
+            ex.redecompose(new)
 
     def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray) -> None:
         """Stop every rank when any rank's state became non-finite."""

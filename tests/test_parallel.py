@@ -87,3 +87,39 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
     if size > 1:
         migrated = comm.allreduce(len(set().union(*owners) - owners[0]))
         assert migrated > 0, "no floe crossed a cut: the test does not exercise migration"
+
+
+@pytest.mark.mpi
+def test_load_balance_moves_the_cut_and_keeps_the_bits(comm):
+    """All floes start in the left half of a basin cut down the middle; the first
+    rebalance moves the cut so that owned counts differ by at most 10 %, and the run
+    stays bitwise the one-rank run."""
+    size = comm.Get_size()
+    side = 300.0
+    cfg = config.apply_overrides(config.preset("ridging"),
+                                 ["parallel.rebalance_every=5", "parallel.imbalance_threshold=0.1"])
+    box = walls.box((0.0, 0.0, side, side))
+    wind = ShearFlow(10.0, 0.0, side)
+
+    def field():
+        floes = packed_field(n=600, side=side)
+        floes.x[:] = floes.x * 0.5  # squeeze into the left half (floes overlap: fine)
+        return floes
+
+    reference, _ = run(field(), cfg, box, wind, 12, comm=MPI.COMM_SELF)
+    floes = field()
+    dims = (size, 1)
+    dec = Decomposition.uniform((0.0, 0.0, side, side), dims)
+    exchange = FloeExchange(comm, dec, 2.0 * floes.radius.max() + 5.0)
+    sim, _ = run(exchange.scatter_initial(floes), cfg, box, wind, 12, exchange=exchange,
+                 comm=comm)
+    counts = np.array(comm.allgather(sim.floes.n))
+    if size > 1:
+        assert sim.rebalance_log and sim.rebalance_log[0]["rebalanced"]
+        assert sim.rebalance_log[0]["imbalance_before"] > 0.5
+        assert counts.max() - counts.min() <= 0.1 * counts.mean()
+    assert counts.sum() == floes.n
+    ref_index = np.searchsorted(reference.floes.gid, sim.floes.gid)
+    for name in STATE:
+        np.testing.assert_array_equal(getattr(sim.floes, name),
+                                      getattr(reference.floes, name)[ref_index], err_msg=name)

@@ -224,6 +224,14 @@ class FloeExchange:
         self.n_total = None if n_total is None else int(n_total)
         self.neighbours = decomposition.neighbours(self.rank)
 
+    def redecompose(self, decomposition: Decomposition) -> None:
+        """Use new cuts from now on (the next ``migrate`` moves floes to their new owners)."""
+        validate(decomposition, self.halo)
+        if decomposition.n_ranks != self.comm.Get_size():
+            raise ValueError("redecompose: the new decomposition has another rank count")
+        self.decomposition = decomposition
+        self.neighbours = decomposition.neighbours(self.rank)
+
     def close(self) -> None:
         """Free the duplicated communicator (collective)."""
         if self.comm != MPI.COMM_NULL:
