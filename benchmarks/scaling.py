@@ -188,8 +188,7 @@ def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm) -> dict
         "owned": (int(owned.min()), int(owned.max())),
         "ghosts": (int(nghost.min()), int(nghost.max())),
         "contacts": int(contacts.sum()),
-        "dims": tuple(sim.exchange.decomposition.dims)
-        if hasattr(sim.exchange.decomposition, "dims") else None,
+        "dims": tuple(sim.exchange.decomposition.dims),
     }
 
 
@@ -198,7 +197,7 @@ def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm) -> dict
 
 def report(r: dict) -> None:
     us = 1e6
-    dims = f", grid {r['dims'][0]} x {r['dims'][1]}" if r["dims"] else ""
+    dims = f", grid {r['dims'][0]} x {r['dims'][1]}"
     print(f"\n== {r['n']} floes on {r['ranks']} rank(s){dims}: set-up {r['setup']:.1f} s, "
           f"{r['steps']} timed steps in {r['wall']:.2f} s, {r['contacts']} contacts")
     print(f"   {r['rate']:.3g} floe-steps/s, {us * r['step']:.0f} us/step; communication "
@@ -255,7 +254,7 @@ def main() -> None:
     if rank0:
         kind = (f"weak scaling, {' '.join(map(str, args.weak))} floes per rank" if args.weak
                 else "strong scaling")
-        print(f"{p} rank(s), {MPI.Get_processor_name()}, {MPI.Get_library_version().split()[0]}"
+        print(f"{p} rank(s), {MPI.Get_processor_name()}, {' '.join(MPI.Get_library_version().split()[:3]).rstrip(',')}"
               f"; {kind}; {args.warmup} warm-up + {args.steps} timed steps, dt {args.dt:g} s, "
               f"halo skin {args.skin:g} m", flush=True)
     rows = []

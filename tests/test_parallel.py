@@ -76,7 +76,7 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
     # Every floe is owned exactly once, and by the owner of its centroid.
     counts = comm.allreduce(np.bincount(mine.gid, minlength=floes.n))
     np.testing.assert_array_equal(counts, 1)
-    np.testing.assert_array_equal(dec.owner(mine.x, mine.y), comm.Get_rank())
+    np.testing.assert_array_equal(exchange.decomposition.owner(mine.x, mine.y), comm.Get_rank())
     # Global diagnostics: counts exact, energies to summation order.
     d_par, d_ref = sim.diagnostics(), reference.diagnostics()
     for key in ("n_contacts", "n_wall_contacts", "n_ridges", "n_yielding", "step"):
