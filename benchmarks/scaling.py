@@ -254,7 +254,8 @@ def main() -> None:
     if rank0:
         kind = (f"weak scaling, {' '.join(map(str, args.weak))} floes per rank" if args.weak
                 else "strong scaling")
-        print(f"{p} rank(s), {MPI.Get_processor_name()}, {' '.join(MPI.Get_library_version().split()[:3]).rstrip(',')}"
+        lib = " ".join(MPI.Get_library_version().split()[:3]).rstrip(",")
+        print(f"{p} rank(s), {MPI.Get_processor_name()}, {lib}"
               f"; {kind}; {args.warmup} warm-up + {args.steps} timed steps, dt {args.dt:g} s, "
               f"halo skin {args.skin:g} m", flush=True)
     rows = []
