@@ -322,6 +322,8 @@ class FloeExchange:
                 f"rank {self.rank}: neighbour rank {failed[0]} has a floe that moved "
                 f"farther than one subdomain in one step"
             )
+        if not leaving.any() and all(recv[r].size == 0 for r in self.neighbours):
+            return owned  # nothing moved: keep the arrays (no copy, no re-sort)
         parts = [owned.take(~leaving)]
         rows: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in tabs]
         for r in self.neighbours:
