@@ -16,23 +16,10 @@ import platform
 import time
 
 import numpy as np
+from fields import packed_floes
 
 from pdem.contact import CellList
-from pdem.floes import FloeSet
-from pdem.geometry import voronoi_field
 from pdem.kernels.contact import NCOL, gjk_pairs, pair_geometry
-
-
-def packed_floes(n: int, seed: int = 1) -> FloeSet:
-    """A Voronoi field of n floes (10 km^2 mean), each nudged and turned so neighbours overlap."""
-    side = np.sqrt(n * 10e6)
-    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=n, seed=seed))
-    rng = np.random.default_rng(seed)
-    size = np.sqrt(10e6)
-    floes.x += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.y += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.theta += rng.normal(0.0, 0.01, floes.n)
-    return floes
 
 
 def best_time(fn, repeat: int) -> float:
@@ -47,7 +34,7 @@ def best_time(fn, repeat: int) -> float:
 
 
 def bench(n: int, repeat: int) -> dict:
-    floes = packed_floes(n)
+    floes = packed_floes(n, speed=0.0)
     verts = floes.world_vertices()
     cells = CellList()
     pi, pj = cells.pairs(floes.x, floes.y, floes.radius)

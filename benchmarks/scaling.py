@@ -40,34 +40,15 @@ import argparse
 import time
 
 import numpy as np
+from fields import MEAN_AREA, packed_floes
 from mpi4py import MPI
 
 from pdem import config, walls
-from pdem.floes import FloeSet
 from pdem.forcing import UniformFlow
-from pdem.geometry import voronoi_field
 from pdem.parallel.setup import decompose
 from pdem.simulation import Simulation
 
-MEAN_AREA = 10e6  # m^2
-
-
 # ------------------------------------------------------------------- set-up
-
-
-def packed_floes(n: int, seed: int = 1) -> FloeSet:
-    """A Voronoi field of n floes (10 km^2 mean), nudged and turned so neighbours overlap,
-    moving at small random velocities (as in benchmarks/step.py)."""
-    side = np.sqrt(n * MEAN_AREA)
-    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=n, seed=seed))
-    rng = np.random.default_rng(seed)
-    size = np.sqrt(MEAN_AREA)
-    floes.x += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.y += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.theta += rng.normal(0.0, 0.01, floes.n)
-    floes.u += rng.normal(0.0, 0.05, floes.n)
-    floes.v += rng.normal(0.0, 0.05, floes.n)
-    return floes
 
 
 def make_simulation(n: int, dt: float, skin: float, comm) -> Simulation:

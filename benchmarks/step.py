@@ -54,6 +54,7 @@ import tracemalloc
 from dataclasses import dataclass, field
 
 import numpy as np
+from fields import MEAN_AREA, packed_floes
 from numba.core.dispatcher import Dispatcher
 
 import pdem.contact
@@ -61,13 +62,10 @@ import pdem.mechanics
 import pdem.pairs
 import pdem.simulation
 from pdem import config, walls
-from pdem.floes import FloeSet
 from pdem.forcing import UniformFlow
-from pdem.geometry import voronoi_field
 from pdem.kernels.pairtable import orient_pairs
 from pdem.simulation import Simulation
 
-MEAN_AREA = 10e6  # m^2
 WARMUP_STEPS = 3
 MEMORY_STEPS = 5
 AIM_RATE, AIM_RATE_SIZE = 1e6, 16000  # floe-steps/s/core at 16,000 floes
@@ -101,21 +99,6 @@ STAGE_OF = {
 
 
 # ------------------------------------------------------------------- set-up
-
-
-def packed_floes(n: int, seed: int = 1) -> FloeSet:
-    """A Voronoi field of n floes (10 km^2 mean), nudged and turned so neighbours overlap,
-    moving at small random velocities."""
-    side = np.sqrt(n * MEAN_AREA)
-    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=n, seed=seed))
-    rng = np.random.default_rng(seed)
-    size = np.sqrt(MEAN_AREA)
-    floes.x += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.y += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.theta += rng.normal(0.0, 0.01, floes.n)
-    floes.u += rng.normal(0.0, 0.05, floes.n)
-    floes.v += rng.normal(0.0, 0.05, floes.n)
-    return floes
 
 
 def make_simulation(n: int, dt: float) -> Simulation:
