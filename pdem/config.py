@@ -143,6 +143,7 @@ class Parallel:
     rebalance_every: int = _f(100, "1", "steps between load-balance checks; 0 = never", 0)
     imbalance_threshold: float = _nonneg(0.1, "1", "max/mean floe count - 1 that triggers it")
     halo_skin: float = _nonneg(500.0, "m", "halo width beyond 2 R_max")
+    debug: bool = _f(False, "-", "check floe ownership and counts after every step")
 
 
 @dataclass(frozen=True)

@@ -241,6 +241,8 @@ class Simulation:
             m = self.mechanics
             self.floes = self.exchange.migrate(
                 self.floes, [(m.pairs, False), (m.wall_pairs, True)])
+            if self.config.parallel.debug:
+                self.exchange.count_check(self.floes)
         self.dt = self._next_dt()
 
     def _rebalance_if_due(self) -> None:

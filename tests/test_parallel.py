@@ -44,7 +44,8 @@ def run(floes, cfg, box, wind, steps, exchange=None, comm=None):
 def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
     size = comm.Get_size()
     side = 300.0
-    cfg = config.apply_overrides(config.preset("ridging"), ["drag.coriolis=true"])
+    cfg = config.apply_overrides(config.preset("ridging"),
+                                 ["drag.coriolis=true", "parallel.debug=true"])
     box = walls.box((0.0, 0.0, side, side))
     wind = ShearFlow(10.0, 0.0, side)
     steps = 300
@@ -64,7 +65,7 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
         cuts[1] = float(floes.x[fast] + 1e-3)
         dec = Decomposition(bounds, dims, tuple(cuts), dec.y_cuts)
     halo = 2.0 * floes.radius.max() + 5.0
-    exchange = FloeExchange(comm, dec, halo)
+    exchange = FloeExchange(comm, dec, halo, n_total=floes.n)  # debug: counts every step
     sim, owners = run(exchange.scatter_initial(floes), cfg, box, wind, steps,
                       exchange=exchange, comm=comm)
 
@@ -123,3 +124,54 @@ def test_load_balance_moves_the_cut_and_keeps_the_bits(comm):
     for name in STATE:
         np.testing.assert_array_equal(getattr(sim.floes, name),
                                       getattr(reference.floes, name)[ref_index], err_msg=name)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_contacts_on_p_ranks_are_the_contacts_on_one(comm, seed):
+    """Halo correctness: for a jittered field and random cut positions, the contacts
+    found by all ranks together (each counted on the rank owning floe A) are exactly
+    the contacts one rank finds, with the same geometry."""
+    from pdem.mechanics import ContactMechanics
+
+    side = 200.0
+    rng = np.random.default_rng(100 + seed)
+    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=400, seed=seed))
+    floes.x += rng.normal(0.0, 0.5, floes.n)
+    floes.y += rng.normal(0.0, 0.5, floes.n)
+    floes.theta += rng.normal(0.0, 0.02, floes.n)
+    cfg = config.preset("ridging")
+    box = walls.box((0.0, 0.0, side, side))
+
+    def contacts(f, owned=None):
+        mech = ContactMechanics(cfg, box)
+        z = [np.zeros(f.n) for _ in range(3)]
+        mech.forces(f, 1e-4, *z, owned=owned)
+        keep = np.ones(mech.n, bool) if owned is None else owned[mech.ia[: mech.n]] != 0
+        keys = zip(mech.pairs.key_a[: mech.n][keep].tolist(),
+                   mech.pairs.key_b[: mech.n][keep].tolist(), strict=True)
+        return dict(zip(keys, map(tuple, mech.geom[: mech.n][keep].tolist()), strict=True))
+
+    serial = contacts(floes)
+    assert len(serial) > 50
+    halo = 2.0 * floes.radius.max() + 1.0
+    dims = choose_dims(comm.Get_size())
+    cut_rng = np.random.default_rng(seed)  # the same cuts on every rank
+
+    def cuts(n):
+        inner = np.sort(cut_rng.uniform(0.0, side, n - 1))
+        while n > 1 and np.diff(np.r_[0.0, inner, side]).min() < halo:
+            inner = np.sort(cut_rng.uniform(0.0, side, n - 1))
+        return (0.0, *inner.tolist(), side)
+
+    dec = Decomposition((0.0, 0.0, side, side), dims, cuts(dims[0]), cuts(dims[1]))
+    exchange = FloeExchange(comm, dec, halo)
+    owned = exchange.scatter_initial(floes)
+    local, mask = exchange.local_view(owned, exchange.ghosts(owned))
+    mine = contacts(local, mask.astype(np.int8))
+    everyone = comm.allgather(mine)
+    merged = {}
+    for part in everyone:
+        assert not set(part) & set(merged)  # each contact counted on one rank
+        merged.update(part)
+    assert merged == serial  # same pairs, bitwise the same geometry
