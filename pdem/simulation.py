@@ -237,22 +237,23 @@ class Simulation:
         self.time += dt
         self.iteration += 1
         if self.exchange is not None:
-            self._rebalance_if_due()
+            recut = self._rebalance_if_due()
             m = self.mechanics
             self.floes = self.exchange.migrate(
-                self.floes, [(m.pairs, False), (m.wall_pairs, True)])
+                self.floes, [(m.pairs, False), (m.wall_pairs, True)], anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
         self.dt = self._next_dt()
 
-    def _rebalance_if_due(self) -> None:
+    def _rebalance_if_due(self) -> bool:
         """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
         counts are out of balance by more than parallel.imbalance_threshold; the record
         (imbalance before and after, the decision, the cuts) goes to self.rebalance_log
-        and, on rank 0, to the "pdem.parallel" logger."""
+        and, on rank 0, to the "pdem.parallel" logger. Returns True after a re-cut
+        (floes may then change owner by more than one subdomain)."""
         p = self.config.parallel
         if p.rebalance_every <= 0 or self.iteration % p.rebalance_every:
-            return
+            return False
         import logging
 
         from pdem.parallel import allgather_centroids, format_rebalance, rebalance
@@ -268,6 +269,7 @@ class Simulation:
                                                     format_rebalance(record))
         if record["rebalanced"]:
             ex.redecompose(new)
+        return bool(record["rebalanced"])
 
     def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray) -> None:
         """Stop every rank when any rank's state became non-finite."""

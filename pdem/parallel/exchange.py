@@ -265,7 +265,7 @@ class FloeExchange:
         own = self.decomposition.owner(global_floes.x, global_floes.y) == self.rank
         return sort_by_gid(global_floes.take(own))
 
-    def migrate(self, owned: FloeSet, tables: Any = None) -> FloeSet:
+    def migrate(self, owned: FloeSet, tables: Any = None, anywhere: bool = False) -> FloeSet:
         """Send floes whose centroid now lies in another subdomain to that rank.
 
         ``tables``: a list of :class:`ContactTable` or of ``(table, key_b_is_wall)``
@@ -277,11 +277,17 @@ class FloeExchange:
         ("moved farther than one subdomain in one step"); that rank still
         completes its exchange with its neighbours (sending nothing), and those
         neighbours raise too, so no rank is left waiting on it.
+
+        ``anywhere=True`` (after a re-cut, when floes may change owner by more
+        than one subdomain): every rank may send to every rank, through one
+        collective ``alltoall``; used only on rebalance steps.
         """
         tabs = _normalise_tables(tables)
         dest = self.decomposition.owner(owned.x, owned.y)
         leaving = dest != self.rank
-        bad = leaving & ~np.isin(dest, self.neighbours)
+        peers = ([r for r in range(self.comm.Get_size()) if r != self.rank] if anywhere
+                 else self.neighbours)
+        bad = leaving & ~np.isin(dest, peers)
         error = None
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
@@ -292,7 +298,7 @@ class FloeExchange:
             )
         send: dict[int, np.ndarray] = {}
         if error is None:
-            for r in self.neighbours:
+            for r in peers:
                 sel = np.flatnonzero(dest == r)
                 if sel.size == 0:
                     continue
@@ -313,20 +319,26 @@ class FloeExchange:
                         st[m].reshape(-1),
                     ]
                 send[r] = np.concatenate(pieces)
-        recv, flags = self._exchange(send, _TAG_MIGRATE, flag=int(error is not None))
+        if anywhere:
+            out = [send.get(r, np.zeros(0)) for r in range(self.comm.Get_size())]
+            got = self.comm.alltoall(out)
+            recv = {r: np.asarray(got[r], dtype=np.float64) for r in peers}
+            flags = {r: 0 for r in peers}
+        else:
+            recv, flags = self._exchange(send, _TAG_MIGRATE, flag=int(error is not None))
         if error is not None:
             raise RuntimeError(error)
-        failed = [r for r in self.neighbours if flags[r]]
+        failed = [r for r in peers if flags[r]]
         if failed:
             raise RuntimeError(
                 f"rank {self.rank}: neighbour rank {failed[0]} has a floe that moved "
                 f"farther than one subdomain in one step"
             )
-        if not leaving.any() and all(recv[r].size == 0 for r in self.neighbours):
+        if not leaving.any() and all(recv[r].size == 0 for r in peers):
             return owned  # nothing moved: keep the arrays (no copy, no re-sort)
         parts = [owned.take(~leaving)]
         rows: list[list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = [[] for _ in tabs]
-        for r in self.neighbours:
+        for r in peers:
             buf = recv[r]
             if buf.size == 0:
                 continue
