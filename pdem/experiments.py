@@ -28,6 +28,10 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     floes = cases.initial_floes(cfg)
     n_floes = floes.n
     exchange = None
+    if comm is not None:
+        from pdem.parallel.setup import check_launch
+
+        check_launch(comm)
     if comm is not None and comm.Get_size() > 1:
         from pdem.parallel.setup import decompose
 

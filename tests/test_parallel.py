@@ -40,15 +40,27 @@ def run(floes, cfg, box, wind, steps, exchange=None, comm=None):
     return sim, owners
 
 
+def write_state(path, sim, comm):
+    """Static data and the current state of sim's owned floes, collectively on comm."""
+    from pdem.output import OutputFile
+
+    f = sim.floes
+    n = comm.allreduce(f.n)
+    with OutputFile(path, n_floes=n, comm=comm, overwrite=True) as out:
+        out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
+                         f.floe_id)
+        out.write_snapshot(sim.time, f.gid, f.x, f.y, f.theta, f.u, f.v, f.omega)
+
+
 @pytest.mark.mpi
-def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
+def test_decomposed_run_is_bitwise_the_one_rank_run(comm, mpi_tmp_path):
     size = comm.Get_size()
     side = 300.0
     cfg = config.apply_overrides(config.preset("ridging"),
                                  ["drag.coriolis=true", "parallel.debug=true"])
     box = walls.box((0.0, 0.0, side, side))
     wind = ShearFlow(10.0, 0.0, side)
-    steps = 300
+    steps = 500
 
     reference, _ = run(packed_field(side=side), cfg, box, wind, steps, comm=MPI.COMM_SELF)
 
@@ -88,6 +100,19 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm):
     if size > 1:
         migrated = comm.allreduce(len(set().union(*owners) - owners[0]))
         assert migrated > 0, "no floe crossed a cut: the test does not exercise migration"
+    # The output files: P ranks writing collectively = one rank writing alone.
+    import pdem
+
+    write_state(mpi_tmp_path / "decomposed.h5", sim, comm)
+    if comm.Get_rank() == 0:
+        write_state(mpi_tmp_path / "one_rank.h5", reference, MPI.COMM_SELF)
+        a = pdem.open_output(mpi_tmp_path / "decomposed.h5")
+        b = pdem.open_output(mpi_tmp_path / "one_rank.h5")
+        assert a.attrs["n_ranks"] == size and b.attrs["n_ranks"] == 1
+        for name in (*STATE, "thickness", "mass", "inertia", "vertex_x", "vertex_y",
+                     "vertex_offset"):
+            np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
+    comm.Barrier()
 
 
 @pytest.mark.mpi
@@ -181,3 +206,15 @@ def test_contacts_on_p_ranks_are_the_contacts_on_one(comm, seed):
         assert not set(part) & set(merged)  # each contact counted on one rank
         merged.update(part)
     assert merged == serial  # same pairs, bitwise the same geometry
+
+
+def test_a_launcher_mpi_mismatch_is_refused(monkeypatch):
+    from pdem.parallel.setup import check_launch
+
+    for var in ("PMI_SIZE", "PMIX_SIZE", "SLURM_NTASKS"):
+        monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    with pytest.raises(RuntimeError, match="another MPI than the launcher"):
+        check_launch(MPI.COMM_SELF)
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "1")
+    check_launch(MPI.COMM_SELF)

@@ -10,6 +10,27 @@ from pdem.parallel.decomposition import Decomposition, choose_dims
 from pdem.parallel.exchange import FloeExchange
 
 
+def check_launch(comm) -> None:
+    """Refuse a launch where mpirun started P > 1 processes but each sees one rank.
+
+    That is what happens when mpi4py is linked against another MPI than the mpirun
+    that started it (e.g. a PyPI MPI wheel beside Debian's OpenMPI): every rank would
+    silently run the whole basin alone and they would overwrite each other's files.
+    """
+    import os
+
+    for var in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "SLURM_NTASKS"):
+        launched = os.environ.get(var)
+        if launched and launched.isdigit() and int(launched) > 1 and comm.Get_size() == 1:
+            from mpi4py import MPI
+
+            raise RuntimeError(
+                f"the launcher started {launched} processes ({var}) but MPI reports one "
+                f"rank: mpi4py is linked against another MPI than the launcher "
+                f"({MPI.Get_library_version().splitlines()[0].strip()}). Use the mpirun of "
+                f"that MPI, or rebuild the venv with `make setup` (one MPI per venv)")
+
+
 def halo_width(floes: FloeSet, cfg: Config) -> float:
     """Ghost halo (m): twice the largest bounding radius plus parallel.halo_skin."""
     return 2.0 * float(floes.radius.max()) + cfg.parallel.halo_skin
