@@ -30,6 +30,13 @@ def _load(offsets, verts, f, ox, oy, bx, by):
 
 
 @njit(cache=True)
+def clip_buffers(nbuf):
+    """The two (x, y, edge tag) work buffers of clip_convex / clip_by_line."""
+    return (np.empty(nbuf), np.empty(nbuf), np.empty(nbuf, dtype=np.int64),
+            np.empty(nbuf), np.empty(nbuf), np.empty(nbuf, dtype=np.int64))
+
+
+@njit(cache=True)
 def max_vertex_count(offsets):
     """Largest vertex count of a CSR polygon set."""
     m = 0
@@ -78,12 +85,7 @@ def pair_geometry(
     ay = np.empty(nmax)
     bx = np.empty(nmax)
     by = np.empty(nmax)
-    px = np.empty(nbuf)
-    py = np.empty(nbuf)
-    pt = np.empty(nbuf, dtype=np.int64)
-    qx = np.empty(nbuf)
-    qy = np.empty(nbuf)
-    qt = np.empty(nbuf, dtype=np.int64)
+    px, py, pt, qx, qy, qt = clip_buffers(nbuf)
     ncontact = 0
     for p in range(npairs):
         for c in range(NCOL):
@@ -152,12 +154,7 @@ def wall_geometry(offsets, verts, x, y, u, v, omega, h, wall_px, wall_py, wall_n
     """
     nmax = max_vertex_count(offsets)
     nbuf = nmax + 2
-    px = np.empty(nbuf)
-    py = np.empty(nbuf)
-    pt = np.empty(nbuf, dtype=np.int64)
-    qx = np.empty(nbuf)
-    qy = np.empty(nbuf)
-    qt = np.empty(nbuf, dtype=np.int64)
+    px, py, pt, qx, qy, qt = clip_buffers(nbuf)
     ncontact = 0
     for p in range(npairs):
         for c in range(NCOL):
@@ -192,12 +189,7 @@ def clip_pair(axy, bxy, out_xy, out_tag):
     na = axy.shape[0]
     nb = bxy.shape[0]
     nbuf = na + nb + 1
-    px = np.empty(nbuf)
-    py = np.empty(nbuf)
-    pt = np.empty(nbuf, dtype=np.int64)
-    qx = np.empty(nbuf)
-    qy = np.empty(nbuf)
-    qt = np.empty(nbuf, dtype=np.int64)
+    px, py, pt, qx, qy, qt = clip_buffers(nbuf)
     ax = axy[:, 0].copy()
     ay = axy[:, 1].copy()
     bx = bxy[:, 0].copy()
