@@ -69,6 +69,8 @@ class Contact:
     mindlin_kappa: float = _f(1.5, "1", "Mindlin exponent kappa", 1.0)
     k_s: float = _nonneg(1e7, "N/m^kappa", "tangential (Mindlin) stiffness")
     ridging: bool = _f(True, "-", "use the plastic ridging branch (15)")
+    energy_length: float | None = _pos(None, "m", "length l in omega = k_ne l^(4-3m) V^m; "
+                                       "unset or 0 = contact thickness h", zero_is_none=True)
 
 
 @dataclass(frozen=True)
@@ -80,6 +82,11 @@ class Bond:
     cohesion_ratio: float = _nonneg(2.0, "1", "cohesion C as a multiple of sigma_n")
     tan_theta: float = _nonneg(0.3, "1", "internal friction tan(theta)")
     stress_scale: float = _pos(1.0, "1", "factor on bond stresses before the failure test")
+    shear_strength: str = _f("strength", "-", "sigma_s_bar = C - tan(theta) x (strength: "
+                             "sigma_n_bar; stress: the corner's normal stress)",
+                             choices=("strength", "stress"))
+    damping_ratio: float = _nonneg(0.0, "1", "viscous damping of each bond end, fraction of "
+                                   "critical")
     freeze_tolerance: float = _nonneg(1e-3, "m", "largest face gap bridged at freezing")
 
 
@@ -191,13 +198,22 @@ def _collision():
         output=Output(path="output/collision.h5", snapshot_interval=1.0))
 
 
+#: The floe-scale calibration of the field experiments (§3.2, §3.3), argued in
+#: docs/model.md §7: a softer energy function (its length scale) and a ridging
+#: pressure k_r h of Hibler's P* = 27.5 kPa for 1 m ice, in place of Table 2's 8 MPa.
+FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4)
+
+
 def _ridging():
-    return Config(name="ridging", wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
+    return Config(name="ridging", contact=Contact(**FIELD_CONTACT),
+                  wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
+                  domain=Domain(shrink=0.05),
                   time=Time(t_end=14000.0), output=Output(path="output/ridging.h5"))
 
 
 def _shear():
-    return Config(name="shear", bond=Bond(enabled=True),
+    return Config(name="shear", contact=Contact(**FIELD_CONTACT),
+                  bond=Bond(enabled=True, stress_scale=20.0),
                   wind=Flow(kind="shear", speed=10.0, direction_deg=0.0),
                   domain=Domain(walls=("left", "right")),
                   time=Time(t_end=10000.0), output=Output(path="output/shear.h5"))

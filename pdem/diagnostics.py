@@ -30,7 +30,19 @@ UNITS = {
     "viscoelastic_force": "N",
     "ridging_force": "N",
     "contact_power": "W",
+    "ridge_length": "m",
+    "n_bonds": "1",
+    "n_broken_bonds": "1",
+    "n_leads": "1",
+    "lead_length": "m",
+    "bond_energy": "J",
+    "bond_stress_ratio": "1",
 }
+
+
+#: Units of the per-snapshot ridge table (pdem.mechanics.ContactMechanics.ridges).
+RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": "1",
+               "length": "m", "width": "m"}
 
 
 def kinetic_energy(floes) -> tuple[float, float]:
@@ -41,15 +53,53 @@ def kinetic_energy(floes) -> tuple[float, float]:
     return trans, rot
 
 
+def failed_bonds(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+    """Ids and failure times (s) of every bond failed so far, over all ranks, sorted
+    by id (each failure is recorded once, by the rank that owned floe A)."""
+    b = sim.bonds
+    if b is None:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    ids = np.asarray(b.failed_ids, dtype=np.int64)
+    times = np.asarray(b.failed_times, dtype=np.float64)
+    if sim.comm is not None and sim.comm.Get_size() > 1:
+        ids = np.concatenate(sim.comm.allgather(ids))
+        times = np.concatenate(sim.comm.allgather(times))
+    order = np.argsort(ids, kind="stable")
+    return ids[order], times[order]
+
+
+def lead_statistics(network, failed_ids: np.ndarray) -> tuple[int, float]:
+    """Number of leads and their total length (m): a lead is a connected chain of
+    failed bonds, joined where they share a face end (a Voronoi vertex)."""
+    if len(failed_ids) == 0:
+        return 0, 0.0
+    from pdem.kernels.bonds import count_components
+
+    v0 = np.ascontiguousarray(network.vertex_0[failed_ids])
+    v1 = np.ascontiguousarray(network.vertex_1[failed_ids])
+    parent = np.zeros(len(network.vertex_xy) + 1, dtype=np.int64)
+    n = count_components(v0, v1, len(v0), parent)
+    return int(n), float(network.length[failed_ids].sum())
+
+
 def record(sim: Simulation) -> dict[str, float | int]:
     """The diagnostics of the current state, reduced over the simulation's ranks."""
     trans, rot = kinetic_energy(sim.owned_floes)
     st = sim.contact_stats
+    bs = sim.bond_stats
     sums = [trans, rot, st.normal_force, st.viscoelastic_force, st.ridging_force,
-            st.contact_power]
-    counts = [st.n_contacts, st.n_wall_contacts, st.n_ridges, st.n_yielding]
+            st.contact_power, st.ridge_length, bs.energy]
+    counts = [st.n_contacts, st.n_wall_contacts, st.n_ridges, st.n_yielding, bs.n_bonds]
     sums = sim.reduce_sum(sums)
     counts = sim.reduce_sum(counts)
+    ratio = bs.max_stress_ratio
+    if sim.comm is not None and sim.comm.Get_size() > 1:
+        from mpi4py import MPI
+
+        ratio = sim.comm.allreduce(ratio, op=MPI.MAX)
+    ids, _ = failed_bonds(sim)
+    n_leads, lead_length = (lead_statistics(sim.bonds.network, ids) if sim.bonds is not None
+                            else (0, 0.0))
     return {
         "time": sim.time,
         "step": sim.iteration,
@@ -65,4 +115,11 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "viscoelastic_force": sums[3],
         "ridging_force": sums[4],
         "contact_power": sums[5],
+        "ridge_length": sums[6],
+        "n_bonds": int(counts[4]),
+        "n_broken_bonds": int(len(ids)),
+        "n_leads": n_leads,
+        "lead_length": lead_length,
+        "bond_energy": sums[7],
+        "bond_stress_ratio": ratio,
     }

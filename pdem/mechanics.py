@@ -13,7 +13,8 @@ import numpy as np
 from pdem.config import Config
 from pdem.contact import CellList
 from pdem.floes import FloeSet
-from pdem.kernels.contact import NCOL, pair_geometry, wall_geometry
+from pdem.kernels.bonds import drop_bonded
+from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
     NFCOL,
     accumulate,
@@ -45,6 +46,7 @@ class ContactStats:
     viscoelastic_force: float = 0.0
     ridging_force: float = 0.0
     contact_power: float = 0.0
+    ridge_length: float = 0.0
     dt_critical: float = np.inf
     counted: int = 0  # contacts of the table counted here (floe A owned)
 
@@ -70,7 +72,7 @@ class ContactMechanics:
     def __init__(self, config: Config, walls: Walls) -> None:
         c = config.contact
         self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
-                       bool(c.ridging))
+                       bool(c.ridging), float(c.energy_length or 0.0))
         self.walls = walls
         self.cells = CellList()
         self.pairs = ContactTable()
@@ -80,12 +82,15 @@ class ContactMechanics:
         self.nw = 0
 
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
-               mz: np.ndarray, owned: np.ndarray | None = None) -> ContactStats:
+               mz: np.ndarray, owned: np.ndarray | None = None,
+               bonded: tuple[np.ndarray, np.ndarray, int] | None = None) -> ContactStats:
         """Add this step's contact forces (N) and moments (N m) to fx, fy, mz.
 
         owned (int8 per floe, None: all): the floes this rank owns; the others are
         ghosts. Only pairs with an owned floe are computed, wall contacts only for
         owned floes, and the statistics count a pair where its floe A is owned.
+        bonded: sorted keys (gid_a, gid_b, count) of intact bonds; those pairs feel
+        no contact force and are skipped.
         """
         f = floes
         nf = f.n
@@ -102,6 +107,8 @@ class ContactMechanics:
             pi[:] = pi[order]
             pj[:] = pj[order]
         npair = keep_owned_pairs(pi, pj, npair, owned)
+        if bonded is not None and bonded[2]:
+            npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
         geom = self.buf.get("geom", npair, cols=NCOL)
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
         known = self.buf.get("known", npair, dtype=np.int8)
@@ -133,13 +140,13 @@ class ContactMechanics:
                                       self.wib, f, dt, fx, fy, mz, wstats, owned)
             stats.n_wall_contacts = wstats.counted
             for name in ("n_ridges", "n_yielding", "normal_force", "viscoelastic_force",
-                         "ridging_force", "contact_power"):
+                         "ridging_force", "contact_power", "ridge_length"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
-        k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging = self.params
+        k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging, ell = self.params
         dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
                                     f.u, f.v, f.omega, k_ne, k_np, k_r, eta, m, kappa, k_s,
-                                    ridging)
+                                    ridging, ell)
         stats.dt_critical = min(stats.dt_critical, dt_app)
         return stats
 
@@ -156,10 +163,10 @@ class ContactMechanics:
     def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats, owned):
         out = self.buf.get(tag + "force", n, cols=NFCOL)
         st = table.state
-        k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging = self.params
+        k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
-                       k_s, ridging, dt, out)
+                       k_s, ridging, ell, dt, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
@@ -167,5 +174,35 @@ class ContactMechanics:
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
         (stats.n_ridges, stats.n_yielding, stats.normal_force, stats.viscoelastic_force,
          stats.ridging_force, stats.contact_power, stats.counted,
-         stats.dt_critical) = summarize(out, n, st[:, VP], ia, owned)
+         stats.dt_critical, stats.ridge_length) = summarize(out, n, st[:, VP], ia, owned, geom)
         return out
+
+    def ridges(self, gid: np.ndarray, owned: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """This step's ridges (contacts with a ridged volume, floe A owned), paper §3.2:
+        position (m), unit normal, length L_r = |S_n|/h and width W_r = V_c/(h L_r) (m),
+        the floe pair (gid_b = -1 - wall index for a wall)."""
+        parts = []
+        for n, geom, ia, ib, table, wall in (
+                (self.n, getattr(self, "geom", None), getattr(self, "ia", None),
+                 getattr(self, "ib", None), self.pairs, False),
+                (self.nw, getattr(self, "wgeom", None), getattr(self, "wia", None),
+                 getattr(self, "wib", None), self.wall_pairs, True)):
+            if not n:
+                continue
+            g = geom[:n]
+            a = ia[:n]
+            m = table.state[:n, VP] > 0.0
+            if owned is not None:
+                m &= owned[a] != 0
+            g = g[m]
+            s = np.hypot(g[:, SX], g[:, SY])
+            h = g[:, VOL] / g[:, AREA]
+            gb = (-1 - table.key_b[:n][m]) if wall else gid[ib[:n][m]]
+            parts.append(dict(gid_a=gid[a[m]], gid_b=gb, x=g[:, CPX], y=g[:, CPY],
+                              nx=g[:, SX] / s, ny=g[:, SY] / s, length=s / h,
+                              width=g[:, VOL] / s))
+        keys = ("gid_a", "gid_b", "x", "y", "nx", "ny", "length", "width")
+        if not parts:
+            return {k: np.zeros(0, dtype=np.int64 if k.startswith("gid") else np.float64)
+                    for k in keys}
+        return {k: np.concatenate([p[k] for p in parts]) for k in keys}

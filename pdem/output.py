@@ -25,7 +25,8 @@ from h5py import h5fd, h5p, h5s
 
 from pdem.diagnostics import UNITS
 
-__all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_diagnostics", "open_output"]
+__all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_bonds", "open_diagnostics",
+           "open_output", "open_table", "table_at"]
 
 #: Value of the root attribute ``format``.
 FORMAT = "pdem-output-1"
@@ -325,6 +326,68 @@ class OutputFile:
             d.resize((k + 1,))
             self._put_root(d, k, record[name])
 
+    def write_bonds(self, network: Any) -> None:
+        """Write the frozen bonds once (collective; the network is the same on every
+        rank, rank 0 writes): group /bond, one row per bond id."""
+        from pdem.kernels import bonds as kb
+
+        g = self._h5.create_group("bond")
+        r = network.rows
+        cols = {
+            "gid_a": (network.gid_a, "1", "floe A (smaller global id)"),
+            "gid_b": (network.gid_b, "1", "floe B"),
+            "vertex_0": (r[:, kb.BV0].astype(np.int64), "1", "face end 0 (vertex id)"),
+            "vertex_1": (r[:, kb.BV1].astype(np.int64), "1", "face end 1 (vertex id)"),
+            "length": (r[:, kb.LENGTH], "m", "frozen face length"),
+            "lever": (r[:, kb.LEVER], "m", "L: sum of centroid-to-face distances"),
+            "thickness": (r[:, kb.THICK], "m", "bond thickness"),
+        }
+        for k, name in enumerate(("a_x0", "a_y0", "a_x1", "a_y1")):
+            cols[name] = (r[:, kb.AX0 + k], "m", "face end in floe A's body frame")
+        for name, (values, unit, long_name) in cols.items():
+            values = np.ascontiguousarray(values)
+            d = g.create_dataset(name, shape=values.shape, dtype=values.dtype)
+            _label(d, unit, long_name)
+            if values.size:
+                self._put_root(d, 0, values)
+        xy = np.ascontiguousarray(network.vertex_xy)
+        for k, name in enumerate(("vertex_x", "vertex_y")):
+            d = g.create_dataset(name, shape=(len(xy),), dtype="f8")
+            _label(d, "m", f"face end {name[-1]} at freezing")
+            if len(xy):
+                self._put_root(d, 0, xy[:, k])
+        self.flush()
+
+    def write_table(self, name: str, time: float, columns: dict[str, Any],
+                    units: dict[str, str] | None = None) -> None:
+        """Append one snapshot of a table (collective; every rank passes the same,
+        already gathered rows; rank 0 writes), stored as a contiguous ragged array:
+        /<name>/time and /<name>/row_size per snapshot, /<name>/<column> per row."""
+        h = self._h5
+        cols = {k: np.ascontiguousarray(v) for k, v in columns.items()}
+        n = len(next(iter(cols.values()))) if cols else 0
+        if name not in h:
+            g = h.create_group(name)
+            for meta, dtype, unit in (("time", "f8", "s"), ("row_size", "i8", "1")):
+                d = g.create_dataset(meta, shape=(0,), maxshape=(None,), chunks=(256,),
+                                     dtype=dtype)
+                _label(d, unit, "snapshot time" if meta == "time" else "rows per snapshot")
+            for col, v in cols.items():
+                d = g.create_dataset(col, shape=(0,), maxshape=(None,), chunks=(4096,),
+                                     dtype="i8" if v.dtype.kind in "iu" else "f8")
+                _label(d, (units or {}).get(col, "1"), col.replace("_", " "))
+        g = h[name]
+        k = g["time"].shape[0]
+        for meta, value in (("time", float(time)), ("row_size", n)):
+            g[meta].resize((k + 1,))
+            self._put_root(g[meta], k, value)
+        start = int(g[next(iter(cols))].shape[0]) if cols else 0
+        for col, v in cols.items():
+            g[col].resize((start + n,))
+            if n:
+                self._put_root(g[col], start, v)
+        self.flush()
+
     # -- closing ---------------------------------------------------------------
 
     def flush(self) -> None:
@@ -431,3 +494,30 @@ def open_diagnostics(path: str | os.PathLike) -> xr.Dataset:
                               attrs=_attrs(f))
         data = {n: _var("time", d) for n, d in g.items() if n != "time"}
         return xr.Dataset(data, coords={"time": _var("time", g["time"])}, attrs=_attrs(f))
+
+
+def open_bonds(path: str | os.PathLike) -> xr.Dataset:
+    """The frozen bonds of an output file (dim ``bond``; face end points ``vertex``)."""
+    with _open(path, ("bond/gid_a",)) as f:
+        g = f["bond"]
+        data = {n: _var("vertex" if n.startswith("vertex_") and n[-1] in "xy" else "bond", d)
+                for n, d in g.items()}
+        return xr.Dataset(data, attrs=_attrs(f))
+
+
+def open_table(path: str | os.PathLike, name: str) -> xr.Dataset:
+    """A per-snapshot table (``ridge``, ``broken_bond``) as a ragged Dataset: dim
+    ``snapshot`` (time, row_size) and dim ``row`` (the columns); see table_at."""
+    with _open(path, (f"{name}/time",)) as f:
+        g = f[name]
+        data = {n: _var("snapshot" if n in ("time", "row_size") else "row", d)
+                for n, d in g.items()}
+        return xr.Dataset(data, attrs=_attrs(f))
+
+
+def table_at(table: xr.Dataset, k: int) -> xr.Dataset:
+    """Rows of snapshot k of a table from open_table."""
+    sizes = table["row_size"].values
+    k = range(len(sizes))[k]
+    start = int(sizes[:k].sum())
+    return table.drop_vars(["time", "row_size"]).isel(row=slice(start, start + int(sizes[k])))

@@ -12,6 +12,7 @@ writers run on schedules (`TimeInterval`, `IterationInterval`).
 
 from __future__ import annotations
 
+import copy
 import math
 import sys
 import time as wallclock
@@ -21,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pdem import diagnostics
+from pdem.diagnostics import RIDGE_UNITS, failed_bonds
+from pdem.bonds import BondMechanics, BondNetwork, BondStats, BondTable, freeze
 from pdem.config import Config
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
@@ -92,12 +95,14 @@ class Simulation:
     (default still); comm: an MPI communicator for global reductions (None:
     this process alone); exchange: a pdem.parallel.exchange.FloeExchange when
     the basin is split over ranks (then `floes` are this rank's owned floes,
-    ghosts are refreshed and floes migrate every step).
+    ghosts are refreshed and floes migrate every step); bonds: the frozen bonds
+    of the whole run (pdem.bonds.freeze of all floes; with bond.enabled and no
+    bonds given, the floes passed here are frozen, which needs a single rank).
     """
 
     def __init__(self, floes: FloeSet, config: Config, *, walls: Walls | None = None,
                  wind: Flow | None = None, current: Flow | None = None, comm=None,
-                 exchange=None) -> None:
+                 exchange=None, bonds: BondNetwork | None = None) -> None:
         self.floes = floes
         self.exchange = exchange
         if exchange is not None and comm is None:
@@ -108,6 +113,9 @@ class Simulation:
         self.current = current if current is not None else ZeroFlow()
         self.comm = comm
         self.mechanics = ContactMechanics(config, self.walls)
+        self._local_gid, self._owned = floes.gid, None
+        self.bond_stats = BondStats()
+        self.bonds = self._bond_mechanics(bonds)
         d = config.drag
         self.c_air = 0.5 * d.c_a * d.rho_a if d.enabled else 0.0
         self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
@@ -128,6 +136,18 @@ class Simulation:
         """The floes this rank owns (all of them on one rank)."""
         return self.floes
 
+    def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
+        if not self.config.bond.enabled:
+            return None
+        if network is None:
+            if self.exchange is not None:
+                raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
+                                 "freeze of the whole floe field, before decomposing)")
+            network = freeze(self.floes, self.config.bond.freeze_tolerance)
+        mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
+        self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
+        return mech
+
     def add_callback(self, fn: Callable[[Simulation], None], schedule) -> None:
         """Call fn(sim) at the start and then on the schedule."""
         self._callbacks.append(_Scheduled(fn, schedule))
@@ -141,9 +161,17 @@ class Simulation:
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
                          f.floe_id)
 
+        if self.bonds is not None:
+            out.write_bonds(self.bonds.network)
+
         def snapshot(sim: Simulation) -> None:
             g = sim.owned_floes
             out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega)
+            out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
+            if sim.bonds is not None:
+                ids, times = failed_bonds(sim)
+                out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
+                                {"time_broken": "s"})
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()
@@ -155,6 +183,17 @@ class Simulation:
             self.add_callback(snapshot, snapshots)
         if diagnostics is not None:
             self.add_callback(record, diagnostics)
+
+    def ridge_table(self) -> dict[str, np.ndarray]:
+        """The ridges of the last step over all ranks (pdem.mechanics.ContactMechanics.
+        ridges), sorted by (gid_a, gid_b): the same on every rank."""
+        owned = getattr(self, "_owned", None)
+        t = self.mechanics.ridges(self._local_gid, owned)
+        if self.comm is not None and self.comm.Get_size() > 1:
+            parts = self.comm.allgather(t)
+            t = {k: np.concatenate([p[k] for p in parts]) for k in t}
+        order = np.lexsort((t["gid_b"], t["gid_a"]))
+        return {k: v[order] for k, v in t.items()}
 
     def reduce_sum(self, values: list[float]) -> list[float]:
         """Element-wise sum over ranks (identity on one process)."""
@@ -177,8 +216,13 @@ class Simulation:
         if t.dt:
             return float(t.dt)
         probe = ContactMechanics(self.config, self.walls)
-        *_, stats = self._contact_forces(1e-300, probe)
-        return self._reduce_min(min(t.dt_max, t.dt_safety * stats.dt_critical))
+        bonds = self.bonds
+        if bonds is not None:  # a throw-away copy: the probe must not change bond state
+            table = copy.deepcopy(bonds.table)
+            bonds = BondMechanics(self.config, bonds.network, table)
+        *_, stats, bstats = self._forces(1e-300, probe, bonds)
+        crit = min(stats.dt_critical, bstats.dt_critical)
+        return self._reduce_min(min(t.dt_max, t.dt_safety * crit))
 
     def _next_dt(self) -> float:
         """dt_safety × the smallest critical step of the contacts and of the contacts
@@ -187,7 +231,8 @@ class Simulation:
         t = self.config.time
         if t.dt:
             return float(t.dt)
-        dt = min(t.dt_max, t.dt_safety * self.contact_stats.dt_critical, 2.0 * self.dt)
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        dt = min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
         return self._reduce_min(dt)
 
     # ------------------------------------------------------------------ step
@@ -200,30 +245,42 @@ class Simulation:
             self._work[name] = a
         return a[:n]
 
-    def _contact_forces(self, dt: float, mechanics: ContactMechanics | None = None):
-        """Contact forces on the owned floes: (fx, fy, mz) of length floes.n and the stats."""
+    def _forces(self, dt: float, mechanics: ContactMechanics | None = None,
+                bonds: BondMechanics | None = None):
+        """Bond and contact forces on the owned floes: (fx, fy, mz) of length floes.n,
+        the contact stats and the bond stats. Bonds act first (a bond that fails this
+        step lets its pair interact by contact at once); intact bonded pairs feel no
+        contact force."""
         mech = self.mechanics if mechanics is None else mechanics
+        bonds = self.bonds if mechanics is None else bonds
         f = self.floes
         if self.exchange is None:
-            fx, fy, mz = (self._array(k, f.n) for k in ("fx", "fy", "mz"))
-            fx[:] = 0.0
-            fy[:] = 0.0
-            mz[:] = 0.0
-            return fx, fy, mz, mech.forces(f, dt, fx, fy, mz)
-        ghosts = self.exchange.ghosts(f)
-        local, owned = self.exchange.local_view(f, ghosts)
+            local, owned = f, None
+        else:
+            ghosts = self.exchange.ghosts(f)
+            local, owned = self.exchange.local_view(f, ghosts)
+            owned = owned.astype(np.int8)
+        if mechanics is None:  # the state the ridge table refers to
+            self._local_gid, self._owned = local.gid, owned
         lfx, lfy, lmz = (self._array(k, local.n) for k in ("lfx", "lfy", "lmz"))
         lfx[:] = 0.0
         lfy[:] = 0.0
         lmz[:] = 0.0
-        stats = mech.forces(local, dt, lfx, lfy, lmz, owned.astype(np.int8))
+        bstats = BondStats()
+        bonded = None
+        if bonds is not None:
+            bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned)
+            bonded = bonds.pair_keys()
+        stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded)
+        if owned is None:
+            return lfx, lfy, lmz, stats, bstats
         idx = np.flatnonzero(owned)
-        return lfx[idx], lfy[idx], lmz[idx], stats
+        return lfx[idx], lfy[idx], lmz[idx], stats, bstats
 
     def step(self) -> None:
         """Advance the state by one time step of length self.dt."""
         dt = self.dt
-        fx, fy, mz, self.contact_stats = self._contact_forces(dt)
+        fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt)
         f = self.floes
         if self.c_air or self.c_water:
             ua, va, uw, vw = (self._array(k, f.n) for k in ("ua", "va", "uw", "vw"))
@@ -239,8 +296,10 @@ class Simulation:
         if self.exchange is not None:
             recut = self._rebalance_if_due()
             m = self.mechanics
-            self.floes = self.exchange.migrate(
-                self.floes, [(m.pairs, False), (m.wall_pairs, True)], anywhere=recut)
+            tables = [(m.pairs, False), (m.wall_pairs, True)]
+            if self.bonds is not None:
+                tables.append((self.bonds.table, False))
+            self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
         self.dt = self._next_dt()

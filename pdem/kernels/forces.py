@@ -3,8 +3,9 @@
 Units follow docs/model.md. With h the contact thickness min(h_A, h_B) (m),
 V the contact volume (m^3) and S = |S_n| (m^2):
 
-- elastic energy  ω(V) = k_ne h^(4-3m) V^m (J), so the elastic force is
-  F_e(V) = ω'(V) S = m k_ne h^(4-3m) V^(m-1) S (N); for h = 1 m this is the
+- elastic energy  ω(V) = k_ne l^(4-3m) V^m (J), so the elastic force is
+  F_e(V) = ω'(V) S = m k_ne l^(4-3m) V^(m-1) S (N), with l the energy length
+  (contact.energy_length; unset: l = h); for l = h = 1 m this is the
   paper's eq 6 with its SI values verbatim;
 - viscoelastic branch (eq 14): F_ve = F_e(V) + η dV/dt;
 - ridging branch (eq 15): the same Kelvin–Voigt element (k_ne, η) in series
@@ -81,7 +82,7 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
-                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, dt, out):
+                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, out):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
@@ -92,6 +93,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     FVE viscoelastic branch, FRG ridging branch, FT tangential force
     magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
     contact (s), WORK the power of the contact force on the pair (W).
+    ell: the length scale of the energy function (m; 0: the contact thickness h).
     """
     for p in range(n):
         for c_ in range(NFCOL):
@@ -112,16 +114,32 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         nx = sx / s
         ny = sy / s
         dvdt = geom[p, DVDT]
-        c = m * k_ne * h ** (4.0 - 3.0 * m)
-        f_ve = _elastic(vol, c, m, s) + eta * dvdt
+        c = m * k_ne * (ell if ell > 0.0 else h) ** (4.0 - 3.0 * m)
+        # Effective inverse mass of the pair along n, rotation about both centroids.
+        cx = geom[p, CPX]
+        cy = geom[p, CPY]
+        rax = cx - x[a]
+        ray = cy - y[a]
+        inv_m = 1.0 / mass[a] + (rax * ny - ray * nx) ** 2 / inertia[a]
+        if b >= 0:
+            rbx = cx - x[b]
+            rby = cy - y[b]
+            inv_m += 1.0 / mass[b] + (rbx * ny - rby * nx) ** 2 / inertia[b]
+        else:
+            rbx = 0.0
+            rby = 0.0
+        # The dashpot η dV/dt, taken implicitly in the pair's normal velocity
+        # (docs/model.md §5): η_dt = η / (1 + dt η S inv_m) -> η as dt -> 0.
+        eta_dt = eta / (1.0 + dt * eta * s * inv_m)
+        f_ve = _elastic(vol, c, m, s) + eta_dt * dvdt
         f_n = f_ve
         ve = vol
         if ridging:
             ve = vol - vp[p]
-            f_tr = _elastic(ve, c, m, s) + eta * dvdt if ve > 0.0 else 0.0
+            f_tr = _elastic(ve, c, m, s) + eta_dt * dvdt if ve > 0.0 else 0.0
             f_y0 = k_r * h * s
             if f_tr > f_y0 + k_np * vp[p]:
-                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta, dt, k_np, f_y0)
+                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_dt, dt, k_np, f_y0)
                 vp[p] = vpn
                 f_rg = f_y0 + k_np * vpn
                 ve = vol - vpn
@@ -135,20 +153,12 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         out[p, FN] = f_n
 
         # Relative velocity of B with respect to A at the contact point.
-        cx = geom[p, CPX]
-        cy = geom[p, CPY]
-        rax = cx - x[a]
-        ray = cy - y[a]
         vax = u[a] - omega[a] * ray
         vay = v[a] + omega[a] * rax
         if b >= 0:
-            rbx = cx - x[b]
-            rby = cy - y[b]
             vbx = u[b] - omega[b] * rby
             vby = v[b] + omega[b] * rbx
         else:
-            rbx = 0.0
-            rby = 0.0
             vbx = 0.0
             vby = 0.0
         vrx = vbx - vax
@@ -203,16 +213,13 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
 
         # Critical step: elastic stiffness at the volume one step ahead (capped
         # at the yield volume while ridging), with the pair's effective mass
-        # including rotation about both centroids.
-        inv_m = 1.0 / mass[a] + (rax * ny - ray * nx) ** 2 / inertia[a]
-        if b >= 0:
-            inv_m += 1.0 / mass[b] + (rbx * ny - rby * nx) ** 2 / inertia[b]
+        # including rotation about both centroids; the dashpot is implicit.
         v_eval = max(ve, 0.0) + abs(dvdt) * dt
         if ridging and m > 1.0:
             f_cap = k_r * h * s + k_np * vp[p]
             v_y = (f_cap / (c * s)) ** (1.0 / (m - 1.0))
             v_eval = min(v_eval, v_y)
-        out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, m, s) * s + k_t, eta * s, inv_m)
+        out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, m, s) * s + k_t, 0.0, inv_m)
 
 
 @njit(cache=True)
@@ -229,36 +236,36 @@ def _critical_step(k, c_d, inv_m):
 
 
 @njit(cache=True)
-def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging):
+def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell):
     """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
 
     The deepest contact volume they can reach, V_max, takes all their relative
-    kinetic energy into elastic energy (k_ne h^(4-3m) V^m = ½ v² / inv_m), or
-    stops at the yield volume h^3 (k_r/(m k_ne))^(1/(m-1)) while ridging; the
-    contact surface is at most s (m^2).
+    kinetic energy into elastic energy (k_ne l^(4-3m) V^m = ½ v² / inv_m), or
+    stops at the yield volume, where m k_ne l^(4-3m) V^(m-1) = k_r h, while
+    ridging; the contact surface is at most s (m^2); l = ell, or h when ell = 0.
     """
     e = 0.5 * speed * speed / inv_m
     if e <= 0.0:
         return 1e300
+    lh = ell if ell > 0.0 else h
+    kh = k_ne * lh ** (4.0 - 3.0 * m)
     if m == 3.0:
-        kh = k_ne / (h * h * h * h * h)
         v_max = (e / kh) ** (1.0 / 3.0)
         if ridging:
-            v_max = min(v_max, h * h * h * (k_r / (3.0 * k_ne)) ** 0.5)
+            v_max = min(v_max, (k_r * h / (3.0 * kh)) ** 0.5)
     else:
-        kh = k_ne * h ** (4.0 - 3.0 * m)
         v_max = (e / kh) ** (1.0 / m)
         if ridging and m > 1.0:
-            v_max = min(v_max, h * h * h * (k_r / (m * k_ne)) ** (1.0 / (m - 1.0)))
+            v_max = min(v_max, (k_r * h / (m * kh)) ** (1.0 / (m - 1.0)))
     width = v_max / s
     wk = width ** 0.5 if kappa == 1.5 else width ** (kappa - 1.0)
     k_t = k_s * (s / h) * wk
-    return _critical_step(_elastic_slope(v_max, m * kh, m, s) * s + k_t, eta * s, inv_m)
+    return _critical_step(_elastic_slope(v_max, m * kh, m, s) * s + k_t, 0.0, inv_m)
 
 
 @njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, omega,
-                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging):
+                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h."""
@@ -274,13 +281,13 @@ def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, ome
         inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
                  + r[j] * r[j] / inertia[j])
         best = min(best, _approach_step(hc, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa,
-                                        k_s, ridging))
+                                        k_s, ridging, ell))
     for k in range(nwall):
         f = wf[k]
         speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
         inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
         best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, k_ne, k_np, k_r,
-                                        eta, m, kappa, k_s, ridging))
+                                        eta, m, kappa, k_s, ridging, ell))
     return best
 
 
@@ -331,11 +338,12 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
 
 
 @njit(cache=True)
-def summarize(out, n, vp, ia, owned):
+def summarize(out, n, vp, ia, owned, geom):
     """Sums over the n contact-force rows whose floe A (ia) is owned (owned[a] != 0,
     so a pair that two ranks both compute counts once): (ridges with V_p > 0,
     contacts yielding, ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W)), the number counted,
-    and the smallest critical step of all n rows (s)."""
+    the smallest critical step of all n rows (s) and the total length of the
+    ridges, Σ L_r = Σ |S_n|/h (m, paper §3.2)."""
     ridges = 0
     yielding = 0
     fn = 0.0
@@ -344,6 +352,7 @@ def summarize(out, n, vp, ia, owned):
     work = 0.0
     dtc = 1e300
     counted = 0
+    ridge_length = 0.0
     for p in range(n):
         dtc = min(dtc, out[p, DTC])
         if owned[ia[p]] == 0:
@@ -351,10 +360,12 @@ def summarize(out, n, vp, ia, owned):
         counted += 1
         if vp[p] > 0.0:
             ridges += 1
+            s = (geom[p, SX] ** 2 + geom[p, SY] ** 2) ** 0.5
+            ridge_length += s * geom[p, AREA] / geom[p, VOL]
         if out[p, PLASTIC] != 0.0:
             yielding += 1
         fn += out[p, FN]
         fve += out[p, FVE]
         frg += out[p, FRG]
         work += out[p, WORK]
-    return ridges, yielding, fn, fve, frg, work, counted, dtc
+    return ridges, yielding, fn, fve, frg, work, counted, dtc, ridge_length

@@ -1,0 +1,157 @@
+"""Paper §3.3, the main job: leads and ridges in a frozen cover under a shear wind.
+
+A 100 km cover of 1 m ice, 1,000 Voronoi floes frozen together along every
+shared face, walls on the left and right, no current, a wind along x that
+varies linearly in y from +10 m/s at the top to -10 m/s at the bottom, 10,000 s.
+Default: one run with the normal bond strength bond.sigma_n = 50 kPa
+(C = 2 sigma_n, tan(theta) = 0.3). ``--sweep`` runs the paper's five strengths
+30, 50, 70, 90 and 110 kPa; on P >= 2 ranks the ranks split into groups that run
+the strengths side by side (an ensemble on sub-communicators).
+
+Writes ``<output>.h5`` (or ``<output>_<k>kPa.h5`` per strength with ``--sweep``)
+and the figures ``<output>_cover.png`` (Fig. 12: the cover with its leads and
+ridges at the end), ``<output>_leads.png`` (Fig. 13: lead count against time)
+and ``<output>_ridges.png`` (Fig. 14: ridge count against time).
+
+    mpirun -n 2 python drivers/shear.py [--sweep] [--t-end 10000] [--set bond.sigma_n=70e3]
+"""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from pdem import cli, config
+from pdem.experiments import run
+
+PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
+
+
+def case_path(output: Path, sigma_n: float, sweep: bool) -> Path:
+    if not sweep:
+        return output
+    return output.with_name(f"{output.stem}_{sigma_n / 1e3:g}kPa{output.suffix or '.h5'}")
+
+
+def figure_path(output: Path, fig: str) -> Path:
+    return output.with_name(f"{output.stem}_{fig}.png")
+
+
+def reporter(label: str, every: float, quiet: bool):
+    """A progress line on stdout every `every` s of model time (rank 0 of the group)."""
+    state = {"next": 0.0, "t0": time.perf_counter()}
+
+    def report(rec: dict) -> None:
+        if quiet or rec["time"] < state["next"]:
+            return
+        state["next"] += every
+        wall = time.perf_counter() - state["t0"]
+        print(f"[{label}] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt {rec['dt']:.3g} s"
+              f"  broken bonds {rec['n_broken_bonds']:5d}  leads {rec['n_leads']:4d}"
+              f"  ridges {rec['n_ridges']:4d}  wall {wall:6.1f} s", flush=True)
+
+    return report
+
+
+def first_time(rec: list[dict], name: str) -> float:
+    t = [r["time"] for r in rec if r[name] > 0]
+    return t[0] if t else float("nan")
+
+
+def summary(sigma: float, rec: list[dict], wall: float, n_floes: int) -> str:
+    last = rec[-1]
+    steps = last["step"]
+    return (f"  sigma_n = {sigma / 1e3:5.0f} kPa: first fracture {first_time(rec, 'n_broken_bonds'):7.0f} s,"
+            f" first ridge {first_time(rec, 'n_ridges'):7.0f} s; at {last['time']:.0f} s:"
+            f" {last['n_leads']} leads ({last['n_broken_bonds']} broken bonds,"
+            f" {last['lead_length'] / 1e3:.0f} km), {last['n_ridges']} ridges"
+            f" ({last['ridge_length'] / 1e3:.0f} km); {steps} steps in {wall:.0f} s,"
+            f" {steps * n_floes / max(wall, 1e-9):.3g} floe-steps/s")
+
+
+def figures(paths: dict[float, Path], output: Path) -> list[Path]:
+    """Figs 12-14 from the output files (rank 0)."""
+    from matplotlib.figure import Figure
+
+    from pdem import open_diagnostics
+    from pdem.plotting import plot_cover, plot_series
+
+    written = []
+    n = len(paths)
+    fig = Figure(figsize=(4.2 * n + 0.5, 4.6), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, n))
+    for ax, (sigma, path) in zip(axes, paths.items(), strict=True):
+        seg = plot_cover(ax, path, -1, title="")
+        ax.set_title(f"σn = {sigma / 1e3:g} kPa, t = {seg['time']:.0f} s\n"
+                     f"blue: leads, red: ridges", fontsize=9)
+    fig.suptitle("Fig. 12: leads and ridges in a frozen cover under a shear wind")
+    p = figure_path(output, "cover")
+    fig.savefig(p, dpi=130)
+    written.append(p)
+    diags = {f"{s / 1e3:g} kPa": open_diagnostics(path) for s, path in paths.items()}
+    for name, fig_no, label in (("n_leads", 13, "leads"), ("n_ridges", 14, "ridges")):
+        fig = Figure(figsize=(6.5, 4.2), layout="constrained")
+        ax = fig.subplots()
+        plot_series(ax, diags, name, ylabel=f"number of {label}")
+        ax.set_title(f"Fig. {fig_no}: number of {label} against time")
+        p = figure_path(output, label)
+        fig.savefig(p, dpi=130)
+        written.append(p)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    def extra(p):
+        p.add_argument("--sweep", action="store_true",
+                       help="run the paper's five bond strengths 30-110 kPa")
+
+    args, cfg = cli.parse(__doc__.splitlines()[0], preset="shear", argv=argv,
+                          add_arguments=extra)
+    world = MPI.COMM_WORLD
+    strengths = list(PAPER_STRENGTHS) if args.sweep else [cfg.bond.sigma_n]
+    paths = {s: case_path(args.output, s, args.sweep) for s in strengths}
+    existing = [str(p) for p in paths.values() if p.exists()]
+    if existing and not args.overwrite:
+        if world.Get_rank() == 0:
+            sys.stderr.write(f"shear: error: {', '.join(existing)} exist(s); pass --overwrite "
+                             "to replace\n")
+        return 2
+    groups = max(1, min(len(strengths), world.Get_size()))
+    color = world.Get_rank() * groups // world.Get_size()
+    comm = world.Split(color, world.Get_rank())
+    mine = strengths[color::groups]
+    results, walls = {}, {}
+    for sigma in mine:
+        case = config.apply_overrides(cfg, [f"bond.sigma_n={sigma!r}"], source="shear")
+        label = f"{sigma / 1e3:g} kPa"
+        quiet = args.quiet or comm.Get_rank() != 0
+        if comm.Get_rank() == 0 and not args.quiet:
+            print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
+                  f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
+        t0 = time.perf_counter()
+        results[sigma] = run(case, output=paths[sigma], overwrite=args.overwrite,
+                             progress=False, driver="shear", comm=comm,
+                             on_record=reporter(label, case.time.output_interval, quiet))
+        walls[sigma] = time.perf_counter() - t0
+    comm.Free()
+    gathered = world.gather((results, walls), root=0)
+    if world.Get_rank() != 0:
+        return 0
+    for res, wl in gathered:
+        for s in res:
+            results.setdefault(s, res[s])
+            walls.setdefault(s, wl[s])
+    print("frozen cover under a shear wind (paper §3.3):")
+    for sigma in strengths:
+        print(summary(sigma, results[sigma], walls[sigma], cfg.domain.n_floes))
+    for p in paths.values():
+        cli.announce_output(p)
+    for p in figures(paths, args.output):
+        cli.announce_output(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,285 @@
+"""Freeze–fracture bonds between floes (paper §2.4): freezing, the bond table, one step.
+
+Freezing (:func:`freeze`) bonds every pair of floes whose faces touch — the
+shared edges of a Voronoi cover, of the convex pieces of a concave floe, or any
+two faces within ``bond.freeze_tolerance`` — and numbers the bonds and the face
+end points (a vertex id is shared by the bonds that meet at a Voronoi vertex,
+so cracks can be followed from bond to bond). :class:`BondTable` keeps the
+intact bonds sorted by (gid A, gid B), like the contact tables, so it crosses
+ranks with the same migration code. :class:`BondMechanics` applies (17)–(19)
+every step and records the bonds that fail (the raw material of leads, see
+pdem.diagnostics).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from pdem.config import Config
+from pdem.floes import FloeSet
+from pdem.geometry import shared_edges
+from pdem.kernels import bonds as kb
+from pdem.kernels.contact import NCOL
+from pdem.kernels.forces import NFCOL, accumulate
+
+__all__ = ["BondMechanics", "BondNetwork", "BondStats", "BondTable", "freeze"]
+
+
+@dataclass
+class BondNetwork:
+    """Every bond frozen at the start (global, the same on every rank).
+
+    rows: (n_bonds, NBCOL) initial bond rows (pdem.kernels.bonds layout), sorted
+    by (gid_a, gid_b); vertex_xy: (n_vertices, 2) positions (m) of the face end
+    points at freezing; the bond id is the row index.
+    """
+
+    gid_a: np.ndarray
+    gid_b: np.ndarray
+    rows: np.ndarray
+    vertex_xy: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of bonds frozen."""
+        return len(self.gid_a)
+
+    @property
+    def vertex_0(self) -> np.ndarray:
+        return self.rows[:, kb.BV0].astype(np.int64)
+
+    @property
+    def vertex_1(self) -> np.ndarray:
+        return self.rows[:, kb.BV1].astype(np.int64)
+
+    @property
+    def length(self) -> np.ndarray:
+        """Face length of each bond (m)."""
+        return self.rows[:, kb.LENGTH]
+
+
+def _vertex_ids(points: np.ndarray, tol: float) -> np.ndarray:
+    """Ids of the points after merging those within tol (m) of each other."""
+    n = len(points)
+    tree = shapely.STRtree(shapely.points(points))
+    qi, qj = tree.query(shapely.points(points), predicate="dwithin", distance=tol)
+    parent = np.arange(n)
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in zip(qi.tolist(), qj.tolist(), strict=True):
+        ri, rj = find(i), find(j)
+        if ri != rj:
+            parent[max(ri, rj)] = min(ri, rj)
+    roots = np.array([find(i) for i in range(n)])
+    _, ids = np.unique(roots, return_inverse=True)
+    return ids.astype(np.int64)
+
+
+def _rotate(px: np.ndarray, py: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c, s = np.cos(theta), np.sin(theta)
+    return c * px - s * py, s * px + c * py
+
+
+def freeze(floes: FloeSet, tol: float) -> BondNetwork:
+    """Bond every pair of floes (all floes of the run, any order) whose faces lie
+    within tol (m) of each other and overlap by more than tol."""
+    verts = floes.world_vertices()
+    ei, ej, p0, p1 = shared_edges(floes.offsets, verts, tol)
+    ga, gb = floes.gid[ei], floes.gid[ej]
+    d = p1 - p0
+    length = np.hypot(d[:, 0], d[:, 1])
+    # p0 -> p1 runs along i's CCW boundary: i on the left, so i -> j is the right normal.
+    nrm = np.stack([d[:, 1], -d[:, 0]], axis=1) / length[:, None]
+    swap = ga > gb
+    ia = np.where(swap, ej, ei)
+    ib = np.where(swap, ei, ej)
+    nrm[swap] *= -1.0
+    ga, gb = floes.gid[ia], floes.gid[ib]
+    order = np.lexsort((gb, ga))
+    ia, ib, ga, gb = ia[order], ib[order], ga[order], gb[order]
+    p0, p1, nrm, length = p0[order], p1[order], nrm[order], length[order]
+    vid = _vertex_ids(np.concatenate([p0, p1]), tol) if len(p0) else np.zeros(0, np.int64)
+    nb = len(ga)
+    rows = np.zeros((nb, kb.NBCOL))
+    rows[:, kb.BID] = np.arange(nb)
+    rows[:, kb.BV0] = vid[:nb]
+    rows[:, kb.BV1] = vid[nb:]
+    for side, idx, col in (("a", ia, kb.AX0), ("b", ib, kb.BX0)):
+        cx, cy, th = floes.x[idx], floes.y[idx], floes.theta[idx]
+        for e, pt in enumerate((p0, p1)):
+            bx, by = _rotate(pt[:, 0] - cx, pt[:, 1] - cy, -th)
+            rows[:, col + 2 * e] = bx
+            rows[:, col + 2 * e + 1] = by
+        nx, ny = _rotate(nrm[:, 0], nrm[:, 1], -th)
+        ncol = kb.NAX if side == "a" else kb.NBX
+        rows[:, ncol] = nx
+        rows[:, ncol + 1] = ny
+    lever = (np.abs((floes.x[ia] - p0[:, 0]) * nrm[:, 0] + (floes.y[ia] - p0[:, 1]) * nrm[:, 1])
+             + np.abs((floes.x[ib] - p0[:, 0]) * nrm[:, 0]
+                      + (floes.y[ib] - p0[:, 1]) * nrm[:, 1]))
+    rows[:, kb.LEVER] = lever
+    rows[:, kb.LENGTH] = length
+    rows[:, kb.THICK] = np.minimum(floes.h[ia], floes.h[ib])
+    rows[:, kb.INT0] = 2.0
+    rows[:, kb.INT1] = 2.0
+    xy = np.zeros((int(vid.max()) + 1 if len(vid) else 0, 2))
+    if len(vid):
+        xy[vid] = np.concatenate([p0, p1])
+    return BondNetwork(gid_a=ga.astype(np.int64), gid_b=gb.astype(np.int64), rows=rows,
+                       vertex_xy=xy)
+
+
+class BondTable:
+    """The intact bonds a rank needs: keys (gid_a < gid_b) and rows, sorted by key.
+
+    Same attributes as pdem.pairs.ContactTable (n, key_a, key_b, state), so
+    pdem.parallel.exchange migrates its rows with the floes.
+    """
+
+    def __init__(self, key_a: np.ndarray, key_b: np.ndarray, rows: np.ndarray) -> None:
+        n = len(key_a)
+        cap = max(n, 16)
+        self.n = n
+        self.key_a = np.zeros(cap, dtype=np.int64)
+        self.key_b = np.zeros(cap, dtype=np.int64)
+        self.state = np.zeros((cap, kb.NBCOL))
+        self.key_a[:n] = key_a
+        self.key_b[:n] = key_b
+        self.state[:n] = rows
+
+    @classmethod
+    def select(cls, network: BondNetwork, gids: np.ndarray) -> BondTable:
+        """The bonds of the network that involve one of the floes gids."""
+        m = np.isin(network.gid_a, gids) | np.isin(network.gid_b, gids)
+        return cls(network.gid_a[m], network.gid_b[m], network.rows[m])
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Keep the rows where mask (length n) is true, in order."""
+        k = int(mask.sum())
+        if k == self.n:
+            return
+        self.key_a[:k] = self.key_a[: self.n][mask]
+        self.key_b[:k] = self.key_b[: self.n][mask]
+        self.state[:k] = self.state[: self.n][mask]
+        self.n = k
+
+
+@dataclass
+class BondStats:
+    """One step's bond summary on this rank (bonds counted where floe A is owned)."""
+
+    n_bonds: int = 0
+    n_failed: int = 0
+    energy: float = 0.0
+    max_stress_ratio: float = 0.0
+    dt_critical: float = np.inf
+
+
+class BondMechanics:
+    """Bond forces, fracture and the record of failed bonds for one rank."""
+
+    def __init__(self, config: Config, network: BondNetwork, table: BondTable) -> None:
+        b, ice = config.bond, config.ice
+        e, nu = ice.youngs_modulus, ice.poisson_ratio
+        self.e_n = e * (1 - nu) / ((1 + nu) * (1 - 2 * nu))  # eq (17)
+        self.e_s = e / (2 * (1 + nu))  # eq (18)
+        self.sigma_n = b.sigma_n
+        self.cohesion = b.cohesion_ratio * b.sigma_n
+        self.tan_theta = b.tan_theta
+        self.stress_mode = 0 if b.shear_strength == "strength" else 1
+        self.scale = b.stress_scale
+        self.damping = b.damping_ratio
+        self.network = network
+        self.table = table
+        #: Failed bonds recorded here (floe A owned at failure): bond ids and times (s).
+        self.failed_ids: list[int] = []
+        self.failed_times: list[float] = []
+        self._buf: dict[str, np.ndarray] = {}
+
+    def _get(self, name: str, n: int, dtype=np.float64, cols: int | None = None) -> np.ndarray:
+        a = self._buf.get(name)
+        if a is None or a.shape[0] < n:
+            rows = max(n + n // 2, 16)
+            a = np.zeros((rows, cols) if cols else rows, dtype=dtype)
+            self._buf[name] = a
+        return a
+
+    def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
+        """Sorted keys of the intact bonds (pairs that feel no contact force)."""
+        t = self.table
+        return t.key_a, t.key_b, t.n
+
+    def forces(self, floes: FloeSet, time: float, fx: np.ndarray, fy: np.ndarray,
+               mz: np.ndarray, owned: np.ndarray | None = None) -> BondStats:
+        """Fracture and bond forces of this step, added to fx, fy (N) and mz (N m).
+
+        floes: the local floes sorted by gid; owned: int8 per floe (None: all)."""
+        f = floes
+        t = self.table
+        ia = self._get("ia", t.n, np.int64)
+        ib = self._get("ib", t.n, np.int64)
+        kb.locate(f.gid, f.n, t.key_a, t.n, ia)
+        kb.locate(f.gid, f.n, t.key_b, t.n, ib)
+        if owned is None:
+            owned = self._get("owned", f.n, np.int8)
+            owned[: f.n] = 1
+        if t.n:
+            a, b = ia[: t.n], ib[: t.n]
+            present = (a >= 0) & (b >= 0)
+            mine = (np.where(a >= 0, owned[np.maximum(a, 0)], 0)
+                    | np.where(b >= 0, owned[np.maximum(b, 0)], 0)) != 0
+            orphan = mine & ~present
+            if orphan.any():
+                k = int(np.flatnonzero(orphan)[0])
+                raise RuntimeError(
+                    f"bond ({t.key_a[k]}, {t.key_b[k]}): a bonded partner of an owned floe "
+                    f"is missing from the halo (halo too narrow for the bonded floes)")
+            keep = mine & present
+            if not keep.all():
+                t.keep(keep)
+                ia[: t.n] = a[keep]
+                ib[: t.n] = b[keep]
+        n = t.n
+        stats = BondStats()
+        if n == 0:
+            return stats
+        fout = self._get("fout", 2 * n, cols=NFCOL)
+        pout = self._get("pout", 2 * n, cols=NCOL)
+        res = self._get("res", n, cols=kb.NBOUT)
+        kb.bond_forces(t.state, n, ia, ib, f.x, f.y, f.theta, f.u, f.v, f.omega, f.mass,
+                       f.inertia, self.e_n, self.e_s, self.sigma_n, self.cohesion,
+                       self.tan_theta, self.stress_mode, self.scale, self.damping, fout,
+                       pout, res)
+        ia2 = self._get("ia2", 2 * n, np.int64)
+        ib2 = self._get("ib2", 2 * n, np.int64)
+        ia2[0 : 2 * n : 2] = ia[:n]
+        ia2[1 : 2 * n : 2] = ia[:n]
+        ib2[0 : 2 * n : 2] = ib[:n]
+        ib2[1 : 2 * n : 2] = ib[:n]
+        nfl = f.n
+        accumulate(nfl, ia2, ib2, 2 * n, fout, pout, f.x, f.y,
+                   self._get("count", nfl, np.int64), self._get("start", nfl + 1, np.int64),
+                   self._get("entry", 4 * n, np.int64), fx, fy, mz)
+        r = res[:n]
+        own_a = owned[ia[:n]] != 0
+        failed = r[:, kb.FAILED] != 0
+        for k in np.flatnonzero(failed & own_a).tolist():
+            self.failed_ids.append(int(t.state[k, kb.BID]))
+            self.failed_times.append(float(time))
+        stats.n_failed = int((failed & own_a).sum())
+        stats.n_bonds = int((~failed & own_a).sum())
+        stats.energy = float(r[own_a, kb.ENERGY].sum())
+        ratio = np.maximum(r[own_a, kb.SIG_N], 0.0) * self.scale / self.sigma_n
+        stats.max_stress_ratio = float(ratio.max()) if ratio.size else 0.0
+        stats.dt_critical = float(r[:, kb.BDTC].min())
+        if failed.any():
+            t.keep(~failed)
+        return stats

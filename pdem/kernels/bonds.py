@@ -1,0 +1,220 @@
+"""Freeze–fracture bonds (paper §2.4, eqs 17–19): corner stresses, forces, fracture.
+
+A bond joins floes A < B (global ids) along a frozen face. Its row (columns
+below, one float64 row per bond, as in pdem.pairs) holds the face's two ends in
+each floe's body frame, the face normal (A → B) in each body frame, L (sum of
+both centroid-to-face distances, m), the face length (m), the thickness h (m)
+and the intact corners at each end. In this planar model the top and bottom
+corners of an end see the same displacement, so they break together: an end
+holds 2 intact corners or none, and a bond fails (fewer than two intact
+corners) when both ends have broken.
+"""
+
+import math
+
+from numba import njit
+
+from pdem.kernels.contact import CPX, CPY
+from pdem.kernels.forces import FX, FY, _critical_step
+
+#: Columns of a bond row.
+BOND_COLUMNS = ("bond_id", "vertex_0", "vertex_1",
+                "ax0", "ay0", "ax1", "ay1", "bx0", "by0", "bx1", "by1",
+                "nax", "nay", "nbx", "nby", "lever", "length", "thickness",
+                "intact_0", "intact_1")
+NBCOL = len(BOND_COLUMNS)
+(BID, BV0, BV1, AX0, AY0, AX1, AY1, BX0, BY0, BX1, BY1, NAX, NAY, NBX, NBY, LEVER, LENGTH,
+ THICK, INT0, INT1) = range(NBCOL)
+
+#: Columns of the per-bond output row of bond_forces.
+NBOUT = 6
+SIG_N, SIG_S, FAILED, BROKE_END, ENERGY, BDTC = range(NBOUT)
+
+
+@njit(cache=True)
+def locate(gid, n, keys, nkeys, out):
+    """out[k] = index of keys[k] in the increasing gid[:n], or -1 (binary search)."""
+    for k in range(nkeys):
+        g = keys[k]
+        lo = 0
+        hi = n
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if gid[mid] < g:
+                lo = mid + 1
+            else:
+                hi = mid
+        out[k] = lo if (lo < n and gid[lo] == g) else -1
+
+
+@njit(cache=True)
+def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s, sigma_n,
+                cohesion, tan_theta, stress_mode, scale, damping, fout, pout, res):
+    """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
+    local floes ia[p] (A) and ib[p] (B).
+
+    e_n = E(1-ν)/((1+ν)(1-2ν)), e_s = E/(2(1+ν)) (Pa); sigma_n (Pa) the normal
+    strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
+    formula) or C − tanθ·σ_n with the corner's current normal stress (stress_mode
+    1, Mohr–Coulomb); scale multiplies the stresses in the test (bond.stress_scale);
+    damping: ratio of critical damping of each end's spring.
+
+    Each end that meets (19) loses its corners (st intact columns updated); the
+    intact ends then act. fout[2p + e, FX:FY+1] is the force (N) on B at end e
+    (A gets the opposite), applied at pout[2p + e, CPX:CPY+1] (m). res[p]: SIG_N,
+    SIG_S the largest tensile and shear corner stress (Pa, unscaled), FAILED 1 when
+    the bond fails this step, BROKE_END the ends broken this step, ENERGY its elastic
+    energy (J), BDTC its critical time step (s).
+    """
+    for p in range(n):
+        a = ia[p]
+        b = ib[p]
+        ca = math.cos(theta[a])
+        sa = math.sin(theta[a])
+        cb = math.cos(theta[b])
+        sb = math.sin(theta[b])
+        nx = ca * st[p, NAX] - sa * st[p, NAY] + cb * st[p, NBX] - sb * st[p, NBY]
+        ny = sa * st[p, NAX] + ca * st[p, NAY] + sb * st[p, NBX] + cb * st[p, NBY]
+        nn = (nx * nx + ny * ny) ** 0.5
+        nx /= nn
+        ny /= nn
+        tx = -ny
+        ty = nx
+        lev = st[p, LEVER]
+        area_end = 0.5 * st[p, LENGTH] * st[p, THICK]  # two corners of len*h/4 each
+        kn = e_n * area_end / lev
+        ks = e_s * area_end / lev
+        inv_m = 1.0 / mass[a] + 1.0 / mass[b]
+        res[p, SIG_N] = 0.0
+        res[p, SIG_S] = 0.0
+        res[p, BROKE_END] = 0.0
+        res[p, ENERGY] = 0.0
+        arm = 0.0
+        broke = 0
+        dn0 = 0.0
+        dn1 = 0.0
+        ds0 = 0.0
+        ds1 = 0.0
+        for e in range(2):
+            ax = st[p, AX0 + 2 * e]
+            ay = st[p, AY0 + 2 * e]
+            bx = st[p, BX0 + 2 * e]
+            by = st[p, BY0 + 2 * e]
+            pax = x[a] + ca * ax - sa * ay
+            pay = y[a] + sa * ax + ca * ay
+            pbx = x[b] + cb * bx - sb * by
+            pby = y[b] + sb * bx + cb * by
+            dx = pbx - pax
+            dy = pby - pay
+            dn = dx * nx + dy * ny
+            ds = dx * tx + dy * ty
+            if e == 0:
+                dn0 = dn
+                ds0 = ds
+            else:
+                dn1 = dn
+                ds1 = ds
+            cx = 0.5 * (pax + pbx)
+            cy = 0.5 * (pay + pby)
+            pout[2 * p + e, CPX] = cx
+            pout[2 * p + e, CPY] = cy
+            arm = max(arm, ((cx - x[a]) ** 2 + (cy - y[a]) ** 2) / inertia[a]
+                      + ((cx - x[b]) ** 2 + (cy - y[b]) ** 2) / inertia[b])
+            if st[p, INT0 + e] <= 0.0:
+                continue
+            sig_n = e_n * dn / lev  # eq (17), tension > 0
+            sig_s = e_s * ds / lev  # eq (18)
+            res[p, SIG_N] = max(res[p, SIG_N], sig_n)
+            res[p, SIG_S] = max(res[p, SIG_S], abs(sig_s))
+            t_n = max(sig_n, 0.0) * scale  # Macaulay bracket
+            s_bar = cohesion - tan_theta * (sigma_n if stress_mode == 0 else sig_n * scale)
+            crit = (t_n / sigma_n) ** 2
+            if s_bar > 0.0:
+                crit += (abs(sig_s) * scale / s_bar) ** 2
+            elif sig_s != 0.0:
+                crit = 1.0
+            if crit >= 1.0:  # eq (19)
+                st[p, INT0 + e] = 0.0
+                broke += 1
+        res[p, BROKE_END] = broke
+        failed = st[p, INT0] <= 0.0 and st[p, INT1] <= 0.0
+        res[p, FAILED] = 1.0 if failed else 0.0
+        inv_m += arm
+        c_d = 2.0 * damping * ((kn if kn > ks else ks) / inv_m) ** 0.5
+        for e in range(2):
+            r = 2 * p + e
+            fout[r, FX] = 0.0
+            fout[r, FY] = 0.0
+            if failed or st[p, INT0 + e] <= 0.0:
+                continue
+            dn = dn0 if e == 0 else dn1
+            ds = ds0 if e == 0 else ds1
+            fn = -kn * dn
+            fs = -ks * ds
+            if c_d > 0.0:
+                cx = pout[r, CPX]
+                cy = pout[r, CPY]
+                vrx = (u[b] - omega[b] * (cy - y[b])) - (u[a] - omega[a] * (cy - y[a]))
+                vry = (v[b] + omega[b] * (cx - x[b])) - (v[a] + omega[a] * (cx - x[a]))
+                fn -= c_d * (vrx * nx + vry * ny)
+                fs -= c_d * (vrx * tx + vry * ty)
+            fout[r, FX] = fn * nx + fs * tx
+            fout[r, FY] = fn * ny + fs * ty
+            res[p, ENERGY] += 0.5 * (kn * dn * dn + ks * ds * ds)
+        k_pair = 2.0 * (kn if kn > ks else ks)
+        res[p, BDTC] = 1e300 if failed else _critical_step(k_pair, 2.0 * c_d, inv_m)
+
+
+@njit(cache=True)
+def drop_bonded(gid, pi, pj, npairs, key_a, key_b, nbond):
+    """Compact the candidate pairs (oriented, sorted by global ids) in place to those
+    not in the sorted bond keys key_a, key_b[:nbond]; returns their number."""
+    k = 0
+    j = 0
+    for p in range(npairs):
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while j < nbond and (key_a[j] < a or (key_a[j] == a and key_b[j] < b)):
+            j += 1
+        if j < nbond and key_a[j] == a and key_b[j] == b:
+            continue
+        pi[k] = pi[p]
+        pj[k] = pj[p]
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def _find(parent, i):
+    while parent[i] != i:
+        parent[i] = parent[parent[i]]
+        i = parent[i]
+    return i
+
+
+@njit(cache=True)
+def count_components(v0, v1, n, parent):
+    """Connected components of the graph with edges (v0[k], v1[k]), k < n, over the
+    vertices some edge touches (union–find; parent: int64 work array longer than
+    the largest vertex id; its entries for those vertices are overwritten)."""
+    for k in range(n):
+        parent[v0[k]] = v0[k]
+        parent[v1[k]] = v1[k]
+    comps = 0
+    for k in range(n):
+        ra = _find(parent, v0[k])
+        rb = _find(parent, v1[k])
+        if ra != rb:
+            parent[max(ra, rb)] = min(ra, rb)
+            comps -= 1
+    # Each touched vertex starts as its own component; each union removed one.
+    for k in range(n):
+        for w in (v0[k], v1[k]):
+            if parent[w] >= 0:
+                comps += 1
+                parent[w] = -1 - parent[w]  # count each vertex once
+    for k in range(n):
+        for w in (v0[k], v1[k]):
+            if parent[w] < 0:
+                parent[w] = -1 - parent[w]
+    return comps

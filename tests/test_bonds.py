@@ -1,0 +1,235 @@
+"""Freeze–fracture bonds (paper §2.4, eqs 17–19) against analytic corner stresses."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pdem import config
+from pdem.bonds import BondMechanics, BondTable, freeze
+from pdem.diagnostics import lead_statistics
+from pdem.floes import FloeSet
+from pdem.geometry import field_from_polygons, voronoi_field
+from pdem.kernels.bonds import INT0, INT1
+from pdem.simulation import Simulation
+
+A = 1000.0  # square side (m)
+
+
+def squares(n=2, side=A):
+    """n squares in a row along x, touching."""
+    sq = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
+    field = field_from_polygons([sq + [k * side, 0.0] for k in range(n)], thickness=1.0)
+    return FloeSet.from_field(field)
+
+
+def bond_config(*sets):
+    cfg = config.preset("shear")
+    return config.apply_overrides(cfg, ["bond.sigma_n=50e3", "bond.cohesion_ratio=2",
+                                        "bond.tan_theta=0.3", *sets])
+
+
+def moduli(cfg):
+    e, nu = cfg.ice.youngs_modulus, cfg.ice.poisson_ratio
+    return e * (1 - nu) / ((1 + nu) * (1 - 2 * nu)), e / (2 * (1 + nu))
+
+
+def load(floes, cfg, dx, dy):
+    """Bond mechanics of two frozen squares with B displaced by (dx, dy) (m)."""
+    net = freeze(floes, 1e-3)
+    mech = BondMechanics(cfg, net, BondTable.select(net, floes.gid))
+    f = floes.copy()
+    f.x[1] += dx
+    f.y[1] += dy
+    fx, fy, mz = np.zeros(2), np.zeros(2), np.zeros(2)
+    stats = mech.forces(f, 0.0, fx, fy, mz)
+    return mech, stats, fx, fy, mz
+
+
+def test_freezing_finds_the_shared_face_with_its_geometry():
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    assert net.n == 1
+    assert (net.gid_a[0], net.gid_b[0]) == (0, 1)
+    assert net.length[0] == pytest.approx(A)
+    assert net.rows[0, 15] == pytest.approx(A)  # lever L = A/2 + A/2
+    assert len(net.vertex_xy) == 2
+
+
+def test_voronoi_cover_bonds_every_shared_edge_and_shares_vertices():
+    field = voronoi_field(domain=(10e3, 10e3), n_floes=60, seed=2)
+    floes = FloeSet.from_field(field)
+    net = freeze(floes, 1e-3)
+    assert net.n == field.n_edges
+    # Interior Voronoi vertices join three faces: each vertex id is used by 2-3 bonds.
+    uses = np.bincount(np.concatenate([net.vertex_0, net.vertex_1]))
+    assert uses.max() == 3 and uses.min() >= 1
+    assert np.allclose(np.sort(net.length), np.sort(field.edge_lengths()))
+
+
+def test_tension_force_is_stress_times_face_area():
+    cfg = bond_config("bond.sigma_n=1e12")  # unbreakable
+    e_n, _ = moduli(cfg)
+    d = 1e-3
+    _, stats, fx, fy, mz = load(squares(), cfg, d, 0.0)
+    sigma = e_n * d / A  # eq (17), L = A
+    # Four corners, each sigma x (A h / 4): B is pulled back with sigma A h.
+    assert fx[1] == pytest.approx(-sigma * A * 1.0, rel=1e-9)
+    assert fx[0] == -fx[1] and fy[1] == pytest.approx(0.0, abs=1e-6 * abs(fx[1]))
+    assert mz[1] == pytest.approx(0.0, abs=1e-6 * abs(fx[1]) * A)
+    assert stats.energy == pytest.approx(0.5 * (sigma * A) * d, rel=1e-9)
+
+
+def _first_break(cfg, direction, steps=4000, d_max=None):
+    """Increase B's displacement along direction in small steps; the first
+    displacement (m) at which the bond fails, or None."""
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    mech = BondMechanics(cfg, net, BondTable.select(net, floes.gid))
+    f = floes.copy()
+    x0, y0 = f.x[1], f.y[1]
+    fx, fy, mz = np.zeros(2), np.zeros(2), np.zeros(2)
+    for k in range(1, steps + 1):
+        d = d_max * k / steps
+        f.x[1] = x0 + d * direction[0]
+        f.y[1] = y0 + d * direction[1]
+        st = mech.forces(f, float(k), fx, fy, mz)
+        if st.n_failed:
+            return d, mech
+    return None, mech
+
+
+@pytest.mark.parametrize("scale", [1.0, 25.0])
+def test_tension_breaks_when_eq19_first_holds(scale):
+    cfg = bond_config(f"bond.stress_scale={scale}")
+    e_n, _ = moduli(cfg)
+    d_star = 50e3 * A / (e_n * scale)  # (sigma_n scale / sigma_n_bar)^2 = 1
+    steps = 2000
+    d_max = 2.0 * d_star
+    d, mech = _first_break(cfg, (1.0, 0.0), steps, d_max)
+    assert d is not None
+    # The first increment at or beyond d_star (to round-off) breaks it.
+    assert d_star <= d * (1 + 1e-9) and d - d_max / steps < d_star * (1 + 1e-9)
+    assert mech.failed_ids == [0] and mech.table.n == 0
+
+
+@pytest.mark.parametrize("mode, strength", [("strength", 2 * 50e3 - 0.3 * 50e3),
+                                            ("stress", 2 * 50e3)])
+def test_pure_shear_breaks_at_the_mohr_coulomb_strength(mode, strength):
+    cfg = bond_config(f"bond.shear_strength={mode}")
+    _, e_s = moduli(cfg)
+    d_star = strength * A / e_s  # eq (18) = sigma_s_bar
+    steps = 2000
+    d_max = 2.0 * d_star
+    d, _ = _first_break(cfg, (0.0, 1.0), steps, d_max)
+    assert d is not None
+    assert d_star <= d * (1 + 1e-9) and d - d_max / steps < d_star * (1 + 1e-9)
+
+
+def test_pure_compression_never_breaks():
+    cfg = bond_config()
+    e_n, _ = moduli(cfg)
+    d_star = 50e3 * A / e_n
+    # 1000 times the tensile failure displacement, pushed into floe A.
+    d, mech = _first_break(cfg, (-1.0, 0.0), 500, 1000 * d_star)
+    assert d is None
+    assert mech.table.n == 1 and mech.table.state[0, INT0] == 2 and mech.table.state[0, INT1] == 2
+
+
+def test_literal_paper_stresses_do_not_break_a_50_kpa_bond_under_10_m_s_shear_wind():
+    """DESIGN.md: the literal §3.3 loads are ~1-6 kPa, far below 30-110 kPa."""
+    cfg = config.apply_overrides(config.preset("shear"), [
+        "bond.stress_scale=1", "bond.sigma_n=30e3", "domain.n_floes=200",
+        "domain.size=[40e3, 40e3]", "contact.energy_length=30", "contact.k_r=2.75e4"])
+    from pdem import cases
+    from pdem.forcing import flow_from_config
+
+    floes = cases.initial_floes(cfg)
+    sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
+                     wind=flow_from_config(cfg.wind, cfg.domain.size))
+    peak = 0.0
+    while sim.time < 600.0:
+        sim.step()
+        peak = max(peak, sim.bond_stats.max_stress_ratio)
+    assert sim.diagnostics()["n_broken_bonds"] == 0
+    assert 0.0 < peak < 0.5  # at least 2x below the weakest strength
+
+
+def test_a_frozen_strip_pulled_apart_breaks_into_two_pieces_conserving_momentum():
+    n = 6
+    floes = squares(n)
+    half = n // 2
+    v0 = 0.05
+    floes.u[:half] = -v0
+    floes.u[half:] = v0
+    cfg = config.apply_overrides(bond_config("bond.sigma_n=20e3"), [
+        "drag.enabled=false", "domain.walls=[]", "contact.energy_length=30",
+        "time.dt_safety=0.02"])
+    sim = Simulation(floes, cfg)
+    p0 = float(np.dot(sim.floes.mass, sim.floes.u))
+    e0 = sim.diagnostics()["kinetic_energy"]
+    energies = []
+    while sim.time < 200.0:
+        sim.step()
+        r = sim.diagnostics()
+        energies.append((r["kinetic_energy"] + r["bond_energy"], r["n_broken_bonds"]))
+    f = sim.floes
+    assert float(np.dot(f.mass, f.u)) == pytest.approx(p0, abs=1e-9 * np.abs(f.mass * v0).sum())
+    assert float(np.dot(f.mass, f.v)) == pytest.approx(0.0, abs=1e-9 * np.abs(f.mass * v0).sum())
+    # Energy is conserved while the strip is intact (leapfrog, undamped bonds; the
+    # kinetic energy of half-step velocities is off by O(omega dt)) ...
+    intact = [e for e, nb in energies if nb == 0]
+    assert intact and max(abs(e - e0) for e in intact) < 5e-3 * e0
+    # ... and never created afterwards (the broken bond's energy is released).
+    assert max(e for e, _ in energies) < e0 * (1 + 1e-3)
+    # Two pieces: the failed bonds cut the chain once, the halves drift apart.
+    assert sim.diagnostics()["n_broken_bonds"] == 1
+    assert f.u[:half].max() < 0.0 < f.u[half:].min()
+    assert f.x[half] - f.x[half - 1] > A
+
+
+def test_leads_are_connected_chains_of_failed_bonds():
+    field = voronoi_field(domain=(10e3, 10e3), n_floes=80, seed=4)
+    net = freeze(FloeSet.from_field(field), 1e-3)
+    # The bonds around one interior floe: a closed chain, one lead.
+    g = 40
+    ring = np.flatnonzero((net.gid_a == g) | (net.gid_b == g))
+    n, length = lead_statistics(net, ring)
+    assert n == 1 and length == pytest.approx(net.length[ring].sum())
+    # Two far-apart single bonds: two leads.
+    far = [int(ring[0])]
+    xy = net.vertex_xy
+    mid = 0.5 * (xy[net.vertex_0] + xy[net.vertex_1])
+    far.append(int(np.argmax(np.hypot(*(mid - mid[far[0]]).T))))
+    assert lead_statistics(net, np.array(far))[0] == 2
+    assert lead_statistics(net, np.zeros(0, dtype=np.int64)) == (0, 0.0)
+    # Oracle: shapely merges the broken faces into the same number of lines.
+    import shapely
+
+    rng = np.random.default_rng(0)
+    ids = np.sort(rng.choice(net.n, 40, replace=False))
+    lines = shapely.multilinestrings(
+        [[xy[net.vertex_0[k]], xy[net.vertex_1[k]]] for k in ids])
+    merged = shapely.line_merge(shapely.unary_union(lines))
+    parts = shapely.get_parts(merged)
+    # connected components of the union of segments
+    groups = shapely.get_parts(shapely.unary_union(
+        [shapely.buffer(p, 1e-6) for p in parts]))
+    assert lead_statistics(net, ids)[0] == len(groups)
+
+
+def test_bonded_pairs_feel_no_contact_force_failed_pairs_do():
+    floes = squares()
+    floes.x[1] -= 1.0  # 1 m overlap: a contact if not bonded
+    cfg = bond_config("bond.sigma_n=1e12", "drag.enabled=false", "domain.walls=[]",
+                      "contact.energy_length=30")
+    net = freeze(squares(), 1e-3)  # frozen before the overlap: bonded at this overlap
+    sim = Simulation(floes, cfg, bonds=net)
+    sim.step()
+    assert sim.contact_stats.n_contacts == 0
+    assert math.isfinite(sim.bond_stats.dt_critical)
+    cfg2 = config.apply_overrides(cfg, ["bond.enabled=false"])
+    sim2 = Simulation(squares().take(np.arange(2)), cfg2)
+    sim2.floes.x[1] -= 1.0
+    sim2.step()
+    assert sim2.contact_stats.n_contacts == 1
