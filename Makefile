@@ -1,5 +1,5 @@
 # pdem: two commands on a fresh machine (see README.md)
-#   make run    set up whatever is missing, then run the main job on 2 ranks
+#   make shear  set up whatever is missing, then run the main job (drivers/shear.py) on 2 ranks
 #   make test   set up whatever is missing, then every test on 1 rank and the MPI tests on 2
 SHELL := /bin/bash
 VENV := .venv
@@ -10,7 +10,7 @@ NP ?= 2
 MPIRUN := mpirun --allow-run-as-root --oversubscribe
 MPI_TEST_TIMEOUT ?= 1200
 
-.PHONY: setup run test test-serial test-mpi lint bench lock clean
+.PHONY: setup shear run uniaxial test test-serial test-mpi lint bench lock clean
 
 setup: $(STAMP)
 
@@ -18,8 +18,15 @@ $(STAMP): tools/setup.sh pyproject.toml requirements/constraints.txt
 	bash tools/setup.sh
 	touch $@
 
-run: setup
-	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/field_demo.py
+# The main job: paper §3.3 with the default config (bond.sigma_n = 50 kPa).
+shear: setup
+	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/shear.py --overwrite
+
+run: shear
+
+# Paper §3.2, ridging under a uniform wind.
+uniaxial: setup
+	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/uniaxial.py --overwrite
 
 test: setup lint test-serial test-mpi
 

@@ -63,7 +63,8 @@ def first_time(rec: list[dict], name: str) -> float:
 def summary(sigma: float, rec: list[dict], wall: float, n_floes: int) -> str:
     last = rec[-1]
     steps = last["step"]
-    return (f"  sigma_n = {sigma / 1e3:5.0f} kPa: first fracture {first_time(rec, 'n_broken_bonds'):7.0f} s,"
+    t_fracture = first_time(rec, "n_broken_bonds")
+    return (f"  sigma_n = {sigma / 1e3:5.0f} kPa: first fracture {t_fracture:7.0f} s,"
             f" first ridge {first_time(rec, 'n_ridges'):7.0f} s; at {last['time']:.0f} s:"
             f" {last['n_leads']} leads ({last['n_broken_bonds']} broken bonds,"
             f" {last['lead_length'] / 1e3:.0f} km), {last['n_ridges']} ridges"
@@ -86,7 +87,7 @@ def figures(paths: dict[float, Path], output: Path) -> list[Path]:
         seg = plot_cover(ax, path, -1, title="")
         ax.set_title(f"σn = {sigma / 1e3:g} kPa, t = {seg['time']:.0f} s\n"
                      f"blue: leads, red: ridges", fontsize=9)
-    fig.suptitle("Fig. 12: leads and ridges in a frozen cover under a shear wind")
+    fig.suptitle("Fig. 12: leads and ridges under a shear wind", fontsize=10)
     p = figure_path(output, "cover")
     fig.savefig(p, dpi=130)
     written.append(p)

@@ -117,7 +117,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "contact_power": sums[5],
         "ridge_length": sums[6],
         "n_bonds": int(counts[4]),
-        "n_broken_bonds": int(len(ids)),
+        "n_broken_bonds": len(ids),
         "n_leads": n_leads,
         "lead_length": lead_length,
         "bond_energy": sums[7],

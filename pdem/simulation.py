@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pdem import diagnostics
-from pdem.diagnostics import RIDGE_UNITS, failed_bonds
 from pdem.bonds import BondMechanics, BondNetwork, BondStats, BondTable, freeze
 from pdem.config import Config
+from pdem.diagnostics import RIDGE_UNITS, failed_bonds
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
 from pdem.kernels.drag import add_drag

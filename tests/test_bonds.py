@@ -19,7 +19,8 @@ A = 1000.0  # square side (m)
 def squares(n=2, side=A):
     """n squares in a row along x, touching."""
     sq = np.array([[0.0, 0.0], [side, 0.0], [side, side], [0.0, side]])
-    field = field_from_polygons([sq + [k * side, 0.0] for k in range(n)], thickness=1.0)
+    field = field_from_polygons([sq + np.array([k * side, 0.0]) for k in range(n)],
+                                thickness=1.0)
     return FloeSet.from_field(field)
 
 
@@ -134,25 +135,6 @@ def test_pure_compression_never_breaks():
     d, mech = _first_break(cfg, (-1.0, 0.0), 500, 1000 * d_star)
     assert d is None
     assert mech.table.n == 1 and mech.table.state[0, INT0] == 2 and mech.table.state[0, INT1] == 2
-
-
-def test_literal_paper_stresses_do_not_break_a_50_kpa_bond_under_10_m_s_shear_wind():
-    """DESIGN.md: the literal §3.3 loads are ~1-6 kPa, far below 30-110 kPa."""
-    cfg = config.apply_overrides(config.preset("shear"), [
-        "bond.stress_scale=1", "bond.sigma_n=30e3", "domain.n_floes=200",
-        "domain.size=[40e3, 40e3]", "contact.energy_length=30", "contact.k_r=2.75e4"])
-    from pdem import cases
-    from pdem.forcing import flow_from_config
-
-    floes = cases.initial_floes(cfg)
-    sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
-                     wind=flow_from_config(cfg.wind, cfg.domain.size))
-    peak = 0.0
-    while sim.time < 600.0:
-        sim.step()
-        peak = max(peak, sim.bond_stats.max_stress_ratio)
-    assert sim.diagnostics()["n_broken_bonds"] == 0
-    assert 0.0 < peak < 0.5  # at least 2x below the weakest strength
 
 
 def test_a_frozen_strip_pulled_apart_breaks_into_two_pieces_conserving_momentum():

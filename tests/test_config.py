@@ -47,7 +47,11 @@ def test_ridging_preset_is_table_2():
     assert r.domain.size == (100e3, 100e3) and r.domain.layout == "voronoi"
     assert r.wind.kind == "uniform" and r.wind.speed == 5.0 and r.wind.direction_deg == 270.0
     assert r.current.speed == 0.0
-    assert (r.contact.k_ne, r.contact.k_np, r.contact.k_r, r.contact.eta) == (1e7, 5e5, 8e6, 5e6)
+    # Table 2, except the documented floe-scale calibration (docs/model.md §7).
+    assert (r.contact.k_ne, r.contact.k_np, r.contact.eta) == (1e7, 5e5, 5e6)
+    assert (r.contact.k_r, r.contact.energy_length) == (2.75e4, 30.0)
+    assert C.Contact().k_r == 8e6 and C.Contact().energy_length is None  # Table 2 literally
+    assert r.domain.shrink == 0.05
     assert (r.drag.c_a, r.drag.c_w, r.drag.rho_a, r.drag.rho_w) == (0.001, 0.005, 1.293, 1000.0)
     assert r.drag.enabled and r.ice.thickness == 1.0
     assert r.time.t_end == 14000.0
@@ -61,7 +65,7 @@ def test_shear_preset_is_section_3_3():
     assert s.domain.n_floes == 1000 and s.domain.size == (100e3, 100e3)
     assert s.bond.enabled and s.bond.sigma_n == 50e3 and 30e3 <= s.bond.sigma_n <= 110e3
     assert s.bond.cohesion_ratio == 2.0 and s.bond.tan_theta == 0.3
-    assert s.bond.stress_scale == 1.0
+    assert s.bond.stress_scale == 40.0 and C.Bond().stress_scale == 1.0  # docs/model.md §8
     assert s.wind.kind == "shear" and s.wind.speed == 10.0
     assert s.current.speed == 0.0
     assert s.domain.walls == ("left", "right")
