@@ -24,6 +24,7 @@ from pdem.geometry import shared_edges
 from pdem.kernels import bonds as kb
 from pdem.kernels.contact import NCOL
 from pdem.kernels.forces import NFCOL, accumulate
+from pdem.workspace import Workspace
 
 __all__ = ["BondMechanics", "BondNetwork", "BondStats", "BondTable", "freeze"]
 
@@ -202,15 +203,8 @@ class BondMechanics:
         #: Failed bonds recorded here (floe A owned at failure): bond ids and times (s).
         self.failed_ids: list[int] = []
         self.failed_times: list[float] = []
-        self._buf: dict[str, np.ndarray] = {}
-
-    def _get(self, name: str, n: int, dtype=np.float64, cols: int | None = None) -> np.ndarray:
-        a = self._buf.get(name)
-        if a is None or a.shape[0] < n:
-            rows = max(n + n // 2, 16)
-            a = np.zeros((rows, cols) if cols else rows, dtype=dtype)
-            self._buf[name] = a
-        return a
+        self._buf = Workspace()
+        self._get = self._buf.get
 
     def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Sorted keys of the intact bonds (pairs that feel no contact force)."""

@@ -32,6 +32,7 @@ from pdem.kernels.pairtable import (
 from pdem.kernels.polygon import csr_to_world
 from pdem.pairs import DSX, DSY, VP, ContactTable
 from pdem.walls import Walls
+from pdem.workspace import Workspace
 
 
 @dataclass
@@ -51,21 +52,6 @@ class ContactStats:
     counted: int = 0  # contacts of the table counted here (floe A owned)
 
 
-class _Grow:
-    """Arrays that grow (never shrink) to the size asked for."""
-
-    def __init__(self) -> None:
-        self._a: dict[str, np.ndarray] = {}
-
-    def get(self, name: str, n: int, dtype=np.float64, cols: int | None = None) -> np.ndarray:
-        a = self._a.get(name)
-        if a is None or a.shape[0] < n:
-            rows = max(n + n // 2, 16)
-            a = np.zeros((rows, cols) if cols else rows, dtype=dtype)
-            self._a[name] = a
-        return a
-
-
 class ContactMechanics:
     """Floe–floe and floe–wall contacts with persistent state (paper §2.2–2.3)."""
 
@@ -77,7 +63,7 @@ class ContactMechanics:
         self.cells = CellList()
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
-        self.buf = _Grow()
+        self.buf = Workspace()
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
 

@@ -41,3 +41,26 @@ def test_field_demo_runs_and_draws(tmp_path, capsys):
     assert demo.main(["--set", "domain.n_floes=200", "--output", str(fig)]) == 0
     text = capsys.readouterr().out
     assert "floes            200" in text and fig.stat().st_size > 0
+
+
+def test_shear_driver_runs_a_small_cover_with_fracture_and_draws_figs_12_to_14(tmp_path, capsys):
+    shear = load_driver("shear")
+    out = tmp_path / "s.h5"
+    argv = ["--t-end", "300", "--output", str(out), "--set", "domain.n_floes=100",
+            "--set", "domain.size=[30e3,30e3]", "--set", "bond.sigma_n=3e3",
+            "--set", "output.snapshot_interval=100"]
+    assert shear.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("s.h5", "s_cover.png", "s_leads.png", "s_ridges.png"):
+        assert (tmp_path / name).stat().st_size > 0
+        assert f"output written to {tmp_path / name}" in printed
+    assert "sigma_n =     3 kPa" in printed and "[3 kPa] t =" in printed
+    diag = pdem.open_diagnostics(out)
+    assert diag["n_broken_bonds"].values[-1] > 0
+    broken = pdem.open_table(out, "broken_bond")
+    assert broken.sizes["snapshot"] == 4  # t = 0, 100, 200, 300
+    last = pdem.table_at(broken, -1)
+    assert last.sizes["row"] == diag["n_broken_bonds"].values[-1]
+    bonds = pdem.open_bonds(out)
+    assert (bonds["gid_a"] < bonds["gid_b"]).all()
+    assert set(last["bond"].values) <= set(range(bonds.sizes["bond"]))

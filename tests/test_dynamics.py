@@ -22,7 +22,10 @@ def one_floe(side=2e3, at=(0.0, 0.0)):
 
 
 def cfg_with(*items, base="ridging"):
-    return config.apply_overrides(config.preset(base), list(items))
+    """The preset with Table 2's contact law taken literally (these tests check the
+    literal physics; the field presets' calibration is docs/model.md §7)."""
+    literal = ["contact.energy_length=0", "contact.k_r=8e6", "domain.shrink=0"]
+    return config.apply_overrides(config.preset(base), [*literal, *items])
 
 
 def steady_drift(ua, c_air, c_water, rho_h, f):
