@@ -39,20 +39,10 @@ def figure_path(output: Path, fig: str) -> Path:
     return output.with_name(f"{output.stem}_{fig}.png")
 
 
-def reporter(label: str, every: float, quiet: bool):
-    """A progress line on stdout every `every` s of model time (rank 0 of the group)."""
-    state = {"next": 0.0, "t0": time.perf_counter()}
-
-    def report(rec: dict) -> None:
-        if quiet or rec["time"] < state["next"]:
-            return
-        state["next"] += every
-        wall = time.perf_counter() - state["t0"]
-        print(f"[{label}] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt {rec['dt']:.3g} s"
-              f"  broken bonds {rec['n_broken_bonds']:5d}  leads {rec['n_leads']:4d}"
-              f"  ridges {rec['n_ridges']:4d}  wall {wall:6.1f} s", flush=True)
-
-    return report
+def progress_fields(rec: dict) -> str:
+    """What a progress line shows: fracture and ridging so far."""
+    return (f"broken bonds {rec['n_broken_bonds']:5d}  leads {rec['n_leads']:4d}"
+            f"  ridges {rec['n_ridges']:4d}")
 
 
 def first_time(rec: list[dict], name: str) -> float:
@@ -134,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         results[sigma] = run(case, output=paths[sigma], overwrite=args.overwrite,
                              progress=False, driver="shear", comm=comm,
-                             on_record=reporter(label, case.time.output_interval, quiet))
+                             on_record=cli.progress_reporter(label, case.time.output_interval,
+                                                            quiet, progress_fields))
         walls[sigma] = time.perf_counter() - t0
     comm.Free()
     gathered = world.gather((results, walls), root=0)

@@ -47,21 +47,10 @@ def nearest_snapshots(snapshot_times: np.ndarray, times: list[float]) -> list[in
     return [int(np.argmin(np.abs(st - t))) for t in times]
 
 
-def reporter(every: float, quiet: bool):
-    """A progress line on stdout every `every` s of model time (none if quiet)."""
-    state = {"next": 0.0, "t0": time.perf_counter()}
-
-    def report(rec: dict) -> None:
-        if quiet or rec["time"] < state["next"]:
-            return
-        state["next"] += every
-        wall = time.perf_counter() - state["t0"]
-        print(f"[ridging] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt {rec['dt']:.3g} s"
-              f"  contacts {rec['n_contacts']:4d} + {rec['n_wall_contacts']:3d} wall"
-              f"  ridges {rec['n_ridges']:4d} ({rec['ridge_length'] / 1e3:6.1f} km)"
-              f"  wall {wall:6.1f} s", flush=True)
-
-    return report
+def progress_fields(rec: dict) -> str:
+    """What a progress line shows: contacts and ridges so far."""
+    return (f"contacts {rec['n_contacts']:4d} + {rec['n_wall_contacts']:3d} wall"
+            f"  ridges {rec['n_ridges']:4d} ({rec['ridge_length'] / 1e3:6.1f} km)")
 
 
 def growth_rate(rec: list[dict], t0: float, t1: float) -> float:
@@ -170,7 +159,8 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     rec = run(cfg, output=args.output, overwrite=args.overwrite, progress=False,
               driver="uniaxial", comm=world,
-              on_record=reporter(cfg.time.output_interval, args.quiet or not rank0))
+              on_record=cli.progress_reporter("ridging", cfg.time.output_interval,
+                                             args.quiet or not rank0, progress_fields))
     wall = time.perf_counter() - t0
     if not rank0:
         return 0

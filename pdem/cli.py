@@ -33,7 +33,7 @@ from mpi4py import MPI
 from . import config
 from .config import Config, ConfigError
 
-__all__ = ["announce_output", "parse", "progress_enabled"]
+__all__ = ["announce_output", "parse", "progress_enabled", "progress_reporter"]
 
 
 def _comm(comm=None):
@@ -178,3 +178,22 @@ def progress_enabled(args, *, comm=None) -> bool:
         return bool(sys.stdout.isatty())
     except (AttributeError, ValueError):
         return False
+
+
+def progress_reporter(label: str, every: float, quiet: bool, fields):
+    """An ``on_record`` callback for pdem.experiments.run: one line on stdout every
+    `every` s of model time, ``[label] t = ... step ... dt ... <fields(record)> wall ...``
+    (nothing when quiet)."""
+    import time
+
+    state = {"next": 0.0, "t0": time.perf_counter()}
+
+    def report(rec: dict) -> None:
+        if quiet or rec["time"] < state["next"]:
+            return
+        state["next"] += every
+        wall = time.perf_counter() - state["t0"]
+        print(f"[{label}] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt {rec['dt']:.3g} s"
+              f"  {fields(rec)}  wall {wall:6.1f} s", flush=True)
+
+    return report
