@@ -222,10 +222,10 @@ class BondMechanics:
         ib = self._get("ib", t.n, np.int64)
         kb.locate(f.gid, f.n, t.key_a, t.n, ia)
         kb.locate(f.gid, f.n, t.key_b, t.n, ib)
-        if owned is None:
+        if owned is None:  # one rank: every bonded floe is local and owned
             owned = self._get("owned", f.n, np.int8)
             owned[: f.n] = 1
-        if t.n:
+        elif t.n:  # prune the rows whose floes this rank no longer owns
             a, b = ia[: t.n], ib[: t.n]
             present = (a >= 0) & (b >= 0)
             mine = (np.where(a >= 0, owned[np.maximum(a, 0)], 0)
