@@ -42,7 +42,7 @@ def figure_path(output: Path, fig: str) -> Path:
 def progress_fields(rec: dict) -> str:
     """What a progress line shows: fracture and ridging so far."""
     return (f"broken bonds {rec['n_broken_bonds']:5d}  leads {rec['n_leads']:4d}"
-            f"  ridges {rec['n_ridges']:4d}")
+            f" ({rec['n_lead_segments']:4d} segments)  ridges {rec['n_ridges']:4d}")
 
 
 def first_time(rec: list[dict], name: str) -> float:
@@ -56,7 +56,8 @@ def summary(sigma: float, rec: list[dict], wall: float, n_floes: int) -> str:
     t_fracture = first_time(rec, "n_broken_bonds")
     return (f"  sigma_n = {sigma / 1e3:5.0f} kPa: first fracture {t_fracture:7.0f} s,"
             f" first ridge {first_time(rec, 'n_ridges'):7.0f} s; at {last['time']:.0f} s:"
-            f" {last['n_leads']} leads ({last['n_broken_bonds']} broken bonds,"
+            f" {last['n_leads']} leads in {last['n_lead_segments']} segments"
+            f" ({last['n_broken_bonds']} broken bonds,"
             f" {last['lead_length'] / 1e3:.0f} km), {last['n_ridges']} ridges"
             f" ({last['ridge_length'] / 1e3:.0f} km); {steps} steps in {wall:.0f} s,"
             f" {steps * n_floes / max(wall, 1e-9):.3g} floe-steps/s")
@@ -82,11 +83,15 @@ def figures(paths: dict[float, Path], output: Path) -> list[Path]:
     fig.savefig(p, dpi=130)
     written.append(p)
     diags = {f"{s / 1e3:g} kPa": open_diagnostics(path) for s, path in paths.items()}
-    for name, fig_no, label in (("n_leads", 13, "leads"), ("n_ridges", 14, "ridges")):
-        fig = Figure(figsize=(6.5, 4.2), layout="constrained")
-        ax = fig.subplots()
-        plot_series(ax, diags, name, ylabel=f"number of {label}")
-        ax.set_title(f"Fig. {fig_no}: number of {label} against time")
+    panels = {"leads": (13, [("n_leads", "leads (connected components)"),
+                             ("n_lead_segments", "lead segments (split at junctions)")]),
+              "ridges": (14, [("n_ridges", "ridges")])}
+    for label, (fig_no, series) in panels.items():
+        fig = Figure(figsize=(6.0 * len(series) + 0.5, 4.2), layout="constrained")
+        axes = np.atleast_1d(fig.subplots(1, len(series)))
+        for ax, (name, what) in zip(axes, series, strict=True):
+            plot_series(ax, diags, name, ylabel=f"number of {what}")
+        fig.suptitle(f"Fig. {fig_no}: number of {label} against time", fontsize=10)
         p = figure_path(output, label)
         fig.savefig(p, dpi=130)
         written.append(p)

@@ -111,6 +111,7 @@ class Flow:
     kind: str = _f("uniform", "-", "field shape", choices=("uniform", "shear"))
     speed: float = _nonneg(0.0, "m/s", "speed (shear: at the top and bottom edges)")
     direction_deg: float = _f(0.0, "deg", "direction blown toward, counter-clockwise from +x")
+    ramp_time: float = _nonneg(0.0, "s", "switch the field on linearly over this time (0: at once)")
 
 
 @dataclass(frozen=True)

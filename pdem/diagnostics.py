@@ -35,6 +35,7 @@ UNITS = {
     "n_broken_bonds": "1",
     "n_leads": "1",
     "lead_length": "m",
+    "n_lead_segments": "1",
     "bond_energy": "J",
     "bond_stress_ratio": "1",
 }
@@ -82,6 +83,24 @@ def lead_statistics(network, failed_ids: np.ndarray) -> tuple[int, float]:
     return int(n), float(network.length[failed_ids].sum())
 
 
+def lead_segments(network, failed_ids: np.ndarray) -> int:
+    """Number of lead segments: the leads split at their junctions, i.e. maximal
+    chains of failed bonds whose inner vertices join exactly two failed bonds (a
+    junction of three or more, or a free end, ends a segment). This is how
+    linear-kinematic-feature detection counts leads (docs/model.md §9)."""
+    if len(failed_ids) == 0:
+        return 0
+    from pdem.kernels.bonds import count_segments
+
+    v0 = np.ascontiguousarray(network.vertex_0[failed_ids])
+    v1 = np.ascontiguousarray(network.vertex_1[failed_ids])
+    nv = len(network.vertex_xy) + 1
+    degree = np.zeros(nv, dtype=np.int64)
+    first = np.zeros(nv, dtype=np.int64)
+    parent = np.zeros(len(v0), dtype=np.int64)
+    return int(count_segments(v0, v1, len(v0), degree, first, parent))
+
+
 def record(sim: Simulation) -> dict[str, float | int]:
     """The diagnostics of the current state, reduced over the simulation's ranks."""
     trans, rot = kinetic_energy(sim.owned_floes)
@@ -100,6 +119,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
     ids, _ = failed_bonds(sim)
     n_leads, lead_length = (lead_statistics(sim.bonds.network, ids) if sim.bonds is not None
                             else (0, 0.0))
+    n_segments = lead_segments(sim.bonds.network, ids) if sim.bonds is not None else 0
     return {
         "time": sim.time,
         "step": sim.iteration,
@@ -120,6 +140,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "n_broken_bonds": len(ids),
         "n_leads": n_leads,
         "lead_length": lead_length,
+        "n_lead_segments": n_segments,
         "bond_energy": sums[7],
         "bond_stress_ratio": ratio,
     }

@@ -214,12 +214,44 @@ class ShearFlow(Flow):
                 f"constant beyond")
 
 
+@dataclass(frozen=True)
+class RampedFlow(Flow):
+    """``flow`` switched on linearly over ``ramp_time`` (s): the velocity is
+    ``min(1, t / ramp_time)`` times that of ``flow`` (zero at t = 0)."""
+
+    flow: Flow
+    ramp_time: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "ramp_time", _finite(self.ramp_time, "ramp_time"))
+        if not self.ramp_time > 0.0:
+            raise ValueError(f"RampedFlow needs ramp_time > 0 s, got {self.ramp_time!r}")
+
+    def factor(self, t: float) -> float:
+        """The ramp factor at time t (s), between 0 and 1."""
+        return min(1.0, max(0.0, t / self.ramp_time))
+
+    def sample(self, x, y, t, u_out, v_out) -> None:
+        self.flow.sample(x, y, t, u_out, v_out)
+        a = self.factor(t)
+        if a < 1.0:
+            np.multiply(u_out, a, out=u_out)
+            np.multiply(v_out, a, out=v_out)
+
+    def max_speed(self) -> float:
+        return self.flow.max_speed()
+
+    def describe(self) -> str:
+        return f"{self.flow.describe()}, ramped up linearly over {_fmt(self.ramp_time)} s"
+
+
 def flow_from_config(section, domain_size) -> Flow:
     """The field of a ``[wind]`` or ``[current]`` section (a :class:`pdem.config.Flow`).
 
     ``uniform``: ``speed`` toward ``direction_deg`` (a :class:`ZeroFlow` when the speed
     is 0). ``shear``: :class:`ShearFlow` from ``y0 = 0`` (bottom edge) to ``y1 = Ly``
     (top edge) of the basin ``[0, Lx] x [0, Ly]`` with ``(Lx, Ly) = domain_size``.
+    With ``ramp_time > 0`` the field is a :class:`RampedFlow` (switched on linearly).
     """
     try:
         kind, speed, direction = section.kind, section.speed, section.direction_deg
@@ -234,9 +266,13 @@ def flow_from_config(section, domain_size) -> Flow:
     lx, ly = _finite(lx, "Lx"), _finite(ly, "Ly")
     if lx <= 0 or ly <= 0:
         raise ValueError(f"flow_from_config: domain_size must be positive, got {domain_size!r}")
+    ramp = float(getattr(section, "ramp_time", 0.0) or 0.0)
     if kind == "uniform":
         flow = UniformFlow.from_speed(speed, direction)
-        return ZeroFlow() if flow.max_speed() == 0.0 else flow
+        if flow.max_speed() == 0.0:
+            return ZeroFlow()
+        return RampedFlow(flow, ramp) if ramp > 0.0 else flow
     if kind == "shear":
-        return ShearFlow(speed, 0.0, ly, direction)
+        flow = ShearFlow(speed, 0.0, ly, direction)
+        return RampedFlow(flow, ramp) if ramp > 0.0 else flow
     raise ValueError(f"flow_from_config: unknown flow kind {kind!r}; known: uniform, shear")

@@ -7,7 +7,7 @@ import pytest
 
 from pdem import config
 from pdem.bonds import BondMechanics, BondTable, freeze
-from pdem.diagnostics import lead_statistics
+from pdem.diagnostics import lead_segments, lead_statistics
 from pdem.floes import FloeSet
 from pdem.geometry import field_from_polygons, voronoi_field
 from pdem.kernels.bonds import INT0, INT1
@@ -199,6 +199,42 @@ def test_leads_are_connected_chains_of_failed_bonds():
     groups = shapely.get_parts(shapely.unary_union(
         [shapely.buffer(p, 1e-6) for p in parts]))
     assert lead_statistics(net, ids)[0] == len(groups)
+
+
+def test_lead_segments_split_leads_at_junctions():
+    import shapely
+
+    field = voronoi_field(domain=(10e3, 10e3), n_floes=80, seed=4)
+    net = freeze(FloeSet.from_field(field), 1e-3)
+    xy = net.vertex_xy
+
+    def ring_of(g):
+        return np.flatnonzero((net.gid_a == g) | (net.gid_b == g))
+
+    def closed(ids):  # every vertex joins exactly two of the bonds
+        return np.all(np.bincount(np.concatenate([net.vertex_0[ids], net.vertex_1[ids]]))
+                      [np.concatenate([net.vertex_0[ids], net.vertex_1[ids]])] == 2)
+
+    ring = ring_of(next(g for g in range(80) if closed(ring_of(g))))  # an interior floe
+    assert lead_segments(net, ring) == 1  # a closed loop without junctions
+    # A spoke leaving the ring at one of its vertices makes a junction there:
+    # the loop (junction to junction) and the spoke, in one lead.
+    on_ring = set(net.vertex_0[ring]) | set(net.vertex_1[ring])
+    spoke = next(k for k in range(net.n) if k not in set(ring)
+                 and (net.vertex_0[k] in on_ring) != (net.vertex_1[k] in on_ring))
+    ids = np.sort(np.append(ring, spoke))
+    assert lead_statistics(net, ids)[0] == 1
+    assert lead_segments(net, ids) == 2
+    assert lead_segments(net, np.zeros(0, dtype=np.int64)) == 0
+    # Oracle: shapely's line_merge joins lines exactly at the points where two meet.
+    rng = np.random.default_rng(1)
+    for count in (10, 60, 150):
+        ids = np.sort(rng.choice(net.n, count, replace=False))
+        lines = shapely.multilinestrings(
+            [[xy[net.vertex_0[k]], xy[net.vertex_1[k]]] for k in ids])
+        merged = shapely.get_parts(shapely.line_merge(lines))
+        assert lead_segments(net, ids) == len(merged)
+        assert lead_segments(net, ids) >= lead_statistics(net, ids)[0]
 
 
 def test_bonded_pairs_feel_no_contact_force_failed_pairs_do():

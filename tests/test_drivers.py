@@ -3,6 +3,8 @@
 import importlib.util
 from pathlib import Path
 
+import pytest
+
 import pdem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -64,3 +66,24 @@ def test_shear_driver_runs_a_small_cover_with_fracture_and_draws_figs_12_to_14(t
     bonds = pdem.open_bonds(out)
     assert (bonds["gid_a"] < bonds["gid_b"]).all()
     assert set(last["bond"].values) <= set(range(bonds.sizes["bond"]))
+
+
+@pytest.mark.mpi
+def test_shear_sweep_runs_the_five_strengths_as_an_ensemble(mpi_tmp_path, comm, capsys):
+    """--sweep on P ranks: min(5, P) groups, one file per strength, Figs 12-14."""
+    shear = load_driver("shear")
+    out = mpi_tmp_path / "sw.h5"
+    argv = ["--t-end", "40", "--output", str(out), "--quiet", "--set", "domain.n_floes=40",
+            "--set", "domain.size=[15e3,15e3]", "--set", "output.snapshot_interval=20"]
+    assert shear.main([*argv, "--sweep"]) == 0
+    comm.Barrier()
+    printed = capsys.readouterr().out
+    for k in (30, 50, 70, 90, 110):
+        path = mpi_tmp_path / f"sw_{k}kPa.h5"
+        assert path.stat().st_size > 0
+        diag = pdem.open_diagnostics(path)
+        assert diag["time"].values[-1] == pytest.approx(40.0)
+        if comm.Get_rank() == 0:
+            assert f"sigma_n = {k:5d} kPa" in printed
+    for fig in ("cover", "leads", "ridges"):
+        assert (mpi_tmp_path / f"sw_{fig}.png").stat().st_size > 0

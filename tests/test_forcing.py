@@ -7,7 +7,15 @@ import numpy as np
 import pytest
 
 from pdem import config
-from pdem.forcing import Flow, ShearFlow, UniformFlow, ZeroFlow, flow_from_config, unit_vector
+from pdem.forcing import (
+    Flow,
+    RampedFlow,
+    ShearFlow,
+    UniformFlow,
+    ZeroFlow,
+    flow_from_config,
+    unit_vector,
+)
 
 RNG = np.random.default_rng(20240401)
 LX = LY = 100e3
@@ -285,3 +293,29 @@ def test_flow_from_config_rejects():
         flow_from_config(config.Flow(kind="vortex", speed=1.0), (1e5, 1e5))
     with pytest.raises(ValueError, match=r"config\.Flow"):
         flow_from_config({"kind": "uniform"}, (1e5, 1e5))
+
+
+def test_ramp_switches_the_field_on_linearly():
+    base = ShearFlow(10.0, 0.0, 100e3)
+    flow = RampedFlow(base, 1000.0)
+    x = np.array([0.0, 5e3, 9e4])
+    y = np.array([0.0, 75e3, 100e3])
+    u_full, v_full = base.evaluate(x, y)
+    for t, a in ((0.0, 0.0), (250.0, 0.25), (999.0, 0.999), (1000.0, 1.0), (5e4, 1.0)):
+        u, v = flow.evaluate(x, y, t)
+        np.testing.assert_allclose(u, a * u_full, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(v, a * v_full, rtol=0, atol=1e-15)
+    assert flow.max_speed() == base.max_speed()
+    assert "ramped up linearly over 1000 s" in flow.describe()
+
+
+def test_ramp_from_config_and_its_errors():
+    cfg = config.from_dict({"wind": {"kind": "shear", "speed": 10.0, "ramp_time": 600.0}})
+    flow = flow_from_config(cfg.wind, (100e3, 100e3))
+    assert isinstance(flow, RampedFlow) and flow.ramp_time == 600.0
+    assert not isinstance(flow_from_config(config.Config().wind, (1.0, 1.0)), RampedFlow)
+    with pytest.raises(config.ConfigError, match=r"wind\.ramp_time"):
+        config.from_dict({"wind": {"ramp_time": -1.0}})
+    with pytest.raises(ValueError, match="ramp_time > 0"):
+        RampedFlow(base := UniformFlow(1.0, 0.0), 0.0)
+    assert base.max_speed() == 1.0

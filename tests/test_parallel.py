@@ -218,3 +218,17 @@ def test_a_launcher_mpi_mismatch_is_refused(monkeypatch):
         check_launch(MPI.COMM_SELF)
     monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "1")
     check_launch(MPI.COMM_SELF)
+
+
+@pytest.mark.mpi
+def test_an_ensemble_member_of_one_rank_is_a_valid_launch():
+    """drivers/shear.py --sweep splits 2 ranks into 2 one-rank groups: not a mismatch."""
+    from pdem.parallel.setup import check_launch
+
+    world = MPI.COMM_WORLD
+    sub = world.Split(world.Get_rank(), 0)
+    try:
+        assert sub.Get_size() == 1
+        check_launch(sub)  # the launcher's size matches MPI_COMM_WORLD
+    finally:
+        sub.Free()

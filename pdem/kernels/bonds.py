@@ -218,3 +218,36 @@ def count_components(v0, v1, n, parent):
             if parent[w] < 0:
                 parent[w] = -1 - parent[w]
     return comps
+
+
+@njit(cache=True)
+def count_segments(v0, v1, n, degree, first, parent):
+    """Number of segments of the graph with edges (v0[k], v1[k]), k < n: maximal
+    chains of edges joined only at vertices where exactly two edges meet (a
+    junction of three or more edges, or a free end, ends a segment; a closed
+    loop of degree-2 vertices is one segment). Work arrays: degree and first
+    (int64, longer than the largest vertex id; entries of the touched vertices
+    are overwritten) and parent (int64, length >= n)."""
+    for k in range(n):
+        degree[v0[k]] = 0
+        degree[v1[k]] = 0
+        first[v0[k]] = -1
+        first[v1[k]] = -1
+    for k in range(n):
+        degree[v0[k]] += 1
+        degree[v1[k]] += 1
+        parent[k] = k
+    segments = n
+    for k in range(n):
+        for w in (v0[k], v1[k]):
+            if degree[w] != 2:
+                continue
+            if first[w] < 0:
+                first[w] = k
+                continue
+            ra = _find(parent, k)
+            rb = _find(parent, first[w])
+            if ra != rb:
+                parent[max(ra, rb)] = min(ra, rb)
+                segments -= 1
+    return segments

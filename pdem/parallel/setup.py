@@ -16,14 +16,17 @@ def check_launch(comm) -> None:
     That is what happens when mpi4py is linked against another MPI than the mpirun
     that started it (e.g. a PyPI MPI wheel beside Debian's OpenMPI): every rank would
     silently run the whole basin alone and they would overwrite each other's files.
+    The launch is judged by MPI_COMM_WORLD, so `comm` may be a sub-communicator of
+    one rank (an ensemble member).
     """
     import os
 
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD.Get_size()
     for var in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "SLURM_NTASKS"):
         launched = os.environ.get(var)
-        if launched and launched.isdigit() and int(launched) > 1 and comm.Get_size() == 1:
-            from mpi4py import MPI
-
+        if launched and launched.isdigit() and int(launched) > 1 and world == 1:
             raise RuntimeError(
                 f"the launcher started {launched} processes ({var}) but MPI reports one "
                 f"rank: mpi4py is linked against another MPI than the launcher "
