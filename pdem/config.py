@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 __all__ = [
-    "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Ice",
+    "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
     "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
     "preset", "reference", "save", "to_dict", "validate",
 ]
@@ -32,9 +32,9 @@ class ConfigError(ValueError):
 
 
 def _f(default, units, doc, lo=None, hi=None, *, lo_open=False, hi_open=False, choices=None,
-       zero_is_none=False):
+       zero_is_none=False, empty_ok=False):
     md = dict(doc=doc, units=units, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open,
-              choices=choices, zero_is_none=zero_is_none)
+              choices=choices, zero_is_none=zero_is_none, empty_ok=empty_ok)
     return field(default=default, metadata=md)
 
 
@@ -108,10 +108,30 @@ class Drag:
 class Flow:
     """A synthetic wind or current field."""
 
-    kind: str = _f("uniform", "-", "field shape", choices=("uniform", "shear"))
+    kind: str = _f("uniform", "-", "field shape; file: gridded netCDF", choices=(
+        "uniform", "shear", "file"))
     speed: float = _nonneg(0.0, "m/s", "speed (shear: at the top and bottom edges)")
     direction_deg: float = _f(0.0, "deg", "direction blown toward, counter-clockwise from +x")
     ramp_time: float = _nonneg(0.0, "s", "switch the field on linearly over this time (0: at once)")
+    path: str = _f("", "-", "file: netCDF file or glob, concatenated along time", empty_ok=True)
+    u_variable: str = _f("", "-", "file: eastward (or grid-x) component; empty: recognised",
+                         empty_ok=True)
+    v_variable: str = _f("", "-", "file: northward (or grid-y) component; empty: recognised",
+                         empty_ok=True)
+    grid_crs: str = _f("", "-", "file: CRS of a projected grid without grid_mapping", empty_ok=True)
+    depth: float = _nonneg(0.0, "m", "file: the depth level nearest to this is used")
+    missing: str = _f("error", "-", "file: missing values (NaN) under a floe", choices=(
+        "error", "zero"))
+
+
+@dataclass(frozen=True)
+class Geo:
+    """Where the basin lies on the Earth and when t = 0 is (for file forcing)."""
+
+    crs: str = _f("auto", "-", "model-plane CRS; auto: EPSG:3413 north, EPSG:3976 south")
+    origin_lonlat: tuple[float, float] = _f((0.0, 80.0), "deg", "(lon, lat) of the basin's "
+                                            "lower-left corner (x = y = 0)", -360.0, 360.0)
+    start_date: str = _f("2000-01-01T00:00:00", "-", "date and time (UTC) of t = 0, ISO 8601")
 
 
 @dataclass(frozen=True)
@@ -178,6 +198,7 @@ class Config:
     drag: Drag = field(default_factory=Drag, metadata=_md("drag and Coriolis"))
     wind: Flow = field(default_factory=Flow, metadata=_md("wind field"))
     current: Flow = field(default_factory=Flow, metadata=_md("ocean current field"))
+    geo: Geo = field(default_factory=Geo, metadata=_md("geographic placement and start date"))
     domain: Domain = field(default_factory=Domain, metadata=_md("basin and floe field"))
     time: Time = field(default_factory=Time, metadata=_md("time stepping"))
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
@@ -316,7 +337,7 @@ def describe_range(f) -> str:
     if tp is bool:
         return "true or false"
     if tp is str:
-        return "non-empty"
+        return "any text" if md.get("empty_ok") else "non-empty"
     lo, hi = md.get("lo"), md.get("hi")
     if lo is not None and hi is not None:
         a, b = "(" if md["lo_open"] else "[", ")" if md["hi_open"] else "]"
@@ -336,7 +357,7 @@ def _ok(x, md):
     if md.get("choices"):
         return x in md["choices"]
     if isinstance(x, str):
-        return x != ""
+        return bool(md.get("empty_ok")) or x != ""
     if isinstance(x, bool):
         return True
     lo, hi = md.get("lo"), md.get("hi")
@@ -392,6 +413,17 @@ def _cross_checks(cfg, source):
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
+    for sec in ("wind", "current"):
+        if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
+            fail(sec, "path", f'non-empty when {sec}.kind = "file"')
+    try:
+        from datetime import datetime
+
+        datetime.fromisoformat(cfg.geo.start_date.replace("Z", ""))
+    except ValueError:
+        fail("geo", "start_date", "an ISO 8601 date and time, e.g. 2024-03-01T00:00:00")
+    if not -90.0 <= cfg.geo.origin_lonlat[1] <= 90.0:
+        fail("geo", "origin_lonlat", "latitude in [-90, 90]")
 
 # --------------------------------------------------------------------- dict and TOML
 

@@ -42,8 +42,9 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
 
         floes, exchange = decompose(floes, cfg, comm)
     sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
-                     wind=flow_from_config(cfg.wind, cfg.domain.size),
-                     current=flow_from_config(cfg.current, cfg.domain.size), comm=comm,
+                     wind=flow_from_config(cfg.wind, cfg.domain.size, cfg.geo, "wind"),
+                     current=flow_from_config(cfg.current, cfg.domain.size, cfg.geo, "current"),
+                     comm=comm,
                      exchange=exchange, bonds=bonds)
     records: list[dict] = []
     every = TimeInterval(cfg.time.diagnostics_interval)

@@ -9,6 +9,7 @@ import pytest
 from pdem import config
 from pdem.forcing import (
     Flow,
+    GriddedFlow,
     RampedFlow,
     ShearFlow,
     UniformFlow,
@@ -213,7 +214,8 @@ def test_flow_is_abstract():
 def test_shear_preset_wind():
     cfg = config.preset("shear")
     f = flow_from_config(cfg.wind, cfg.domain.size)
-    assert isinstance(f, ShearFlow) and cfg.domain.size[1] == 100e3
+    assert isinstance(f, GriddedFlow) and isinstance(f.analytic, ShearFlow)
+    assert cfg.domain.size[1] == 100e3
     u, v = sample(f, np.array([0.0, 50e3, 100e3]), np.array([0.0, 50e3, 100e3]))
     np.testing.assert_allclose(u, [-10.0, 0.0, 10.0], atol=1e-12)
     np.testing.assert_array_equal(v, 0.0)
@@ -223,7 +225,7 @@ def test_shear_preset_wind():
 def test_shear_config_uses_the_basin_height():
     cfg = config.apply_overrides(config.preset("shear"), ["domain.size=[200e3, 50e3]"])
     f = flow_from_config(cfg.wind, cfg.domain.size)
-    assert (f.y0, f.y1) == (0.0, 50e3)
+    assert (f.analytic.y0, f.analytic.y1) == (0.0, 50e3)
 
 
 def test_ridging_preset_wind_blows_toward_the_lower_wall():
@@ -247,7 +249,9 @@ def test_uniform_config_direction():
     cfg = config.apply_overrides(config.preset("ridging"),
                                  ["current.speed=0.2", "current.direction_deg=90"])
     f = flow_from_config(cfg.current, cfg.domain.size)
-    assert (f.u, f.v) == (0.0, 0.2)
+    assert (f.analytic.u, f.analytic.v) == (0.0, 0.2)
+    u, v = f.evaluate(*points(7))
+    assert np.all(u == 0.0) and np.all(v == 0.2)
 
 
 # ---------------------------------------------------------------------- bad inputs
@@ -313,6 +317,7 @@ def test_ramp_from_config_and_its_errors():
     cfg = config.from_dict({"wind": {"kind": "shear", "speed": 10.0, "ramp_time": 600.0}})
     flow = flow_from_config(cfg.wind, (100e3, 100e3))
     assert isinstance(flow, RampedFlow) and flow.ramp_time == 600.0
+    assert isinstance(flow.flow, GriddedFlow)
     assert not isinstance(flow_from_config(config.Config().wind, (1.0, 1.0)), RampedFlow)
     with pytest.raises(config.ConfigError, match=r"wind\.ramp_time"):
         config.from_dict({"wind": {"ramp_time": -1.0}})
