@@ -314,6 +314,8 @@ def _coerce(v, tp, key, source):
     """``v`` converted to the declared type ``tp``, or a ConfigError."""
     if v is None and _optional(tp):
         return None
+    if tp is str and hasattr(v, "isoformat") and not isinstance(v, str):
+        v = v.isoformat()  # a TOML date-time (geo.start_date = 2024-03-01T00:00:00)
     ok, out = _convert(v, _inner(tp) if _optional(tp) else tp)
     if not ok:
         raise ConfigError(f"{source}: {key} = {_show(v)} has the wrong type: expected "

@@ -42,12 +42,16 @@ class GriddedFlow(Flow):
     the run with the file, variable, time and place) or "zero" (missing values read
     as 0 m/s, with one warning per file); margin: extra cells around the floes' box;
     analytic: the analytic flow a synthetic Dataset was made from (kept for
-    max_speed and for inspection), else None.
+    max_speed and for inspection), else None; native: give the components along
+    the grid's own directions (east/north) instead of the model's x/y (for plots
+    and tests of the interpolation alone).
     """
 
     def __init__(self, field: FieldFiles, grid: Grid, *, missing: str = "error",
-                 margin: int = 3, name: str = "", analytic: Flow | None = None) -> None:
+                 margin: int = 3, name: str = "", analytic: Flow | None = None,
+                 native: bool = False) -> None:
         self.analytic = analytic
+        self.native = bool(native)
         if missing not in ("error", "zero"):
             raise ValueError(f"missing must be 'error' or 'zero', got {missing!r}")
         self.field, self.grid, self.missing, self.margin = field, grid, missing, int(margin)
@@ -77,7 +81,7 @@ class GriddedFlow(Flow):
         uo, vo = u_out.reshape(-1), v_out.reshape(-1)
         for attempt in range(2):
             if self._box is None or attempt == 1:
-                self._load_box(a, b, n)
+                self._load_box(a, b, n, x, y)
             u0, v0 = self._slice(k0)
             u1, v1 = self._slice(k1)
             for j in [j for j in self._slices if j not in (k0, k1)]:
@@ -151,17 +155,18 @@ class GriddedFlow(Flow):
             return k, k, 0.0
         return k, k + 1, w
 
-    def _load_box(self, a, b, n) -> None:
+    def _load_box(self, a, b, n, x, y) -> None:
         i0, i1, j0, j1 = locate_box(self.grid.axis_a, self.grid.axis_b, a, b, n)
         if i0 < 0:
-            return  # outside the grid: the kernel reports it
+            self._outside(a, b, n, x, y)  # no box holds a point outside the grid
         m = self.margin
         na, nb = self.grid.axis_a.size, self.grid.axis_b.size
         self._box = (max(i0 - m, 0), min(i1 + 1 + m, na - 1),
                      max(j0 - m, 0), min(j1 + 1 + m, nb - 1))
         self._slices.clear()
         bi0, bi1, bj0, bj1 = self._box
-        self._rot = self.grid.rotation(bi0, bi1, bj0, bj1) if self.grid.rotate else None
+        rotate = self.grid.rotate and not self.native
+        self._rot = self.grid.rotation(bi0, bi1, bj0, bj1) if rotate else None
 
     def _read(self, k: int) -> tuple[np.ndarray, np.ndarray]:
         i0, i1, j0, j1 = self._box

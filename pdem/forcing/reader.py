@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import glob
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -124,21 +125,17 @@ def _seconds(raw, attrs, path, tname, start_date):
     try:
         dates = cftime.num2date(np.asarray(raw), units, calendar=calendar,
                                 only_use_cftime_datetimes=True)
-        start = cftime.datetime.strptime(start_date.replace("Z", ""), _iso_format(start_date),
-                                         calendar=calendar)
+        s = datetime.fromisoformat(start_date.replace("Z", ""))  # as config.validate
+        if s.tzinfo is not None:
+            s = s.astimezone(UTC).replace(tzinfo=None)
+        start = cftime.datetime(s.year, s.month, s.day, s.hour, s.minute, s.second,
+                                s.microsecond, calendar=calendar)
         sec = cftime.date2num(dates, f"seconds since {start.isoformat()}", calendar=calendar)
     except (ValueError, TypeError) as e:
         raise ForcingError(f"{path}: cannot decode time axis {tname!r} (units {units!r}, "
                            f"calendar {calendar!r}, start {start_date!r}): {e}", path=path,
                            variable=tname, value=units) from e
     return np.asarray(sec, dtype=np.float64).reshape(-1), dates
-
-
-def _iso_format(s: str) -> str:
-    s = s.replace("Z", "")
-    if "T" in s:
-        return "%Y-%m-%dT%H:%M:%S" if s.count(":") == 2 else "%Y-%m-%dT%H:%M"
-    return "%Y-%m-%d %H:%M:%S" if " " in s else "%Y-%m-%d"
 
 
 @dataclass
