@@ -241,7 +241,22 @@ def _shear():
                   time=Time(t_end=10000.0), output=Output(path="output/shear.h5"))
 
 
-_PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear}
+def _reanalysis():
+    return Config(name="reanalysis", contact=Contact(**FIELD_CONTACT),
+                  wind=Flow(kind="file", path="forcing/era5_wind_fram.nc"),
+                  current=Flow(kind="file", path="forcing/cmems_current_fram.nc",
+                               missing="zero"),
+                  geo=Geo(origin_lonlat=(-6.0, 77.0), start_date="2024-03-01T00:00:00"),
+                  domain=Domain(size=(150e3, 150e3), n_floes=300, mean_floe_area=50e6,
+                                shrink=0.3, walls=()),
+                  drag=Drag(coriolis=True, latitude_deg=78.0),
+                  time=Time(t_end=43200.0, dt_max=5.0, output_interval=3600.0,
+                            diagnostics_interval=600.0),
+                  output=Output(path="output/reanalysis.h5", snapshot_interval=3600.0))
+
+
+_PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
+            "reanalysis": _reanalysis}
 PRESETS = tuple(_PRESETS)
 
 

@@ -380,6 +380,10 @@ class Simulation:
 
             bar = tqdm(total=t_end, initial=self.time, unit="s", unit_scale=True,
                        desc="simulated", dynamic_ncols=True)
+        if self.c_air or self.c_water:  # bad forcing fails here, before the first step
+            f = self.floes
+            self.wind.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
+            self.current.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
         self._fire()
         t0 = wallclock.perf_counter()
         steps0 = self.iteration

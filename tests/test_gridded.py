@@ -263,3 +263,27 @@ def test_each_rank_box_holds_two_time_slices_of_its_floes_only(tmp_path):
     far = x + 300e3  # floes that left the box: it is read again around them
     flow.evaluate(far, far, 4 * 3600.0)
     assert flow.box != (i0, i1, j0, j1) and len(flow._slices) == 2
+
+
+@pytest.mark.parametrize("crs, origin, fast", [("EPSG:3413", (-6.0, 77.0), True),
+                                               ("EPSG:3976", (20.0, -68.0), True),
+                                               ("EPSG:3995", (10.0, 80.0), True),
+                                               ("EPSG:32633", (15.0, 70.0), False)])
+def test_the_numba_polar_stereographic_inverse_agrees_with_pyproj(tmp_path, crs, origin, fast):
+    lon = np.arange(-180.0, 180.0, 1.0)  # a global grid: the seam column is closed
+    lat = np.arange(-89.5, 90.0, 1.0)
+    path = write_lonlat(tmp_path / "g.nc", lon, lat)
+    flow = flow_at(path, origin, crs=crs)
+    assert (flow.grid._fast is not None) == fast  # UTM falls back to pyproj
+    assert flow.grid.axis_a[-1] == 180.0  # -180 repeated at +180
+    rng = np.random.default_rng(9)
+    x = rng.uniform(-500e3, 500e3, 2000)
+    y = rng.uniform(-500e3, 500e3, 2000)
+    a, b = np.empty(2000), np.empty(2000)
+    flow.grid.to_grid(x, y, a, b)
+    lo, la = lonlat_of(x, y, origin, crs)
+    dlon = (a - lo + 180.0) % 360.0 - 180.0
+    assert np.abs(dlon).max() < 1e-9 and np.abs(b - la).max() < 1e-9
+    assert np.all((a >= lon[0]) & (a < lon[0] + 360.0))
+    u, v = flow.evaluate(x, y, 3600.0)  # the seam interpolates like any other cell
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(v))

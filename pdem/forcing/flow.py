@@ -79,6 +79,10 @@ class Flow(ABC):
     def describe(self) -> str:
         """One line describing the field, for logs."""
 
+    def check(self, x: np.ndarray, y: np.ndarray, t_start: float, t_end: float) -> None:
+        """Raise a clear error now if the field cannot serve points (x, y) (m) over
+        [t_start, t_end] (s); called once before the first step. Default: nothing."""
+
     # A convenience for tests, plots and drivers; not for the time loop (it allocates).
     def evaluate(self, x, y, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """New arrays (u, v) of the velocity at ``(x, y)``, time ``t``."""
@@ -118,6 +122,9 @@ class RampedFlow(Flow):
         object.__setattr__(self, "ramp_time", _finite(self.ramp_time, "ramp_time"))
         if not self.ramp_time > 0.0:
             raise ValueError(f"RampedFlow needs ramp_time > 0 s, got {self.ramp_time!r}")
+
+    def check(self, x, y, t_start: float, t_end: float) -> None:
+        self.flow.check(x, y, t_start, t_end)
 
     def factor(self, t: float) -> float:
         """The ramp factor at time t (s), between 0 and 1."""

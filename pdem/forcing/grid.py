@@ -71,6 +71,47 @@ def _ascending(raw: np.ndarray, name: str, label: str, periodic_lon: bool):
     return ax, idx
 
 
+def _fast_inverse(mcrs, to_grid):
+    """Parameters of the Numba polar stereographic inverse for the model CRS, or None
+    (another projection, or a kernel that disagrees with pyproj by > 1e-9 degree)."""
+    from pdem.kernels.projection import (
+        polar_stereographic_inverse,
+        scale_constant,
+        series_coefficients,
+    )
+
+    try:
+        cf = mcrs.to_cf()
+    except Exception:  # noqa: BLE001 - pyproj raises various errors for exotic CRSs
+        return None
+    if cf.get("grid_mapping_name") != "polar_stereographic":
+        return None
+    a = float(cf.get("semi_major_axis", 6378137.0))
+    inv_f = float(cf.get("inverse_flattening", 298.257223563))
+    f = 1.0 / inv_f if inv_f else 0.0
+    e = float(np.sqrt(2 * f - f * f))
+    lat_ts = cf.get("standard_parallel")
+    lat_ts = None if lat_ts is None else float(np.ravel(lat_ts)[0])
+    lat0 = float(cf.get("latitude_of_projection_origin",
+                        -90.0 if lat_ts is not None and lat_ts < 0 else 90.0))
+    k0 = float(cf.get("scale_factor_at_projection_origin", 1.0))
+    lon0 = float(cf.get("straight_vertical_longitude_from_pole",
+                        cf.get("longitude_of_projection_origin", 0.0)))
+    params = (scale_constant(a, e, lat_ts, k0), lon0, lat0 < 0.0,
+              float(cf.get("false_easting", 0.0)), float(cf.get("false_northing", 0.0)),
+              *series_coefficients(e))
+    rng = np.random.default_rng(0)
+    x = rng.uniform(-3e6, 3e6, 256)
+    y = rng.uniform(-3e6, 3e6, 256)
+    lon, lat = np.empty(256), np.empty(256)
+    polar_stereographic_inverse(x, y, 256, 0.0, 0.0, -180.0, *params, lon, lat)
+    ref_lon, ref_lat = to_grid.transform(x, y)
+    dlon = np.abs((lon - np.asarray(ref_lon) + 180.0) % 360.0 - 180.0)
+    if max(float(dlon.max()), float(np.abs(lat - np.asarray(ref_lat)).max())) > 1e-9:
+        return None
+    return params
+
+
 @dataclass
 class Grid:
     """Ascending axes of a field's grid and the map from the model plane onto it."""
@@ -86,6 +127,7 @@ class Grid:
     rotate: bool  # components must be rotated into model x/y
     _to_grid: object = None  # pyproj Transformer model -> grid
     _to_model: object = None  # pyproj Transformer grid -> model
+    _fast: tuple | None = None  # Numba polar stereographic inverse (kernels.projection)
 
     @classmethod
     def from_field(cls, ff: FieldFiles, *, crs: str, origin_lonlat: tuple[float, float],
@@ -122,11 +164,18 @@ class Grid:
             return cls(a, b, ia, ib, False, True, float(x0), float(y0), False)
         to_grid = Transformer.from_crs(mcrs, gcrs, always_xy=True)
         to_model = Transformer.from_crs(gcrs, mcrs, always_xy=True)
+        fast = _fast_inverse(mcrs, to_grid) if ff.geographic else None
         return cls(a, b, ia, ib, ff.geographic, False, float(x0), float(y0), True,
-                   to_grid, to_model)
+                   to_grid, to_model, fast)
 
     def to_grid(self, x: np.ndarray, y: np.ndarray, a_out: np.ndarray, b_out: np.ndarray) -> None:
         """Grid coordinates of model-plane points (m) into a_out, b_out (in place)."""
+        if self._fast is not None:
+            from pdem.kernels.projection import polar_stereographic_inverse
+
+            polar_stereographic_inverse(x, y, a_out.shape[0], self.shift_x, self.shift_y,
+                                        float(self.axis_a[0]), *self._fast, a_out, b_out)
+            return
         np.add(x, self.shift_x, out=a_out)
         np.add(y, self.shift_y, out=b_out)
         if self.identity:

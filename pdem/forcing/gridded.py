@@ -99,6 +99,14 @@ class GriddedFlow(Flow):
             self._missing_at(code, x, y, k0, k1)
         raise RuntimeError(f"{self.field.label}: interpolation failed with code {code}")
 
+    def check(self, x, y, t_start: float, t_end: float) -> None:
+        """Time range covering [t_start, t_end], grid covering the points at t_start,
+        no missing value under them: else the ForcingError of the first step, now."""
+        self._bracket(float(t_end))
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        self.sample(x, y, float(t_start), np.empty(x.shape), np.empty(x.shape))
+
     def max_speed(self) -> float:
         """The analytic flow's bound, or the largest speed (m/s) in the slices read so
         far (0 before the first read; a file's full range is not scanned)."""
