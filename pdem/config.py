@@ -247,10 +247,10 @@ def _reanalysis():
                   current=Flow(kind="file", path="forcing/cmems_current_fram.nc",
                                missing="zero"),
                   geo=Geo(origin_lonlat=(-6.0, 77.0), start_date="2024-03-01T00:00:00"),
-                  domain=Domain(size=(150e3, 150e3), n_floes=300, mean_floe_area=50e6,
+                  domain=Domain(size=(150e3, 150e3), n_floes=200, mean_floe_area=50e6,
                                 shrink=0.5, walls=()),
                   drag=Drag(coriolis=True, latitude_deg=78.0),
-                  time=Time(t_end=43200.0, dt_max=5.0, output_interval=3600.0,
+                  time=Time(t_end=21600.0, dt_max=5.0, output_interval=3600.0,
                             diagnostics_interval=600.0),
                   output=Output(path="output/reanalysis.h5", snapshot_interval=3600.0))
 

@@ -69,14 +69,17 @@ class ContactMechanics:
 
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
                mz: np.ndarray, owned: np.ndarray | None = None,
-               bonded: tuple[np.ndarray, np.ndarray, int] | None = None) -> ContactStats:
+               bonded: tuple[np.ndarray, np.ndarray, int] | None = None,
+               reach_dt: float = 0.0) -> ContactStats:
         """Add this step's contact forces (N) and moments (N m) to fx, fy, mz.
 
         owned (int8 per floe, None: all): the floes this rank owns; the others are
         ghosts. Only pairs with an owned floe are computed, wall contacts only for
         owned floes, and the statistics count a pair where its floe A is owned.
         bonded: sorted keys (gid_a, gid_b, count) of intact bonds; those pairs feel
-        no contact force and are skipped.
+        no contact force and are skipped. reach_dt (s): the longest next step; a
+        contact that could form within it bounds dt_critical (0: the energy bound
+        alone, pdem.kernels.forces._approach_step).
         """
         f = floes
         nf = f.n
@@ -132,7 +135,7 @@ class ContactMechanics:
         k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging, ell = self.params
         dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
                                     f.u, f.v, f.omega, k_ne, k_np, k_r, eta, m, kappa, k_s,
-                                    ridging, ell)
+                                    ridging, ell, float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
         return stats
 

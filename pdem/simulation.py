@@ -271,7 +271,14 @@ class Simulation:
         if bonds is not None:
             bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned)
             bonded = bonds.pair_keys()
-        stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded)
+        t = self.config.time
+        if t.dt:
+            reach = float(t.dt)
+        elif mechanics is not None:  # the first-step probe: any step up to dt_max
+            reach = float(t.dt_max)
+        else:  # the next step is at most twice this one
+            reach = min(float(t.dt_max), 2.0 * dt)
+        stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach)
         if owned is None:
             return lfx, lfy, lmz, stats, bstats
         idx = np.flatnonzero(owned)

@@ -3,6 +3,7 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import pdem
@@ -87,3 +88,20 @@ def test_shear_sweep_runs_the_five_strengths_as_an_ensemble(mpi_tmp_path, comm, 
             assert f"sigma_n = {k:5d} kPa" in printed
     for fig in ("cover", "leads", "ridges"):
         assert (mpi_tmp_path / f"sw_{fig}.png").stat().st_size > 0
+
+
+def test_reanalysis_driver_drifts_floes_with_the_sample_files(tmp_path, capsys):
+    rean = load_driver("reanalysis")
+    out = tmp_path / "r.h5"
+    argv = ["--t-end", "1200", "--output", str(out), "--set", "domain.n_floes=40",
+            "--set", "domain.size=[60e3,60e3]", "--set", "output.snapshot_interval=600",
+            "--set", "time.output_interval=600"]
+    assert rean.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("r.h5", "r_drift.png", "r_speed.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "% of the wind at the floes" in printed
+    ds = pdem.open_output(out)
+    speed = np.hypot(ds["u"].values[-1], ds["v"].values[-1])
+    # 20 minutes into the spin-up under a 5-15 m/s wind: moving, slower than free drift
+    assert np.all(speed > 0.01) and np.all(speed < 0.4)

@@ -82,6 +82,7 @@ class Flow(ABC):
     def check(self, x: np.ndarray, y: np.ndarray, t_start: float, t_end: float) -> None:
         """Raise a clear error now if the field cannot serve points (x, y) (m) over
         [t_start, t_end] (s); called once before the first step. Default: nothing."""
+        return None
 
     # A convenience for tests, plots and drivers; not for the time loop (it allocates).
     def evaluate(self, x, y, t: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

@@ -82,7 +82,7 @@ def _fast_inverse(mcrs, to_grid):
 
     try:
         cf = mcrs.to_cf()
-    except Exception:  # noqa: BLE001 - pyproj raises various errors for exotic CRSs
+    except Exception:  # pyproj raises various errors for exotic CRSs
         return None
     if cf.get("grid_mapping_name") != "polar_stereographic":
         return None

@@ -236,13 +236,17 @@ def _critical_step(k, c_d, inv_m):
 
 
 @njit(cache=True)
-def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell):
+def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell,
+                   reach_dt):
     """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
 
     The deepest contact volume they can reach, V_max, takes all their relative
     kinetic energy into elastic energy (k_ne l^(4-3m) V^m = ½ v² / inv_m), or
     stops at the yield volume, where m k_ne l^(4-3m) V^(m-1) = k_r h, while
     ridging; the contact surface is at most s (m^2); l = ell, or h when ell = 0.
+    Within the next step (at most reach_dt s; 0: no limit) a contact that forms
+    grows by at most speed × reach_dt in width, so V_max <= speed reach_dt s: an
+    existing contact's own step then takes over (docs/model.md §5).
     """
     e = 0.5 * speed * speed / inv_m
     if e <= 0.0:
@@ -257,6 +261,8 @@ def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridg
         v_max = (e / kh) ** (1.0 / m)
         if ridging and m > 1.0:
             v_max = min(v_max, (k_r * h / (m * kh)) ** (1.0 / (m - 1.0)))
+    if reach_dt > 0.0:
+        v_max = min(v_max, speed * reach_dt * s)
     width = v_max / s
     wk = width ** 0.5 if kappa == 1.5 else width ** (kappa - 1.0)
     k_t = k_s * (s / h) * wk
@@ -265,7 +271,7 @@ def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridg
 
 @njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, omega,
-                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell):
+                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h."""
@@ -281,13 +287,13 @@ def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, ome
         inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
                  + r[j] * r[j] / inertia[j])
         best = min(best, _approach_step(hc, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa,
-                                        k_s, ridging, ell))
+                                        k_s, ridging, ell, reach_dt))
     for k in range(nwall):
         f = wf[k]
         speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
         inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
         best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, k_ne, k_np, k_r,
-                                        eta, m, kappa, k_s, ridging, ell))
+                                        eta, m, kappa, k_s, ridging, ell, reach_dt))
     return best
 
 
