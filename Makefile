@@ -10,7 +10,8 @@ NP ?= 2
 MPIRUN := mpirun --allow-run-as-root --oversubscribe
 MPI_TEST_TIMEOUT ?= 1200
 
-.PHONY: setup shear run uniaxial test test-serial test-mpi lint bench lock clean
+.PHONY: setup shear run uniaxial reanalysis test test-serial test-mpi lint bench lock clean \
+	clean-output
 
 setup: $(STAMP)
 
@@ -27,6 +28,10 @@ run: shear
 # Paper §3.2, ridging under a uniform wind.
 uniaxial: setup
 	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/uniaxial.py --overwrite
+
+# Floes in Fram Strait under the gridded sample forcing (forcing/).
+reanalysis: setup
+	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
 
 test: setup lint test-serial test-mpi
 
@@ -49,6 +54,9 @@ lock:
 	( echo "# Pinned versions of everything tools/setup.sh installs (regenerate: make lock)."; \
 	  $(PY) -m pip freeze --all --exclude-editable | grep -v '^-e' ) > requirements/constraints.txt
 
+# Numba caches only; `make clean-output` also deletes output/ (never while a run writes there).
 clean:
 	find pdem -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean-output: clean
 	rm -rf output

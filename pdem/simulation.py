@@ -27,6 +27,7 @@ from pdem.config import Config
 from pdem.diagnostics import RIDGE_UNITS, failed_bonds
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
+from pdem.forcing.gridded import sample_pair
 from pdem.kernels.drag import add_drag
 from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
@@ -291,8 +292,7 @@ class Simulation:
         f = self.floes
         if self.c_air or self.c_water:
             ua, va, uw, vw = (self._array(k, f.n) for k in ("ua", "va", "uw", "vw"))
-            self.wind.sample(f.x, f.y, self.time, ua, va)
-            self.current.sample(f.x, f.y, self.time, uw, vw)
+            sample_pair(self.wind, self.current, f.x, f.y, self.time, ua, va, uw, vw)
             add_drag(f.n, f.area, f.u, f.v, f.omega, ua, va, uw, vw, self.c_air, self.c_water,
                      fx, fy, mz)
         bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,

@@ -275,7 +275,7 @@ def test_the_numba_polar_stereographic_inverse_agrees_with_pyproj(tmp_path, crs,
     path = write_lonlat(tmp_path / "g.nc", lon, lat)
     flow = flow_at(path, origin, crs=crs)
     assert (flow.grid._fast is not None) == fast  # UTM falls back to pyproj
-    assert flow.grid.axis_a[-1] == 180.0  # -180 repeated at +180
+    assert flow.grid.axis_a[-1] == 540.0  # a global ring: two turns and the closing node
     rng = np.random.default_rng(9)
     x = rng.uniform(-500e3, 500e3, 2000)
     y = rng.uniform(-500e3, 500e3, 2000)
@@ -284,6 +284,35 @@ def test_the_numba_polar_stereographic_inverse_agrees_with_pyproj(tmp_path, crs,
     lo, la = lonlat_of(x, y, origin, crs)
     dlon = (a - lo + 180.0) % 360.0 - 180.0
     assert np.abs(dlon).max() < 1e-9 and np.abs(b - la).max() < 1e-9
-    assert np.all((a >= lon[0]) & (a < lon[0] + 360.0))
+    lo_win = flow.grid.lon_min  # a 360-degree window centred on the basin
+    assert lo_win == pytest.approx(origin[0] - 180.0 + 360.0 * (origin[0] - 180.0 < -180.0))
+    assert np.all((a >= lo_win) & (a < lo_win + 360.0))
     u, v = flow.evaluate(x, y, 3600.0)  # the seam interpolates like any other cell
     assert np.all(np.isfinite(u)) and np.all(np.isfinite(v))
+
+
+def test_wind_and_current_on_one_map_share_the_position_map(tmp_path):
+    from pdem.forcing.gridded import sample_pair
+
+    lon = np.arange(-20.0, 20.01, 0.5)
+    lat = np.arange(84.0, 74.0 - 0.01, -0.25)
+    wind = flow_at(write_lonlat(tmp_path / "w.nc", lon, lat), (-5.0, 77.0), native=False)
+    current = flow_at(write_lonlat(tmp_path / "c.nc", lon, lat, names=("uo", "vo")),
+                      (-5.0, 77.0), native=False, kind="current")
+    assert wind.grid.same_map(current.grid)
+    x = np.linspace(0.0, 100e3, 50)
+    out = [np.empty(50) for _ in range(4)]
+    sample_pair(wind, current, x, x[::-1].copy(), 5000.0, *out)
+    np.testing.assert_array_equal(out[0], wind.evaluate(x, x[::-1], 5000.0)[0])
+    np.testing.assert_array_equal(out[3], current.evaluate(x, x[::-1], 5000.0)[1])
+
+
+def test_a_global_grid_box_around_greenwich_stays_small(tmp_path):
+    lon = np.arange(0.0, 360.0, 1.0)
+    lat = np.arange(60.0, 90.01, 1.0)
+    flow = flow_at(write_lonlat(tmp_path / "g.nc", lon, lat), (-8.0, 77.0))
+    x = np.linspace(0.0, 400e3, 100)
+    u, _ = flow.evaluate(x, x, 0.0)
+    i0, i1, _, _ = flow.box
+    assert i1 - i0 < 40  # a few tens of degrees, not the whole ring
+    assert np.all(np.isfinite(u))

@@ -65,9 +65,11 @@ def _ascending(raw: np.ndarray, name: str, label: str, periodic_lon: bool):
         if ax[-1] - ax[0] > 360.0 + 1e-9:
             raise ForcingError(f"{label}: longitudes span more than 360 degrees", path=label,
                                variable=name)
-        if abs(ax[-1] + d - (ax[0] + 360.0)) < 1e-6 * max(d, 1e-12):  # global: close the ring
-            ax = np.append(ax, ax[0] + 360.0)
-            idx = np.append(idx, idx[0])
+        if abs(ax[-1] + d - (ax[0] + 360.0)) < 1e-6 * max(d, 1e-12):
+            # global: two turns and the closing node, so that any window of 360
+            # degrees is one ascending run (see Grid.lon_min)
+            ax = np.concatenate([ax, ax + 360.0, [ax[0] + 720.0]])
+            idx = np.concatenate([idx, idx, [idx[0]]])
     return ax, idx
 
 
@@ -125,6 +127,7 @@ class Grid:
     shift_x: float
     shift_y: float
     rotate: bool  # components must be rotated into model x/y
+    lon_min: float = 0.0  # floe longitudes are mapped into [lon_min, lon_min + 360)
     _to_grid: object = None  # pyproj Transformer model -> grid
     _to_model: object = None  # pyproj Transformer grid -> model
     _fast: tuple | None = None  # Numba polar stereographic inverse (kernels.projection)
@@ -143,6 +146,9 @@ class Grid:
         if MODEL_PLANE in ff.crs_attrs:
             return cls(a, b, ia, ib, False, True, 0.0, 0.0, False)
         lon0, lat0 = origin_lonlat
+        lon_min = float(a[0])
+        if ff.geographic and a[-1] - a[0] > 360.0:  # a global ring: centre the window
+            lon_min = float(a[0] + np.mod(lon0 - 180.0 - a[0], 360.0))
         mcrs = _resolve_crs(model_crs(crs, lat0), "geo.crs")
         if not mcrs.is_projected:
             raise ForcingError(f"geo.crs: the model plane must be a projected CRS (metres), "
@@ -161,11 +167,11 @@ class Grid:
                                    f"no grid_mapping; set grid_crs in the config", path=label)
             gcrs = _resolve_crs(spec, label if not grid_crs else "grid_crs")
         if not ff.geographic and gcrs == mcrs:
-            return cls(a, b, ia, ib, False, True, float(x0), float(y0), False)
+            return cls(a, b, ia, ib, False, True, float(x0), float(y0), False, lon_min)
         to_grid = Transformer.from_crs(mcrs, gcrs, always_xy=True)
         to_model = Transformer.from_crs(gcrs, mcrs, always_xy=True)
         fast = _fast_inverse(mcrs, to_grid) if ff.geographic else None
-        return cls(a, b, ia, ib, ff.geographic, False, float(x0), float(y0), True,
+        return cls(a, b, ia, ib, ff.geographic, False, float(x0), float(y0), True, lon_min,
                    to_grid, to_model, fast)
 
     def to_grid(self, x: np.ndarray, y: np.ndarray, a_out: np.ndarray, b_out: np.ndarray) -> None:
@@ -174,7 +180,7 @@ class Grid:
             from pdem.kernels.projection import polar_stereographic_inverse
 
             polar_stereographic_inverse(x, y, a_out.shape[0], self.shift_x, self.shift_y,
-                                        float(self.axis_a[0]), *self._fast, a_out, b_out)
+                                        self.lon_min, *self._fast, a_out, b_out)
             return
         np.add(x, self.shift_x, out=a_out)
         np.add(y, self.shift_y, out=b_out)
@@ -182,10 +188,17 @@ class Grid:
             return
         self._to_grid.transform(a_out, b_out, inplace=True)
         if self.geographic:  # into [lon_min, lon_min + 360)
-            lo = self.axis_a[0]
+            lo = self.lon_min
             np.subtract(a_out, lo, out=a_out)
             np.mod(a_out, 360.0, out=a_out)
             np.add(a_out, lo, out=a_out)
+
+    def same_map(self, other: Grid) -> bool:
+        """True when `other` maps model positions to the same grid coordinates."""
+        return (self.geographic == other.geographic and self.identity == other.identity
+                and self.shift_x == other.shift_x and self.shift_y == other.shift_y
+                and self.lon_min == other.lon_min and self._fast == other._fast
+                and (self._fast is not None or self.identity))
 
     def model_xy(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Model-plane positions (m) of grid points (for plots)."""

@@ -20,7 +20,23 @@ from pdem.forcing.grid import Grid
 from pdem.forcing.reader import FieldFiles, ForcingError
 from pdem.kernels.interp import OK, OUTSIDE_BOX, OUTSIDE_GRID, bilinear_in_time, locate_box
 
-__all__ = ["GriddedFlow"]
+__all__ = ["GriddedFlow", "sample_pair"]
+
+
+def sample_pair(wind: Flow, current: Flow, x, y, t: float, ua, va, uw, vw) -> None:
+    """wind.sample(x, y, t, ua, va) and current.sample(x, y, t, uw, vw), mapping the
+    positions once when both are gridded fields on the same map (lat/lon reanalysis
+    wind and ocean currents on the same model plane)."""
+    if (isinstance(wind, GriddedFlow) and isinstance(current, GriddedFlow)
+            and wind.grid.same_map(current.grid) and np.size(x)):
+        _check(x, y, ua, va)
+        _check(x, y, uw, vw)
+        a, b = wind.grid_coordinates(x, y)
+        wind.sample_grid(a, b, x, y, t, ua, va)
+        current.sample_grid(a, b, x, y, t, uw, vw)
+        return
+    wind.sample(x, y, t, ua, va)
+    current.sample(x, y, t, uw, vw)
 
 
 def _runs(idx: np.ndarray) -> list[tuple[int, int, int]]:
@@ -72,11 +88,23 @@ class GriddedFlow(Flow):
         n = int(np.size(x))
         if n == 0:
             return
+        a, b = self.grid_coordinates(x, y)
+        self.sample_grid(a, b, x, y, t, u_out, v_out)
+
+    def grid_coordinates(self, x, y) -> tuple[np.ndarray, np.ndarray]:
+        """Grid coordinates of the points (views of reused work arrays)."""
+        n = int(np.size(x))
         if self._a.shape[0] < n:
             self._a = np.empty(n + n // 4)
             self._b = np.empty(n + n // 4)
         a, b = self._a[:n], self._b[:n]
         self.grid.to_grid(np.ravel(x), np.ravel(y), a, b)
+        return a, b
+
+    def sample_grid(self, a, b, x, y, t, u_out, v_out) -> None:
+        """sample() from grid coordinates a, b already computed (of the points x, y,
+        used only in error messages)."""
+        n = int(np.size(x))
         k0, k1, w = self._bracket(float(t))
         uo, vo = u_out.reshape(-1), v_out.reshape(-1)
         for attempt in range(2):
