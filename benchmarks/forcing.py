@@ -6,8 +6,9 @@
    lat/lon wind, int16 packed) and forcing/cmems_current_fram.nc (daily
    current, NaN over land read as 0). Times `--steps` steps of
    Simulation.step (fixed dt, `--repeat` times, median) and, on the same floe
-   arrays, the two `sample` calls the step makes (wind and current), split
-   into the map to grid coordinates and the interpolation kernel.
+   arrays, the forcing the step samples (wind and current through
+   sample_pair, which maps the positions once for both), split into the map to
+   grid coordinates and the interpolation kernel.
 2. Memory for a month of hourly ERA5 over the Arctic (0.25 deg, 60-90 N, all
    longitudes, 744 hourly slices): writes such a file (int16 packed, zlib;
    `--month-file` keeps it), opens it lazily and samples it at the floes of a
@@ -31,6 +32,7 @@ from fields import packed_floes
 
 from pdem import cases, config
 from pdem.forcing import flow_from_config
+from pdem.forcing.gridded import sample_pair
 from pdem.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,7 +65,7 @@ def step_share(n: int, steps: int, repeat: int) -> None:
     for _ in range(3):
         sim.step()
     f = sim.floes
-    ua, va = np.empty(f.n), np.empty(f.n)
+    ua, va, uw, vw = (np.empty(f.n) for _ in range(4))
     a, b = np.empty(f.n), np.empty(f.n)
     t_step, t_sample, t_map = [], [], []
     for _ in range(repeat):
@@ -72,14 +74,12 @@ def step_share(n: int, steps: int, repeat: int) -> None:
             sim.step()
         t_step.append((time.perf_counter() - t0) / steps)
         t0 = time.perf_counter()
-        for _ in range(steps):
-            wind.sample(f.x, f.y, sim.time, ua, va)
-            current.sample(f.x, f.y, sim.time, ua, va)
+        for _ in range(steps):  # as Simulation.step samples them
+            sample_pair(wind, current, f.x, f.y, sim.time, ua, va, uw, vw)
         t_sample.append((time.perf_counter() - t0) / steps)
         t0 = time.perf_counter()
-        for _ in range(steps):
+        for _ in range(steps):  # wind and current share one map (sample_pair)
             wind.grid.to_grid(f.x, f.y, a, b)
-            current.grid.to_grid(f.x, f.y, a, b)
         t_map.append((time.perf_counter() - t0) / steps)
     step, sample, mapping = (statistics.median(x) for x in (t_step, t_sample, t_map))
     print(f"{n} floes, {steps} steps x {repeat}: step {1e3 * step:.1f} ms "

@@ -316,3 +316,22 @@ def test_a_global_grid_box_around_greenwich_stays_small(tmp_path):
     i0, i1, _, _ = flow.box
     assert i1 - i0 < 40  # a few tens of degrees, not the whole ring
     assert np.all(np.isfinite(u))
+
+
+def test_the_uniform_axis_shortcut_finds_the_same_cells_as_binary_search():
+    from pdem.kernels.interp import OK, bilinear_in_time
+
+    rng = np.random.default_rng(2)
+    ax = -20.0 + 0.25 * np.arange(161)  # uniform, with rounding in the values
+    ay = np.arange(74.0, 84.0001, 0.25)
+    u0, v0, u1, v1 = (rng.normal(size=(ay.size, ax.size)) for _ in range(4))
+    a = np.concatenate([rng.uniform(ax[0], ax[-1], 5000), ax, [ax[-1]]])  # nodes and edges
+    b = np.concatenate([rng.uniform(ay[0], ay[-1], 5000), np.resize(ay, ax.size), [ay[-1]]])
+    out = []
+    for inv in ((0.0, 0.0), (4.0, 4.0)):
+        uo, vo = np.empty(a.size), np.empty(a.size)
+        assert bilinear_in_time(ax, ay, *inv, 0, 0, u0, v0, u1, v1, 0.3, a, b, a.size,
+                                uo, vo) == OK
+        out.append((uo, vo))
+    np.testing.assert_array_equal(out[0][0], out[1][0])
+    np.testing.assert_array_equal(out[0][1], out[1][1])

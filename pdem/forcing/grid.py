@@ -193,6 +193,17 @@ class Grid:
             np.mod(a_out, 360.0, out=a_out)
             np.add(a_out, lo, out=a_out)
 
+    @property
+    def inverse_spacing(self) -> tuple[float, float]:
+        """1/spacing of each axis when it is uniform to 1e-9 of a step, else 0 (the
+        interpolation kernel then guesses cells directly; results are identical)."""
+        out = []
+        for ax in (self.axis_a, self.axis_b):
+            d = np.diff(ax)
+            mean = (ax[-1] - ax[0]) / (ax.size - 1)
+            out.append(1.0 / mean if np.all(np.abs(d - mean) <= 1e-9 * mean) else 0.0)
+        return out[0], out[1]
+
     def same_map(self, other: Grid) -> bool:
         """True when `other` maps model positions to the same grid coordinates."""
         return (self.geographic == other.geographic and self.identity == other.identity

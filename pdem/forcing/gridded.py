@@ -72,6 +72,7 @@ class GriddedFlow(Flow):
             raise ValueError(f"missing must be 'error' or 'zero', got {missing!r}")
         self.field, self.grid, self.missing, self.margin = field, grid, missing, int(margin)
         self.name = name or field.kind
+        self._inv = grid.inverse_spacing
         self._box = None  # (i0, i1, j0, j1): global ascending indices of the held nodes
         self._slices: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._rot = None
@@ -115,8 +116,8 @@ class GriddedFlow(Flow):
             for j in [j for j in self._slices if j not in (k0, k1)]:
                 del self._slices[j]  # two slices at most
             i0, _, j0, _ = self._box
-            code = bilinear_in_time(self.grid.axis_a, self.grid.axis_b, i0, j0, u0, v0, u1, v1,
-                                    w, a, b, n, uo, vo)
+            code = bilinear_in_time(self.grid.axis_a, self.grid.axis_b, *self._inv, i0, j0,
+                                    u0, v0, u1, v1, w, a, b, n, uo, vo)
             if code != OUTSIDE_BOX:
                 break
         if code == OK:

@@ -36,6 +36,25 @@ def _cell(axis, value):
 
 
 @njit(cache=True)
+def _cell_uniform(axis, value, inv_d):
+    """_cell for a (nearly) uniform axis of spacing 1/inv_d: a first guess from the
+    spacing, then corrected against the axis values, so the result is exactly
+    _cell's (inv_d = 0: binary search)."""
+    if inv_d == 0.0:
+        return _cell(axis, value)
+    n = axis.shape[0]
+    if not (axis[0] <= value <= axis[n - 1]):
+        return -1
+    i = int((value - axis[0]) * inv_d)
+    i = min(max(i, 0), n - 2)
+    while i > 0 and axis[i] > value:
+        i -= 1
+    while i < n - 2 and axis[i + 1] <= value:
+        i += 1
+    return i
+
+
+@njit(cache=True)
 def locate_box(ax, ay, a, b, n):
     """Global index bounds (i0, i1, j0, j1) of the cells that the points (a[k], b[k]),
     k < n, fall in (columns i0..i1 + 1, rows j0..j1 + 1 are needed); i0 = -1 when a
@@ -66,10 +85,12 @@ def _lerp2(f, j, i, fx, fy):
 
 
 @njit(cache=True)
-def bilinear_in_time(ax, ay, i_box, j_box, u0, v0, u1, v1, w_time, a, b, n, u_out, v_out):
+def bilinear_in_time(ax, ay, inv_dx, inv_dy, i_box, j_box, u0, v0, u1, v1, w_time, a, b, n,
+                     u_out, v_out):
     """Velocity at the points (a[k], b[k]), k < n, from two time slices.
 
-    ax, ay: global axes; the slices u0, v0 (earlier) and u1, v1 (later) hold rows
+    ax, ay: global axes (inv_dx, inv_dy: their inverse spacing when uniform, else
+    0); the slices u0, v0 (earlier) and u1, v1 (later) hold rows
     j_box.. and columns i_box.. of the grid (shape (rows, cols)); w_time in [0, 1]
     the weight of the later slice. Writes u_out[k], v_out[k]; returns OK,
     OUTSIDE_GRID or OUTSIDE_BOX (nothing written from that point on), or the
@@ -79,8 +100,8 @@ def bilinear_in_time(ax, ay, i_box, j_box, u0, v0, u1, v1, w_time, a, b, n, u_ou
     rows = u0.shape[0]
     cols = u0.shape[1]
     for k in range(n):
-        i = _cell(ax, a[k])
-        j = _cell(ay, b[k])
+        i = _cell_uniform(ax, a[k], inv_dx)
+        j = _cell_uniform(ay, b[k], inv_dy)
         if i < 0 or j < 0:
             return OUTSIDE_GRID
         li = i - i_box

@@ -48,10 +48,15 @@ def polar_stereographic_inverse(x, y, n, shift_x, shift_y, lon_min, k_scale, lon
     for k in range(n):
         dx = x[k] + shift_x - false_e
         dy = y[k] + shift_y - false_n
-        rho = math.hypot(dx, dy)
-        chi = math.pi / 2 - 2.0 * math.atan(rho / k_scale)
-        s2 = math.sin(2.0 * chi)
-        c2x = math.cos(2.0 * chi)
+        t = math.sqrt(dx * dx + dy * dy) / k_scale
+        chi = math.pi / 2 - 2.0 * math.atan(t)
+        # sin and cos of chi from t without more transcendentals:
+        # chi = pi/2 - 2 atan t  =>  sin chi = (1 - t^2)/(1 + t^2), cos chi = 2t/(1 + t^2)
+        q = 1.0 / (1.0 + t * t)
+        sc = (1.0 - t * t) * q
+        cc = 2.0 * t * q
+        s2 = 2.0 * sc * cc
+        c2x = cc * cc - sc * sc
         s4 = 2.0 * s2 * c2x
         c4x = 1.0 - 2.0 * s2 * s2
         s6 = s2 * c4x + c2x * s4
