@@ -13,6 +13,7 @@ pdem.diagnostics).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,9 +90,22 @@ def _rotate(px: np.ndarray, py: np.ndarray, theta: np.ndarray) -> tuple[np.ndarr
     return c * px - s * py, s * px + c * py
 
 
-def freeze(floes: FloeSet, tol: float) -> BondNetwork:
+def strength_factors(n: int, weibull_modulus: float, seed: int) -> np.ndarray:
+    """Per-bond strength factors (mean 1) of n bonds in bond-id order: all 1 for
+    weibull_modulus = 0 (the paper), else Weibull with that modulus, scaled to mean
+    1, drawn from a generator seeded by `seed` (so every rank draws the same)."""
+    if weibull_modulus <= 0.0 or n == 0:
+        return np.ones(n)
+    rng = np.random.default_rng([int(seed), 0x626F6E64])  # "bond"
+    w = rng.weibull(weibull_modulus, n)
+    return w / math.gamma(1.0 + 1.0 / weibull_modulus)
+
+
+def freeze(floes: FloeSet, tol: float, weibull_modulus: float = 0.0,
+           seed: int = 0) -> BondNetwork:
     """Bond every pair of floes (all floes of the run, any order) whose faces lie
-    within tol (m) of each other and overlap by more than tol."""
+    within tol (m) of each other and overlap by more than tol. Strengths: the
+    configured ones times strength_factors(n, weibull_modulus, seed)."""
     verts = floes.world_vertices()
     ei, ej, p0, p1 = shared_edges(floes.offsets, verts, tol)
     ga, gb = floes.gid[ei], floes.gid[ej]
@@ -131,6 +145,7 @@ def freeze(floes: FloeSet, tol: float) -> BondNetwork:
     rows[:, kb.THICK] = np.minimum(floes.h[ia], floes.h[ib])
     rows[:, kb.INT0] = 2.0
     rows[:, kb.INT1] = 2.0
+    rows[:, kb.STRENGTH] = strength_factors(nb, weibull_modulus, seed)
     xy = np.zeros((int(vid.max()) + 1 if len(vid) else 0, 2))
     if len(vid):
         xy[vid] = np.concatenate([p0, p1])

@@ -88,6 +88,8 @@ class Bond:
     damping_ratio: float = _nonneg(0.0, "1", "viscous damping of each bond end, fraction of "
                                    "critical")
     freeze_tolerance: float = _nonneg(1e-3, "m", "largest face gap bridged at freezing")
+    weibull_modulus: float = _nonneg(0.0, "1", "bond strengths Weibull-distributed with this "
+                                     "modulus, mean sigma_n (and C); 0: all equal")
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,9 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
 
     floes = cases.initial_floes(cfg)
     n_floes = floes.n
-    bonds = freeze(floes, cfg.bond.freeze_tolerance) if cfg.bond.enabled else None
+    b = cfg.bond
+    bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
+             if b.enabled else None)
     exchange = None
     if comm is not None:
         from pdem.parallel.setup import check_launch

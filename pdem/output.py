@@ -341,6 +341,7 @@ class OutputFile:
             "length": (r[:, kb.LENGTH], "m", "frozen face length"),
             "lever": (r[:, kb.LEVER], "m", "L: sum of centroid-to-face distances"),
             "thickness": (r[:, kb.THICK], "m", "bond thickness"),
+            "strength": (r[:, kb.STRENGTH], "1", "strength factor on sigma_n and C"),
         }
         for k, name in enumerate(("a_x0", "a_y0", "a_x1", "a_y1")):
             cols[name] = (r[:, kb.AX0 + k], "m", "face end in floe A's body frame")

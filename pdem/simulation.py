@@ -144,7 +144,9 @@ class Simulation:
             if self.exchange is not None:
                 raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
                                  "freeze of the whole floe field, before decomposing)")
-            network = freeze(self.floes, self.config.bond.freeze_tolerance)
+            b = self.config.bond
+            network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
+                             self.config.domain.seed)
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech

@@ -10,6 +10,7 @@ from pdem.bonds import BondMechanics, BondTable, freeze
 from pdem.diagnostics import lead_segments, lead_statistics
 from pdem.floes import FloeSet
 from pdem.geometry import field_from_polygons, voronoi_field
+from pdem.kernels import bonds as kb
 from pdem.kernels.bonds import INT0, INT1
 from pdem.simulation import Simulation
 
@@ -82,11 +83,12 @@ def test_tension_force_is_stress_times_face_area():
     assert stats.energy == pytest.approx(0.5 * (sigma * A) * d, rel=1e-9)
 
 
-def _first_break(cfg, direction, steps=4000, d_max=None):
+def _first_break(cfg, direction, steps=4000, d_max=None, strength=1.0):
     """Increase B's displacement along direction in small steps; the first
-    displacement (m) at which the bond fails, or None."""
+    displacement (m) at which the bond fails, or None (strength: the bond's factor)."""
     floes = squares()
     net = freeze(floes, 1e-3)
+    net.rows[:, kb.STRENGTH] = strength
     mech = BondMechanics(cfg, net, BondTable.select(net, floes.gid))
     f = floes.copy()
     x0, y0 = f.x[1], f.y[1]
@@ -113,6 +115,30 @@ def test_tension_breaks_when_eq19_first_holds(scale):
     # The first increment at or beyond d_star (to round-off) breaks it.
     assert d_star <= d * (1 + 1e-9) and d - d_max / steps < d_star * (1 + 1e-9)
     assert mech.failed_ids == [0] and mech.table.n == 0
+
+
+@pytest.mark.parametrize("factor", [0.4, 1.7])
+def test_a_weaker_or_stronger_bond_breaks_at_its_own_strength(factor):
+    """bond.weibull_modulus: each bond's sigma_n and C are factor x the configured ones."""
+    cfg = bond_config()
+    e_n, e_s = moduli(cfg)
+    d_star = factor * 50e3 * A / e_n
+    d, _ = _first_break(cfg, (1.0, 0.0), 2000, 2.0 * d_star, strength=factor)
+    assert d_star <= d * (1 + 1e-9) and d - d_star / 1000 < d_star * (1 + 1e-9)
+    s_star = factor * (2 * 50e3 - 0.3 * 50e3) * A / e_s  # pure shear, strength mode
+    d, _ = _first_break(cfg, (0.0, 1.0), 2000, 2.0 * s_star, strength=factor)
+    assert s_star <= d * (1 + 1e-9) and d - s_star / 1000 < s_star * (1 + 1e-9)
+
+
+def test_weibull_strengths_have_mean_one_and_the_same_draw_on_every_call():
+    from pdem.bonds import strength_factors
+
+    f = strength_factors(200_000, 3.0, 7)
+    assert f.mean() == pytest.approx(1.0, abs=5e-3)
+    assert f.std() == pytest.approx(math.sqrt(math.gamma(1 + 2 / 3) / math.gamma(1 + 1 / 3) ** 2
+                                              - 1), rel=1e-2)  # Weibull CV for modulus 3
+    np.testing.assert_array_equal(f[:1000], strength_factors(1000, 3.0, 7))
+    assert np.all(strength_factors(50, 0.0, 7) == 1.0)
 
 
 @pytest.mark.parametrize("mode, strength", [("strength", 2 * 50e3 - 0.3 * 50e3),

@@ -21,10 +21,10 @@ from pdem.kernels.forces import FX, FY, _critical_step
 BOND_COLUMNS = ("bond_id", "vertex_0", "vertex_1",
                 "ax0", "ay0", "ax1", "ay1", "bx0", "by0", "bx1", "by1",
                 "nax", "nay", "nbx", "nby", "lever", "length", "thickness",
-                "intact_0", "intact_1")
+                "intact_0", "intact_1", "strength")
 NBCOL = len(BOND_COLUMNS)
 (BID, BV0, BV1, AX0, AY0, AX1, AY1, BX0, BY0, BX1, BY1, NAX, NAY, NBX, NBY, LEVER, LENGTH,
- THICK, INT0, INT1) = range(NBCOL)
+ THICK, INT0, INT1, STRENGTH) = range(NBCOL)
 
 #: Columns of the per-bond output row of bond_forces.
 NBOUT = 6
@@ -127,8 +127,10 @@ def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s
             res[p, SIG_N] = max(res[p, SIG_N], sig_n)
             res[p, SIG_S] = max(res[p, SIG_S], abs(sig_s))
             t_n = max(sig_n, 0.0) * scale  # Macaulay bracket
-            s_bar = cohesion - tan_theta * (sigma_n if stress_mode == 0 else sig_n * scale)
-            crit = (t_n / sigma_n) ** 2
+            sn_b = sigma_n * st[p, STRENGTH]  # this bond's strengths (bond.weibull_modulus)
+            s_bar = cohesion * st[p, STRENGTH] - tan_theta * (
+                sn_b if stress_mode == 0 else sig_n * scale)
+            crit = (t_n / sn_b) ** 2
             if s_bar > 0.0:
                 crit += (abs(sig_s) * scale / s_bar) ** 2
             elif sig_s != 0.0:
