@@ -19,6 +19,7 @@ from pathlib import Path
 __all__ = [
     "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
     "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
+    "loads",
     "preset", "reference", "save", "to_dict", "validate",
 ]
 
@@ -183,6 +184,9 @@ class Output:
     path: str = _f("output/pdem.h5", "-", "HDF5 output file")
     snapshot_interval: float = _pos(1000.0, "s", "interval between floe-state snapshots")
     checkpoint_interval: float | None = _pos(None, "s", "interval between checkpoints; unset: none")
+    checkpoint_wall_interval: float | None = _pos(None, "s", "wall-clock time between "
+                                                  "checkpoints; unset: none")
+    checkpoint_keep: int = _f(3, "1", "checkpoints kept (older ones deleted); 0: all", 0)
 
 
 def _md(doc):
@@ -523,6 +527,15 @@ def load(path, preset: str | None = None) -> Config:
             data = tomllib.load(fh)
     except OSError as e:
         raise ConfigError(f"{source}: cannot read: {e.strerror}", source=source) from e
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"{source}: not valid TOML: {e}", source=source) from e
+    return from_dict(data, source, preset)
+
+
+def loads(text: str, source: str = "<text>", preset: str | None = None) -> Config:
+    """Config from TOML text (e.g. the ``config`` attribute of an output file)."""
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{source}: not valid TOML: {e}", source=source) from e
     return from_dict(data, source, preset)

@@ -110,6 +110,7 @@ class OutputFile:
         overwrite: bool = False,
         attrs: dict[str, Any] | None = None,
         units: dict[str, str] | None = None,
+        resume_at: float | None = None,
     ) -> None:
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
@@ -130,6 +131,9 @@ class OutputFile:
                 f"writing {self.path} on {self.size} ranks needs h5py built with MPI "
                 "(h5py.get_config().mpi is False); rebuild it with `make setup`"
             )
+        if resume_at is not None:
+            self._resume(float(resume_at))
+            return
         # rank 0 decides, every rank acts on the same decision before anything is opened
         exists = self.path.exists() if self.rank == 0 else None
         created = datetime.now(UTC).isoformat(timespec="seconds") if self.rank == 0 else None
@@ -162,6 +166,58 @@ class OutputFile:
             d = snap.create_dataset(name, shape=(0, n), maxshape=(None, n),
                                     chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan)
             _label(d, unit, long_name)
+        self.flush()
+
+    def _resume(self, t: float) -> None:
+        """Reopen the run's file to append after model time t (a restart): the
+        ``.partial`` of the interrupted run, else a copy of the finished file at
+        ``path``; records after t (written after the checkpoint) are dropped."""
+        import shutil
+
+        source = None
+        if self.rank == 0:
+            if self.partial.exists():
+                source = "partial"
+            elif self.path.exists():
+                shutil.copyfile(self.path, self.partial)
+                source = "copy"
+        if self.size > 1:
+            source = self.comm.bcast(source, root=0)
+        if source is None:
+            raise FileNotFoundError(f"restart: neither {self.partial} nor {self.path} exists "
+                                    f"to append to")
+        if self.size > 1:
+            f = h5py.File(self.partial, "r+", driver="mpio", comm=self.comm)
+            self._dxpl = h5p.create(h5p.DATASET_XFER)
+            self._dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
+        else:
+            f = h5py.File(self.partial, "r+")
+        self._f = f
+        if f.attrs.get("format") != FORMAT:
+            raise ValueError(f"{self.partial}: format {f.attrs.get('format')!r}, expected "
+                             f"{FORMAT!r}")
+        limit = t * (1 + 1e-12)
+        snap = f["snapshot"]
+        k = int(np.searchsorted(snap["time"][...], limit, side="right"))
+        for name in ("time", *_STATE):
+            d = snap[name]
+            d.resize((k, *d.shape[1:]))
+        g = f["diagnostics"]
+        if "time" in g:
+            kd = int(np.searchsorted(g["time"][...], limit, side="right"))
+            self._diag = {}
+            for name in g:
+                g[name].resize((kd,))
+                self._diag[name] = g[name]
+        for name in list(f):
+            grp = f[name]
+            if isinstance(grp, h5py.Group) and "row_size" in grp and "time" in grp:
+                kt = int(np.searchsorted(grp["time"][...], limit, side="right"))
+                rows = int(grp["row_size"][:kt].sum())
+                for col in grp:
+                    grp[col].resize((kt if col in ("time", "row_size") else rows,))
+        f.attrs["n_ranks"] = self.size
+        self._static_written = True
         self.flush()
 
     @property
@@ -271,6 +327,18 @@ class OutputFile:
         rows, n_rows = voff[start], voff[start + count] - voff[start]
         self._put(xy, rows[n_rows > 0], n_rows[n_rows > 0], body_verts, width=2)
         self._static_written = True
+        self.flush()
+
+    def write_floe_values(self, name: str, gid: Any, values: Any, units: str = "1",
+                          long_name: str = "") -> None:
+        """Write one float64 value per owned floe to /<name>/value (collective, once)."""
+        gid = self._check_gid(gid)
+        a = self._per_floe(gid, value=values)["value"]
+        d = self._h5.create_group(name).create_dataset("value", shape=(self.n_floes,),
+                                                          dtype="f8", fillvalue=np.nan)
+        _label(d, units, long_name or name.replace("_", " "))
+        start, count = _runs(gid)
+        self._put(d, start, count, a)
         self.flush()
 
     def write_snapshot(
@@ -416,7 +484,8 @@ class OutputFile:
     def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             self.close()
-        elif self.size == 1 and self._f is not None:
+        elif self._f is not None and (self.size == 1 or getattr(exc, "collective", False)):
+            # every rank stopped at the same point (or one rank alone): close collectively
             # keep the earlier file at path and the .partial for inspection
             self._f.close()
             self._f = None

@@ -49,6 +49,16 @@ class ContactTable:
         self.n = n
         return kept
 
+    def load(self, key_a: np.ndarray, key_b: np.ndarray, state: np.ndarray) -> None:
+        """Replace the table by these rows (sorted by key; e.g. from a checkpoint)."""
+        n = len(key_a)
+        self.n = 0
+        self._reserve(n)
+        self.key_a[:n] = key_a
+        self.key_b[:n] = key_b
+        self.state[:n] = state
+        self.n = n
+
     def column(self, k: int) -> np.ndarray:
         """A contiguous copy of state column k of the current contacts."""
         return np.ascontiguousarray(self.state[: self.n, k])

@@ -14,10 +14,14 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+import signal
 import sys
+import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -128,6 +132,9 @@ class Simulation:
         self.contact_stats = ContactStats()
         self._callbacks: list[_Scheduled] = []
         self.rebalance_log: list[dict] = []
+        self._ckpt: dict | None = None
+        self._stop_signal = 0
+        self._agreed = (False, False)
         self.dt = self._first_dt()
 
     # ----------------------------------------------------------------- set-up
@@ -151,21 +158,71 @@ class Simulation:
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
 
+    def config_text(self) -> str:
+        """The run's configuration as TOML (pdem.config.dump)."""
+        from pdem.config import dump
+
+        return dump(self.config)
+
+    def restore(self, ckpt) -> None:
+        """Continue from a checkpoint (pdem.checkpoint.read_checkpoint) whose floes
+        this simulation was built from: model time, step count, next dt, the pair
+        state of the pairs with a floe this rank owns, the failed bonds, and the
+        callbacks' due times (add the callbacks first, in the order of the run that
+        wrote the checkpoint)."""
+        from pdem.checkpoint import CheckpointError
+        from pdem.kernels.bonds import BOND_COLUMNS
+        from pdem.pairs import STATE
+
+        if len(ckpt.schedules) != len(self._callbacks):
+            raise CheckpointError(
+                f"{ckpt.path}: it holds {len(ckpt.schedules)} schedules, this run has "
+                f"{len(self._callbacks)} callbacks: restart with the driver and options "
+                f"that wrote it", path=ckpt.path)
+        for cb, (by_time, nxt) in zip(self._callbacks, ckpt.schedules, strict=True):
+            if cb.by_time != by_time:
+                raise CheckpointError(f"{ckpt.path}: the schedules differ from this run's",
+                                      path=ckpt.path)
+            cb.next = nxt
+        self.time, self.iteration, self.dt = ckpt.time, ckpt.iteration, ckpt.dt
+        own = self.floes.gid
+        for name, table, wall in (("contact", self.mechanics.pairs, False),
+                                  ("wall_contact", self.mechanics.wall_pairs, True)):
+            t = ckpt.tables[name]
+            mine = np.isin(t["key_a"], own)
+            if not wall:
+                mine |= np.isin(t["key_b"], own)
+            table.load(t["key_a"][mine], t["key_b"][mine],
+                       np.stack([t[c][mine] for c in STATE], axis=1).reshape(-1, len(STATE)))
+        if self.bonds is not None:
+            from pdem.bonds import BondTable
+
+            t = ckpt.tables["bond_state"]
+            mine = np.isin(t["key_a"], own) | np.isin(t["key_b"], own)
+            rows = np.stack([t[c][mine] for c in BOND_COLUMNS], axis=1).reshape(
+                -1, len(BOND_COLUMNS))
+            self.bonds.table = BondTable(t["key_a"][mine], t["key_b"][mine], rows)
+            fb = ckpt.tables["failed_bond"]
+            rank0 = self.comm is None or self.comm.Get_rank() == 0
+            self.bonds.failed_ids = [int(i) for i in fb["bond"]] if rank0 else []
+            self.bonds.failed_times = [float(x) for x in fb["time_broken"]] if rank0 else []
+
     def add_callback(self, fn: Callable[[Simulation], None], schedule) -> None:
         """Call fn(sim) at the start and then on the schedule."""
         self._callbacks.append(_Scheduled(fn, schedule))
 
     def add_output(self, out, *, snapshots=None, diagnostics=None, keep: list | None = None,
-                   ) -> None:
-        """Write to `out` (a pdem.output.OutputFile): the static floe data now, floe
-        states on the `snapshots` schedule, diagnostics records on the `diagnostics`
-        schedule (each record is also appended to `keep`, when given)."""
+                   static: bool = True) -> None:
+        """Write to `out` (a pdem.output.OutputFile): the static floe data now (unless
+        static is False: a resumed file has them), floe states on the `snapshots`
+        schedule, diagnostics records on the `diagnostics` schedule (each record is
+        also appended to `keep`, when given)."""
         f = self.owned_floes
-        out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
-                         f.floe_id)
-
-        if self.bonds is not None:
-            out.write_bonds(self.bonds.network)
+        if static:
+            out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
+                             f.floe_id)
+            if self.bonds is not None:
+                out.write_bonds(self.bonds.network)
 
         def snapshot(sim: Simulation) -> None:
             g = sim.owned_floes
@@ -340,12 +397,70 @@ class Simulation:
         return bool(record["rebalanced"])
 
     def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray) -> None:
-        """Stop every rank when any rank's state became non-finite."""
-        failed = bad >= 0
+        """Stop every rank when any rank's state became non-finite. The same reduction
+        agrees on a pending stop signal and a due wall-clock checkpoint (one
+        collective per step for all three)."""
+        ck = self._ckpt
+        wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
+                        >= ck["wall"])
+        flags = (int(bad >= 0), int(self._stop_signal != 0), int(wall_due))
         if self.comm is not None and self.comm.Get_size() > 1:
-            failed = self.comm.allreduce(failed, op=_mpi_lor())
-        if failed:
+            from mpi4py import MPI
+
+            flags = tuple(self.comm.allreduce(np.array(flags, dtype=np.int64), op=MPI.MAX))
+        self._agreed = (bool(flags[1]), bool(flags[2]))
+        if flags[0]:
             self._fail(bad, fx, mz)
+
+    # ------------------------------------------------------------ checkpoints
+
+    def enable_checkpoints(self, output: str | os.PathLike, *, interval: float | None = None,
+                           wall_interval: float | None = None, keep: int = 3,
+                           signals: bool = True) -> None:
+        """Write checkpoints (pdem.checkpoint) beside `output`: every `interval` s of
+        model time and/or every `wall_interval` s of wall time (rank 0's decision
+        shared by all), keeping the last `keep`; on a numerical fault (marked
+        faulty); and, with signals, when SIGTERM or SIGINT arrives: every rank
+        finishes its step, writes a checkpoint and run() raises RunInterrupted (a
+        second signal exits at once, status 128 + signal)."""
+        self._ckpt = {"output": Path(output), "interval": interval, "wall": wall_interval,
+                      "keep": int(keep), "signals": bool(signals),
+                      "next": self.time + interval if interval else math.inf,
+                      "last_wall": wallclock.perf_counter(), "written": []}
+
+    def write_checkpoint(self, *, faulty: bool = False) -> Path:
+        """Write a checkpoint now (collective); returns its path."""
+        from pdem.checkpoint import checkpoint_path, write_checkpoint
+
+        ck = self._ckpt
+        if ck is None:
+            raise RuntimeError("enable_checkpoints() first")
+        path = checkpoint_path(ck["output"], self.iteration)
+        if faulty:
+            path = path.with_name(path.stem + ".faulty.h5")
+        write_checkpoint(self, path, keep=0 if faulty else ck["keep"], faulty=faulty,
+                         output=ck["output"])
+        ck["last_wall"] = wallclock.perf_counter()
+        ck["written"].append(path)
+        return path
+
+    def _checkpoint_if_due(self) -> None:
+        ck = self._ckpt
+        stop, wall_due = self._agreed
+        due = wall_due or self.time >= ck["next"] * (1 - 1e-12)
+        if due or stop:
+            path = self.write_checkpoint()
+            while ck["next"] <= self.time * (1 + 1e-12):
+                ck["next"] += ck["interval"]
+            if stop:
+                from pdem.checkpoint import RunInterrupted
+
+                raise RunInterrupted(path, self._stop_signal or 0)
+
+    def _on_signal(self, signum, _frame) -> None:
+        if self._stop_signal:
+            os._exit(128 + signum)  # a second signal: at once (files stay as they were)
+        self._stop_signal = signum
 
     def _fail(self, first: int, fx: np.ndarray, mz: np.ndarray) -> None:
         f = self.floes
@@ -364,9 +479,12 @@ class Simulation:
         else:
             cause = (f"the step dt = {self.dt:g} s is too large for the forces on these floes "
                      f"(critical step {crit:.3g} s): lower time.dt_safety or time.dt_max")
+        where = ""
+        if self._ckpt is not None:
+            where = f"; the state of this step is in {self.write_checkpoint(faulty=True)}"
         raise NonFiniteStateError(
             f"non-finite floe state at step {self.iteration + 1} (t = {self.time:g} s), "
-            f"floe gid(s) {gids}: {cause}")
+            f"floe gid(s) {gids}: {cause}{where}")
 
     # ------------------------------------------------------------------- run
 
@@ -396,18 +514,36 @@ class Simulation:
         self._fire()
         t0 = wallclock.perf_counter()
         steps0 = self.iteration
+        handlers = self._install_signals()
+        try:
+            self._loop(t_end, bar, t0, steps0)
+        finally:
+            for sig, old in handlers.items():
+                signal.signal(sig, old)
+        if bar is not None:
+            bar.close()
+
+    def _install_signals(self) -> dict:
+        ck = self._ckpt
+        if not ck or not ck["signals"] or threading.current_thread() is not \
+                threading.main_thread():
+            return {}
+        return {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGTERM,
+                                                                      signal.SIGINT)}
+
+    def _loop(self, t_end, bar, t0, steps0) -> None:
         while self.time < t_end * (1 - 1e-12):
             if self.time + self.dt > t_end:
                 self.dt = t_end - self.time
             before = self.time
             self.step()
             self._fire()
+            if self._ckpt is not None:
+                self._checkpoint_if_due()
             if bar is not None:
                 bar.update(self.time - before)
                 rate = (self.iteration - steps0) / max(wallclock.perf_counter() - t0, 1e-9)
                 bar.set_postfix_str(f"{rate:.0f} steps/s, dt {self.dt:.3g} s", refresh=False)
-        if bar is not None:
-            bar.close()
 
     def diagnostics(self) -> dict[str, float | int]:
         """The current diagnostics record (see pdem.diagnostics)."""

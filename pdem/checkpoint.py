@@ -1,0 +1,254 @@
+"""Checkpoints: everything a run needs to continue bit for bit, written atomically.
+
+A checkpoint is an output file (pdem.output.OutputFile, written collectively by
+all ranks with the mpio driver, indexed by global id) holding one snapshot of
+the full floe state, plus the pair state as gathered tables:
+
+- ``/floe`` (static data and polygons), ``/snapshot`` (one row: x, y, theta, u,
+  v, omega), ``/floe_radius`` (bounding radii);
+- ``/contact`` and ``/wall_contact``: every contact's keys and state (ridged
+  volume, tangential spring), from all ranks, sorted by key;
+- ``/bond_state``: every intact bond's row (corners in both body frames,
+  intact ends, strength); ``/bond_network``: the frozen network as built (for
+  lead statistics); ``/failed_bond``: failed bond ids and failure times;
+- root attributes: ``checkpoint_format``, the model time, the step count, the
+  next step dt, the callbacks' next due times (JSON), the config (TOML), and
+  ``faulty`` (a checkpoint written when a numerical fault stopped the run).
+
+The random generators of pdem are used only when building the initial field
+(seeded from the config), so a run holds no RNG state between steps; the
+gridded forcing holds none either (its boxes and slices are re-read).
+
+Atomicity: the file is written as ``<name>.partial``, flushed, fsynced and
+renamed onto ``<name>`` by rank 0 only when complete (OutputFile.close). A kill
+at any moment leaves every earlier checkpoint intact; ``keep`` old ones are
+kept, older ones deleted after the new one is in place.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from pdem import __version__
+
+__all__ = ["CHECKPOINT_FORMAT", "EXIT_CHECKPOINTED", "Checkpoint", "CheckpointError",
+           "RunInterrupted", "checkpoint_path", "latest_checkpoint", "read_checkpoint",
+           "write_checkpoint"]
+
+#: Exit status of a run stopped by SIGTERM/SIGINT after writing its checkpoint
+#: (EX_TEMPFAIL: "try again"; slurm/ resubmits on it).
+EXIT_CHECKPOINTED = 75
+
+#: Value of the root attribute ``checkpoint_format``; readers refuse any other.
+CHECKPOINT_FORMAT = "pdem-checkpoint-1"
+
+_NAME = re.compile(r"^(?P<stem>.+)\.ckpt-(?P<step>\d{10})\.h5$")
+
+
+class RunInterrupted(Exception):
+    """Raised on every rank by Simulation.run after a stop signal, once the checkpoint
+    `path` is written; drivers exit with EXIT_CHECKPOINTED."""
+
+    collective = True  # every rank raises it at the same step (pdem.output closes cleanly)
+
+    def __init__(self, path: Path, signum: int) -> None:
+        super().__init__(f"stopped by signal {signum} at a step boundary; checkpoint {path}")
+        self.path, self.signum = Path(path), int(signum)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be read or does not fit the run; ``path`` says which."""
+
+    def __init__(self, message: str, *, path: str | os.PathLike | None = None) -> None:
+        super().__init__(message)
+        self.path = None if path is None else str(path)
+
+
+def checkpoint_path(output: str | os.PathLike, iteration: int) -> Path:
+    """``<output stem>.ckpt-<step, 10 digits>.h5`` beside the output file."""
+    out = Path(output)
+    return out.with_name(f"{out.stem}.ckpt-{int(iteration):010d}.h5")
+
+
+def _checkpoints(output: str | os.PathLike) -> list[Path]:
+    out = Path(output)
+    found = []
+    if out.parent.is_dir():
+        for p in out.parent.iterdir():
+            m = _NAME.match(p.name)
+            if m and m["stem"] == out.stem:
+                found.append(p)
+    return sorted(found)
+
+
+def latest_checkpoint(output: str | os.PathLike) -> Path:
+    """The newest complete checkpoint of the run writing `output` (a ``.partial``
+    is never complete), or CheckpointError when there is none."""
+    found = _checkpoints(output)
+    if not found:
+        raise CheckpointError(f"no checkpoint of {output} found (looked for "
+                              f"{checkpoint_path(output, 0).name.replace('0000000000', '*')} "
+                              f"in {Path(output).parent})", path=output)
+    return found[-1]
+
+
+def _gather_table(comm, key_a, key_b, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows of all ranks, one per key (copies on two ranks are identical), sorted."""
+    if comm is not None and comm.Get_size() > 1:
+        parts = comm.allgather((key_a, key_b, state))
+        key_a = np.concatenate([p[0] for p in parts])
+        key_b = np.concatenate([p[1] for p in parts])
+        state = np.concatenate([p[2] for p in parts])
+    order = np.lexsort((key_b, key_a))
+    key_a, key_b, state = key_a[order], key_b[order], state[order]
+    if len(key_a):
+        first = np.ones(len(key_a), dtype=bool)
+        first[1:] = (key_a[1:] != key_a[:-1]) | (key_b[1:] != key_b[:-1])
+        key_a, key_b, state = key_a[first], key_b[first], state[first]
+    return key_a, key_b, state
+
+
+def _table_columns(key_a, key_b, state, names) -> dict[str, np.ndarray]:
+    cols = {"key_a": key_a, "key_b": key_b}
+    for k, name in enumerate(names):
+        cols[name] = np.ascontiguousarray(state[:, k]) if len(state) else np.zeros(0)
+    return cols
+
+
+def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: bool = False,
+                     output: str | os.PathLike | None = None) -> Path:
+    """Write the state of `sim` to `path` (collective over sim.comm), atomically.
+
+    keep: how many checkpoints of the same `output` run to keep (older ones are
+    deleted after this one is complete; 0 keeps all). Returns the path."""
+    from pdem.diagnostics import failed_bonds
+    from pdem.kernels.bonds import BOND_COLUMNS
+    from pdem.output import OutputFile
+    from pdem.pairs import STATE
+
+    path = Path(path)
+    comm = sim.comm
+    f = sim.owned_floes
+    n_total = int(sim.reduce_sum([f.n])[0])
+    attrs = {
+        "checkpoint_format": CHECKPOINT_FORMAT,
+        "pdem_version": __version__,
+        "config": sim.config_text(),
+        "time": float(sim.time),
+        "iteration": int(sim.iteration),
+        "dt": float(sim.dt),
+        "schedules": json.dumps([[bool(c.by_time), float(c.next)] for c in sim._callbacks]),
+        "faulty": bool(faulty),
+    }
+    with OutputFile(path, n_floes=n_total, comm=comm, overwrite=True, attrs=attrs) as out:
+        out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
+                         f.floe_id)
+        out.write_floe_values("floe_radius", f.gid, f.radius, "m", "bounding radius")
+        out.write_snapshot(sim.time, f.gid, f.x, f.y, f.theta, f.u, f.v, f.omega)
+        m = sim.mechanics
+        for name, table in (("contact", m.pairs), ("wall_contact", m.wall_pairs)):
+            ka, kb_, st = _gather_table(comm, table.key_a[: table.n].copy(),
+                                        table.key_b[: table.n].copy(),
+                                        table.state[: table.n].copy())
+            out.write_table(name, sim.time, _table_columns(ka, kb_, st, STATE))
+        if sim.bonds is not None:
+            t = sim.bonds.table
+            ka, kb_, st = _gather_table(comm, t.key_a[: t.n].copy(), t.key_b[: t.n].copy(),
+                                        t.state[: t.n].copy())
+            out.write_table("bond_state", sim.time, _table_columns(ka, kb_, st, BOND_COLUMNS))
+            net = sim.bonds.network
+            out.write_table("bond_network", sim.time,
+                            _table_columns(net.gid_a, net.gid_b, net.rows, BOND_COLUMNS))
+            out.write_table("bond_vertex", sim.time, {"x": net.vertex_xy[:, 0].copy(),
+                                                      "y": net.vertex_xy[:, 1].copy()})
+            ids, times = failed_bonds(sim)
+            out.write_table("failed_bond", sim.time, {"bond": ids, "time_broken": times})
+    rank0 = comm is None or comm.Get_rank() == 0
+    if rank0 and keep > 0 and output is not None:
+        for old in _checkpoints(output)[:-keep]:
+            old.unlink(missing_ok=True)
+    return path
+
+
+@dataclass
+class Checkpoint:
+    """A read checkpoint (every rank reads the whole of it)."""
+
+    path: Path
+    time: float
+    iteration: int
+    dt: float
+    schedules: list[tuple[bool, float]]
+    config_text: str
+    faulty: bool
+    floes: Any  # FloeSet of all floes, sorted by gid
+    tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+    def network(self):
+        """The frozen BondNetwork, or None for a run without bonds."""
+        from pdem.bonds import BondNetwork
+        from pdem.kernels.bonds import BOND_COLUMNS
+
+        t = self.tables.get("bond_network")
+        if t is None:
+            return None
+        rows = np.stack([t[c] for c in BOND_COLUMNS], axis=1) if len(t["key_a"]) else \
+            np.zeros((0, len(BOND_COLUMNS)))
+        v = self.tables["bond_vertex"]
+        return BondNetwork(gid_a=t["key_a"].astype(np.int64), gid_b=t["key_b"].astype(np.int64),
+                           rows=rows, vertex_xy=np.stack([v["x"], v["y"]], axis=1))
+
+
+def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
+    """Read a checkpoint written by write_checkpoint; CheckpointError for anything
+    else (a missing file, an output file, another format version)."""
+    from pdem.floes import FloeSet
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint", path=path)
+    try:
+        h = h5py.File(path, "r", locking=False)
+    except OSError as e:
+        raise CheckpointError(f"{path}: not a readable HDF5 file ({e})", path=path) from e
+    with h:
+        fmt = h.attrs.get("checkpoint_format")
+        if fmt is None:
+            raise CheckpointError(f"{path}: not a pdem checkpoint (no checkpoint_format "
+                                  f"attribute; an output file?)", path=path)
+        fmt = fmt.decode() if isinstance(fmt, bytes) else str(fmt)
+        if fmt != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"{path}: checkpoint format {fmt!r}, this pdem reads "
+                                  f"{CHECKPOINT_FORMAT!r} only", path=path)
+        g, s = h["floe"], h["snapshot"]
+        n = int(h.attrs["n_floes"])
+        voff = g["vertex_offset"][...]
+        cfg = str(h.attrs["config"])
+        from pdem import config as config_mod
+
+        rho = config_mod.loads(cfg, f"{path}: config").ice.rho_i
+        floes = FloeSet(gid=np.arange(n), x=s["x"][0], y=s["y"][0], theta=s["theta"][0],
+                        u=s["u"][0], v=s["v"][0], omega=s["omega"][0], h=g["thickness"][...],
+                        area=g["area"][...], mass=g["mass"][...], inertia=g["inertia"][...],
+                        radius=h["floe_radius"]["value"][...], floe_id=g["floe_id"][...],
+                        offsets=voff, body_verts=g["vertex_xy"][...], density=rho)
+        tables = {}
+        for name in ("contact", "wall_contact", "bond_state", "bond_network", "bond_vertex",
+                     "failed_bond"):
+            if name in h:
+                tables[name] = {k: h[name][k][...] for k in h[name] if k not in
+                                ("time", "row_size")}
+        return Checkpoint(path=path, time=float(h.attrs["time"]),
+                          iteration=int(h.attrs["iteration"]), dt=float(h.attrs["dt"]),
+                          schedules=[(bool(a), float(b)) for a, b in
+                                     json.loads(str(h.attrs["schedules"]))],
+                          config_text=cfg, faulty=bool(h.attrs["faulty"]), floes=floes,
+                          tables=tables)
