@@ -97,6 +97,11 @@ def summary(k_np: float, rec: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="collision", argv=argv)
+    if args.restart:
+        if MPI.COMM_WORLD.Get_rank() == 0:
+            sys.stderr.write("collision: error: --restart is not supported here (each case "
+                             "runs in seconds; rerun it)\n")
+        return 2
     chosen = any(item.split("=", 1)[0].strip() == "contact.k_np" for item in args.set)
     cases = [cfg.contact.k_np] if chosen else list(PAPER_KNP)
     existing = [str(case_path(args.output, k)) for k in cases

@@ -28,7 +28,9 @@ import numpy as np
 from mpi4py import MPI
 
 from pdem import cli
+from pdem.checkpoint import CheckpointError, RunInterrupted
 from pdem.experiments import run
+from pdem.forcing import ForcingError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -176,10 +178,16 @@ def main(argv: list[str] | None = None) -> int:
         return progress_fields({**rec, "_mass": total_mass})
 
     t0 = time.perf_counter()
-    rec = run(cfg, output=args.output, overwrite=args.overwrite, progress=False,
-              driver="reanalysis", comm=comm,
-              on_record=cli.progress_reporter("reanalysis", cfg.time.output_interval,
-                                              args.quiet or not rank0, fields))
+    try:
+        rec = run(cfg, output=args.output, overwrite=args.overwrite, restart=args.restart,
+                  progress=False,
+                  driver="reanalysis", comm=comm,
+                  on_record=cli.progress_reporter("reanalysis", cfg.time.output_interval,
+                                                  args.quiet or not rank0, fields))
+    except RunInterrupted as e:
+        return cli.stopped(e)
+    except (CheckpointError, ForcingError) as e:
+        return cli.failed(e, prog="reanalysis")
     wall = time.perf_counter() - t0
     if not rank0:
         return 0

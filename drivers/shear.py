@@ -24,9 +24,22 @@ import numpy as np
 from mpi4py import MPI
 
 from pdem import cli, config
+from pdem.checkpoint import CheckpointError, RunInterrupted
 from pdem.experiments import run
+from pdem.forcing import ForcingError
 
 PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
+
+
+def _has_checkpoint(output: Path, comm) -> bool:
+    from pdem.checkpoint import CheckpointError, latest_checkpoint
+
+    try:
+        latest_checkpoint(output)
+        found = True
+    except CheckpointError:
+        found = False
+    return bool(comm.bcast(found, root=0))
 
 
 def case_path(output: Path, sigma_n: float, sweep: bool) -> Path:
@@ -108,8 +121,13 @@ def main(argv: list[str] | None = None) -> int:
     world = MPI.COMM_WORLD
     strengths = list(PAPER_STRENGTHS) if args.sweep else [cfg.bond.sigma_n]
     paths = {s: case_path(args.output, s, args.sweep) for s in strengths}
+    if args.restart and args.sweep and args.restart != "latest":
+        if world.Get_rank() == 0:
+            sys.stderr.write("shear: error: with --sweep, --restart takes 'latest' (each "
+                             "strength continues from its own newest checkpoint)\n")
+        return 2
     existing = [str(p) for p in paths.values() if p.exists()]
-    if existing and not args.overwrite:
+    if existing and not args.overwrite and not args.restart:
         if world.Get_rank() == 0:
             sys.stderr.write(f"shear: error: {', '.join(existing)} exist(s); pass --overwrite "
                              "to replace\n")
@@ -127,10 +145,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
                   f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
         t0 = time.perf_counter()
-        results[sigma] = run(case, output=paths[sigma], overwrite=args.overwrite,
-                             progress=False, driver="shear", comm=comm,
-                             on_record=cli.progress_reporter(label, case.time.output_interval,
-                                                            quiet, progress_fields))
+        restart = args.restart
+        if restart == "latest" and args.sweep and not _has_checkpoint(paths[sigma], comm):
+            restart = None  # this strength had not started: run it from the beginning
+        try:
+            results[sigma] = run(case, output=paths[sigma], overwrite=args.overwrite,
+                                 restart=restart, progress=False, driver="shear", comm=comm,
+                                 on_record=cli.progress_reporter(
+                                     label, case.time.output_interval, quiet, progress_fields))
+        except RunInterrupted as e:
+            return cli.stopped(e, comm=world)
+        except (CheckpointError, ForcingError) as e:
+            return cli.failed(e, prog="shear", comm=world)
         walls[sigma] = time.perf_counter() - t0
     comm.Free()
     gathered = world.gather((results, walls), root=0)

@@ -23,7 +23,9 @@ import numpy as np
 from mpi4py import MPI
 
 from pdem import cli
+from pdem.checkpoint import CheckpointError, RunInterrupted
 from pdem.experiments import run
+from pdem.forcing import ForcingError
 
 PAPER_TIMES = (1000.0, 5000.0, 10000.0, 14000.0)  # s, the panels of Fig. 9
 
@@ -157,10 +159,16 @@ def main(argv: list[str] | None = None) -> int:
               f"t_end {cfg.time.t_end:g} s, snapshots every {cfg.output.snapshot_interval:g} s"
               f" -> {args.output}", flush=True)
     t0 = time.perf_counter()
-    rec = run(cfg, output=args.output, overwrite=args.overwrite, progress=False,
-              driver="uniaxial", comm=world,
-              on_record=cli.progress_reporter("ridging", cfg.time.output_interval,
-                                             args.quiet or not rank0, progress_fields))
+    try:
+        rec = run(cfg, output=args.output, overwrite=args.overwrite, restart=args.restart,
+                  progress=False,
+                  driver="uniaxial", comm=world,
+                  on_record=cli.progress_reporter("ridging", cfg.time.output_interval,
+                                                 args.quiet or not rank0, progress_fields))
+    except RunInterrupted as e:
+        return cli.stopped(e)
+    except (CheckpointError, ForcingError) as e:
+        return cli.failed(e, prog="uniaxial")
     wall = time.perf_counter() - t0
     if not rank0:
         return 0

@@ -141,6 +141,9 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
                         help="no progress bar, fewer messages")
     parser.add_argument("--overwrite", action="store_true",
                         help="allow replacing an existing output file")
+    parser.add_argument("--restart", metavar="PATH|latest",
+                        help="continue from a checkpoint (a path, or 'latest': the newest "
+                             "beside the output file), appending to the output file")
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
@@ -152,7 +155,8 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
         cfg = _build(args, preset, name)
     except ConfigError as e:
         error = str(e)
-    if error is None and not args.overwrite and comm.Get_rank() == 0 and args.output.exists():
+    if (error is None and not args.overwrite and not args.restart and comm.Get_rank() == 0
+            and args.output.exists()):
         error = f"{args.output} exists; pass --overwrite to replace it"
     if comm.Get_size() > 1:
         # every rank exits if any rank failed (a file missing on one node, say)
@@ -162,6 +166,26 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     if error is not None:
         parser.fail(error)
     return args, cfg
+
+
+def stopped(exc, *, comm=None) -> int:
+    """What a driver does when a signal stopped the run (pdem.checkpoint.RunInterrupted):
+    rank 0 says where the checkpoint is and how to continue; the exit status is
+    pdem.checkpoint.EXIT_CHECKPOINTED."""
+    from pdem.checkpoint import EXIT_CHECKPOINTED
+
+    if _rank(comm) == 0:
+        print(f"stopped by signal {exc.signum}: checkpoint {exc.path}; continue with "
+              f"--restart latest (or --restart {exc.path})", flush=True)
+    return EXIT_CHECKPOINTED
+
+
+def failed(exc, *, prog: str = "pdem", comm=None) -> int:
+    """A clean error line for a bad checkpoint or forcing file met when the run starts
+    (every rank meets it alike); exit status 2, as for a bad command line."""
+    if _rank(comm) == 0:
+        sys.stderr.write(f"{prog}: error: {exc}\n")
+    return 2
 
 
 def announce_output(path, *, comm=None) -> None:

@@ -24,6 +24,7 @@ def _same_case(cfg: Config, text: str, path) -> None:
     mine, theirs = to_dict(cfg), to_dict(loads(text, f"{path}: config"))
     for d in (mine, theirs):
         d["time"].pop("t_end", None)
+        d["time"].pop("output_interval", None)  # progress lines only
         d.pop("output", None)
         d.pop("parallel", None)
         d.pop("name", None)
@@ -32,7 +33,8 @@ def _same_case(cfg: Config, text: str, path) -> None:
     if diff:
         raise CheckpointError(f"{path}: written by a run with other parameters "
                               f"({', '.join(diff[:5])}); restart with the same config "
-                              f"(only time.t_end, output.* and parallel.* may change)", path=path)
+                              f"(only time.t_end, time.output_interval, output.* and "
+                              f"parallel.* may change)", path=path)
 
 
 def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,

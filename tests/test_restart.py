@@ -1,0 +1,162 @@
+"""Checkpoint and restart: a continued run equals an uninterrupted one, bit for bit."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+import pdem
+from pdem import config
+from pdem.checkpoint import (
+    EXIT_CHECKPOINTED,
+    CheckpointError,
+    _checkpoints,
+    latest_checkpoint,
+    read_checkpoint,
+)
+from pdem.experiments import run
+
+ROOT = Path(__file__).resolve().parents[1]
+STATE = ("x", "y", "theta", "u", "v", "omega")
+
+
+def small_shear(*sets):
+    """A 100-floe frozen cover that fractures and ridges within 100 s."""
+    return config.apply_overrides(config.preset("shear"), [
+        "domain.n_floes=100", "domain.size=[30e3,30e3]", "bond.sigma_n=3e3",
+        "output.snapshot_interval=20", "time.diagnostics_interval=5", *sets])
+
+
+def assert_same_output(a, b):
+    """Snapshots, diagnostics and tables of two output files are bitwise equal."""
+    da, db = pdem.open_output(a), pdem.open_output(b)
+    np.testing.assert_array_equal(da["time"].values, db["time"].values)
+    for k in STATE:
+        np.testing.assert_array_equal(da[k].values, db[k].values)
+    ga, gb = pdem.open_diagnostics(a), pdem.open_diagnostics(b)
+    assert set(ga.data_vars) == set(gb.data_vars)
+    for k in ga.data_vars:
+        np.testing.assert_array_equal(ga[k].values, gb[k].values, err_msg=k)
+    for name in ("ridge", "broken_bond"):
+        ta, tb = pdem.open_table(a, name), pdem.open_table(b, name)
+        for k in ta.variables:
+            np.testing.assert_array_equal(ta[k].values, tb[k].values, err_msg=f"{name}/{k}")
+
+
+def test_a_restarted_run_continues_bit_for_bit(tmp_path):
+    ref = tmp_path / "ref.h5"
+    records = run(small_shear("time.t_end=120"), output=ref)
+    assert records[-1]["n_broken_bonds"] > 0 and records[-1]["n_contacts"] > 0
+    out = tmp_path / "run.h5"
+    run(small_shear("time.t_end=80", "output.checkpoint_interval=30"), output=out)
+    first = _checkpoints(out)[0]  # written at the first step boundary after 30 s
+    ck = read_checkpoint(first)
+    assert 30.0 <= ck.time < 31.0 and not ck.faulty
+    assert len(ck.tables["bond_state"]["key_a"]) > 0
+    continued = run(small_shear("time.t_end=120"), output=out, restart=first)
+    assert_same_output(ref, out)
+    assert continued[-1] == records[-1]  # the diagnostics the driver sees, too
+    assert len(continued) == len(records)  # earlier records come from the file
+
+
+def test_checkpoints_keep_the_last_k_and_latest_finds_the_newest(tmp_path):
+    out = tmp_path / "k.h5"
+    run(small_shear("time.t_end=60", "output.checkpoint_interval=10",
+                    "output.checkpoint_keep=2"), output=out)
+    kept = _checkpoints(out)
+    assert len(kept) == 2 and latest_checkpoint(out) == kept[-1]
+    assert read_checkpoint(kept[-1]).time > read_checkpoint(kept[0]).time
+    assert not list(tmp_path.glob("*.partial"))
+    with pytest.raises(CheckpointError, match="no checkpoint"):
+        latest_checkpoint(tmp_path / "other.h5")
+
+
+def test_a_restart_refuses_other_files_and_other_parameters(tmp_path):
+    out = tmp_path / "r.h5"
+    run(small_shear("time.t_end=30", "output.checkpoint_interval=10"), output=out)
+    with pytest.raises(CheckpointError, match="not a pdem checkpoint"):
+        read_checkpoint(out)  # the output file is not a checkpoint
+    ck = latest_checkpoint(out)
+    with h5py.File(ck, "r+") as h:
+        h.attrs["checkpoint_format"] = "pdem-checkpoint-0"
+    with pytest.raises(CheckpointError, match="pdem-checkpoint-0"):
+        read_checkpoint(ck)
+    first = _checkpoints(out)[0]
+    with pytest.raises(CheckpointError, match=r"bond\.sigma_n"):
+        run(small_shear("time.t_end=60", "bond.sigma_n=5e3"), output=out, restart=first)
+
+
+def _driver(args, **kw):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, str(ROOT / "drivers" / "shear.py"), *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env=env, cwd=ROOT, **kw)
+
+
+DRIVER_SETS = ["--set", "domain.n_floes=100", "--set", "domain.size=[30e3,30e3]",
+               "--set", "bond.sigma_n=3e3", "--set", "output.snapshot_interval=20"]
+
+
+def test_sigterm_checkpoints_exits_75_and_the_restart_has_the_same_bits(tmp_path):
+    ref = tmp_path / "ref.h5"
+    p = _driver(["--t-end", "150", "--output", str(ref), *DRIVER_SETS, "--quiet"])
+    assert p.wait(timeout=300) == 0, p.stdout.read()
+    out = tmp_path / "s.h5"
+    p = _driver(["--t-end", "150", "--output", str(out), *DRIVER_SETS, "--set",
+                 "time.output_interval=1", "--set", "output.checkpoint_interval=1000"])
+    # wait until it steps (a progress line), then ask it to stop, as Slurm does
+    deadline = time.time() + 240
+    seen = ""
+    while time.time() < deadline:
+        line = p.stdout.readline()
+        seen += line
+        if "] t =" in line and "t =       0 s" not in line:
+            break
+    else:
+        pytest.fail(f"the driver never stepped: {seen}")
+    p.send_signal(signal.SIGTERM)
+    rest, _ = p.communicate(timeout=240)
+    assert p.returncode == EXIT_CHECKPOINTED, seen + rest
+    assert "--restart latest" in rest
+    ck = latest_checkpoint(out)
+    assert 0.0 < read_checkpoint(ck).time < 150.0
+    assert (tmp_path / "s.h5.partial").exists() and not out.exists()
+    p = _driver(["--t-end", "150", "--output", str(out), *DRIVER_SETS, "--quiet",
+                 "--restart", "latest"])
+    assert p.wait(timeout=300) == 0, p.stdout.read()
+    assert_same_output(ref, out)
+
+
+@pytest.mark.mpi
+def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path):
+    """2 ranks then 1, and 1 then 2: both equal the uninterrupted 1-rank run."""
+    from mpi4py import MPI
+
+    rank = comm.Get_rank()
+    ref = mpi_tmp_path / f"ref{rank}.h5"
+    run(small_shear("time.t_end=100"), output=ref, comm=MPI.COMM_SELF)
+    # P ranks, then one
+    out = mpi_tmp_path / "p_then_1.h5"
+    run(small_shear("time.t_end=70", "output.checkpoint_interval=35"), output=out, comm=comm)
+    comm.Barrier()
+    if rank == 0:
+        run(small_shear("time.t_end=100"), output=out, comm=MPI.COMM_SELF,
+            restart=_checkpoints(out)[0])
+        assert_same_output(ref, out)
+    comm.Barrier()
+    # one, then P ranks
+    out = mpi_tmp_path / "1_then_p.h5"
+    if rank == 0:
+        run(small_shear("time.t_end=70", "output.checkpoint_interval=35"), output=out,
+            comm=MPI.COMM_SELF)
+    comm.Barrier()
+    first = comm.bcast(_checkpoints(out)[0] if rank == 0 else None, root=0)
+    run(small_shear("time.t_end=100"), output=out, comm=comm, restart=first)
+    comm.Barrier()
+    assert_same_output(ref, out)
