@@ -21,7 +21,7 @@ from typing import Any
 import h5py
 import numpy as np
 import xarray as xr
-from h5py import h5fd, h5p, h5s
+from h5py import h5d, h5fd, h5p, h5s
 
 from pdem.diagnostics import UNITS
 
@@ -57,6 +57,16 @@ _CSR = {
 }
 _LIBVER = ("v108", "v108")  # readable by HDF5 >= 1.8; allows attributes > 64 KiB
 _MAX_RUNS = 1000  # a union of k hyperslabs costs O(k^2) in HDF5 1.10: beyond, a point list
+
+
+def _early() -> h5p.PropDCID:
+    """Dataset creation properties with early allocation: chunks are allocated when a
+    dataset is created or resized, as parallel HDF5 does, so a file written by one
+    process can be appended to collectively by many (a restart on more ranks; HDF5
+    1.10 fails collective writes into incrementally allocated chunks)."""
+    dcpl = h5p.create(h5p.DATASET_CREATE)
+    dcpl.set_alloc_time(h5d.ALLOC_TIME_EARLY)
+    return dcpl
 
 
 def _label(obj: Any, units: str, long_name: str) -> None:
@@ -160,65 +170,108 @@ class OutputFile:
         f.create_group("diagnostics")
         snap = f.create_group("snapshot")
         n = self.n_floes
-        t = snap.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(1024,), dtype="f8")
+        t = snap.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(1024,), dtype="f8",
+                                dcpl=_early())
         _label(t, "s", "model time")
         for name, (unit, long_name) in _STATE.items():
             d = snap.create_dataset(name, shape=(0, n), maxshape=(None, n),
-                                    chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan)
+                                    chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan,
+                                    dcpl=_early())
             _label(d, unit, long_name)
         self.flush()
 
     def _resume(self, t: float) -> None:
-        """Reopen the run's file to append after model time t (a restart): the
-        ``.partial`` of the interrupted run, else a copy of the finished file at
-        ``path``; records after t (written after the checkpoint) are dropped."""
-        import shutil
+        """Reopen the run's file to append after model time t (a restart).
 
-        source = None
+        The source is the ``.partial`` of the interrupted run, else the finished file
+        at ``path``. Its content up to t (records written after the checkpoint are
+        dropped) is copied into a new ``.partial`` created collectively by this run's
+        ranks, as a new file is: appending in place would need the file to have been
+        created by as many ranks (HDF5 1.10 hangs or fails when several ranks write
+        into a file one process made). ``path`` is untouched until close()."""
+        source = self.partial if self.partial.exists() else self.path
+        src_name = self.path.with_name(self.path.name + ".resume")
+        ok = None
         if self.rank == 0:
-            if self.partial.exists():
-                source = "partial"
-            elif self.path.exists():
-                shutil.copyfile(self.path, self.partial)
-                source = "copy"
+            ok = source.exists()
+            if ok:
+                if source == self.partial:
+                    os.replace(self.partial, src_name)
+                else:
+                    import shutil
+
+                    shutil.copyfile(self.path, src_name)
         if self.size > 1:
-            source = self.comm.bcast(source, root=0)
-        if source is None:
+            ok = self.comm.bcast(ok, root=0)
+        if not ok:
             raise FileNotFoundError(f"restart: neither {self.partial} nor {self.path} exists "
                                     f"to append to")
-        if self.size > 1:
-            f = h5py.File(self.partial, "r+", driver="mpio", comm=self.comm)
-            self._dxpl = h5p.create(h5p.DATASET_XFER)
-            self._dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
-        else:
-            f = h5py.File(self.partial, "r+")
-        self._f = f
-        if f.attrs.get("format") != FORMAT:
-            raise ValueError(f"{self.partial}: format {f.attrs.get('format')!r}, expected "
-                             f"{FORMAT!r}")
         limit = t * (1 + 1e-12)
-        snap = f["snapshot"]
-        k = int(np.searchsorted(snap["time"][...], limit, side="right"))
-        for name in ("time", *_STATE):
-            d = snap[name]
-            d.resize((k, *d.shape[1:]))
+        with h5py.File(src_name, "r", locking=False) as src:
+            if src.attrs.get("format") != FORMAT:
+                raise ValueError(f"{source}: format {src.attrs.get('format')!r}, expected "
+                                 f"{FORMAT!r}")
+            keep = {}  # dataset path -> rows kept along its first axis
+            snap_k = int(np.searchsorted(src["snapshot/time"][...], limit, side="right"))
+            for name in ("time", *_STATE):
+                keep[f"snapshot/{name}"] = snap_k
+            if "time" in src["diagnostics"]:
+                kd = int(np.searchsorted(src["diagnostics/time"][...], limit, side="right"))
+                for name in src["diagnostics"]:
+                    keep[f"diagnostics/{name}"] = kd
+            for name, grp in src.items():
+                if isinstance(grp, h5py.Group) and "row_size" in grp and "time" in grp:
+                    kt = int(np.searchsorted(grp["time"][...], limit, side="right"))
+                    rows = int(grp["row_size"][:kt].sum())
+                    for col in grp:
+                        keep[f"{name}/{col}"] = kt if col in ("time", "row_size") else rows
+            if self.size > 1:
+                self.comm.Barrier()
+                f = h5py.File(self.partial, "w", driver="mpio", comm=self.comm, libver=_LIBVER)
+                self._dxpl = h5p.create(h5p.DATASET_XFER)
+                self._dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
+            else:
+                f = h5py.File(self.partial, "w", libver=_LIBVER)
+            self._f = f
+            f.attrs.update(dict(src.attrs))
+            f.attrs["n_ranks"] = self.size
+
+            def copy(name, obj):
+                if isinstance(obj, h5py.Group):
+                    f.require_group(name).attrs.update(dict(obj.attrs))
+                    return
+                rows = keep.get(name)
+                shape = obj.shape if rows is None else (rows, *obj.shape[1:])
+                kw = {}
+                if obj.chunks is not None:
+                    kw = dict(chunks=obj.chunks, maxshape=obj.maxshape, dcpl=_early())
+                fill = obj.fillvalue if obj.dtype.kind == "f" else None
+                d = f.create_dataset(name, shape=shape, dtype=obj.dtype, fillvalue=fill, **kw)
+                d.attrs.update(dict(obj.attrs))
+                if d.size:
+                    self._put_whole(d, obj[: shape[0]] if shape else obj[()])
+
+            src.visititems(copy)
+        if self.rank == 0:
+            src_name.unlink()
         g = f["diagnostics"]
-        if "time" in g:
-            kd = int(np.searchsorted(g["time"][...], limit, side="right"))
-            self._diag = {}
-            for name in g:
-                g[name].resize((kd,))
-                self._diag[name] = g[name]
-        for name in list(f):
-            grp = f[name]
-            if isinstance(grp, h5py.Group) and "row_size" in grp and "time" in grp:
-                kt = int(np.searchsorted(grp["time"][...], limit, side="right"))
-                rows = int(grp["row_size"][:kt].sum())
-                for col in grp:
-                    grp[col].resize((kt if col in ("time", "row_size") else rows,))
-        f.attrs["n_ranks"] = self.size
+        self._diag = {name: g[name] for name in g} if "time" in g else None
         self._static_written = True
         self.flush()
+
+    def _put_whole(self, dset: h5py.Dataset, data: np.ndarray) -> None:
+        """Rank 0 writes all of dset from data (collective; the others write nothing)."""
+        space = dset.id.get_space()
+        data = np.ascontiguousarray(data, dtype=dset.dtype)
+        if self.rank == 0:
+            space.select_all()
+            mem = h5s.create_simple(data.shape)
+        else:
+            space.select_none()
+            mem = h5s.create_simple((1,))
+            mem.select_none()
+            data = np.zeros(1, dtype=dset.dtype)
+        dset.id.write(mem, space, data, dxpl=self._dxpl)
 
     @property
     def _h5(self) -> h5py.File:
@@ -377,7 +430,8 @@ class OutputFile:
             self._diag = {}
             for name, value in record.items():
                 integer = isinstance(value, int | np.integer)
-                d = g.create_dataset(name, shape=(0,), maxshape=(None,), chunks=(1024,),
+                d = g.create_dataset(name, shape=(0,), maxshape=(None,),
+                                     dcpl=_early(), chunks=(1024,),
                                      dtype="i8" if integer else "f8")
                 _label(d, self.units.get(name, "1"), name.replace("_", " "))
                 self._diag[name] = d
@@ -438,11 +492,13 @@ class OutputFile:
         if name not in h:
             g = h.create_group(name)
             for meta, dtype, unit in (("time", "f8", "s"), ("row_size", "i8", "1")):
-                d = g.create_dataset(meta, shape=(0,), maxshape=(None,), chunks=(256,),
+                d = g.create_dataset(meta, shape=(0,), maxshape=(None,),
+                                     dcpl=_early(), chunks=(256,),
                                      dtype=dtype)
                 _label(d, unit, "snapshot time" if meta == "time" else "rows per snapshot")
             for col, v in cols.items():
-                d = g.create_dataset(col, shape=(0,), maxshape=(None,), chunks=(4096,),
+                d = g.create_dataset(col, shape=(0,), maxshape=(None,),
+                                     dcpl=_early(), chunks=(4096,),
                                      dtype="i8" if v.dtype.kind in "iu" else "f8")
                 _label(d, (units or {}).get(col, "1"), col.replace("_", " "))
         g = h[name]

@@ -403,11 +403,11 @@ class Simulation:
         ck = self._ckpt
         wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
                         >= ck["wall"])
-        flags = (int(bad >= 0), int(self._stop_signal != 0), int(wall_due))
+        flags = np.array([bad >= 0, self._stop_signal != 0, wall_due], dtype=np.int64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
 
-            flags = tuple(self.comm.allreduce(np.array(flags, dtype=np.int64), op=MPI.MAX))
+            self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
         self._agreed = (bool(flags[1]), bool(flags[2]))
         if flags[0]:
             self._fail(bad, fx, mz)

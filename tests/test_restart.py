@@ -33,8 +33,10 @@ def small_shear(*sets):
         "output.snapshot_interval=20", "time.diagnostics_interval=5", *sets])
 
 
-def assert_same_output(a, b):
-    """Snapshots, diagnostics and tables of two output files are bitwise equal."""
+def assert_same_output(a, b, sums_exact=True):
+    """Snapshots, diagnostics and tables of two output files are bitwise equal (sums
+    over ranks, such as energies, to 1e-12 when the files come from different rank
+    counts: the order of a parallel sum changes its last bit)."""
     da, db = pdem.open_output(a), pdem.open_output(b)
     np.testing.assert_array_equal(da["time"].values, db["time"].values)
     for k in STATE:
@@ -42,7 +44,11 @@ def assert_same_output(a, b):
     ga, gb = pdem.open_diagnostics(a), pdem.open_diagnostics(b)
     assert set(ga.data_vars) == set(gb.data_vars)
     for k in ga.data_vars:
-        np.testing.assert_array_equal(ga[k].values, gb[k].values, err_msg=k)
+        if sums_exact or ga[k].dtype.kind == "i" or k in ("time", "dt", "step"):
+            np.testing.assert_array_equal(ga[k].values, gb[k].values, err_msg=k)
+        else:
+            np.testing.assert_allclose(ga[k].values, gb[k].values, rtol=1e-12, atol=1e-300,
+                                       err_msg=k)
     for name in ("ridge", "broken_bond"):
         ta, tb = pdem.open_table(a, name), pdem.open_table(b, name)
         for k in ta.variables:
@@ -148,7 +154,7 @@ def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path
     if rank == 0:
         run(small_shear("time.t_end=100"), output=out, comm=MPI.COMM_SELF,
             restart=_checkpoints(out)[0])
-        assert_same_output(ref, out)
+        assert_same_output(ref, out, sums_exact=comm.Get_size() == 1)
     comm.Barrier()
     # one, then P ranks
     out = mpi_tmp_path / "1_then_p.h5"
@@ -159,4 +165,4 @@ def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path
     first = comm.bcast(_checkpoints(out)[0] if rank == 0 else None, root=0)
     run(small_shear("time.t_end=100"), output=out, comm=comm, restart=first)
     comm.Barrier()
-    assert_same_output(ref, out)
+    assert_same_output(ref, out, sums_exact=comm.Get_size() == 1)
