@@ -172,9 +172,13 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
             ids, times = failed_bonds(sim)
             out.write_table("failed_bond", sim.time, {"bond": ids, "time_broken": times})
     rank0 = comm is None or comm.Get_rank() == 0
-    if rank0 and keep > 0 and output is not None:
-        for old in _checkpoints(output)[:-keep]:
-            old.unlink(missing_ok=True)
+    if rank0 and output is not None:
+        if keep > 0:
+            for old in _checkpoints(output)[:-keep]:
+                old.unlink(missing_ok=True)
+        out = Path(output)
+        for stale in out.parent.glob(f"{out.stem}.ckpt-*.h5.partial"):  # killed writes
+            stale.unlink(missing_ok=True)
     return path
 
 

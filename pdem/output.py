@@ -189,18 +189,21 @@ class OutputFile:
         ranks, as a new file is: appending in place would need the file to have been
         created by as many ranks (HDF5 1.10 hangs or fails when several ranks write
         into a file one process made). ``path`` is untouched until close()."""
-        source = self.partial if self.partial.exists() else self.path
         src_name = self.path.with_name(self.path.name + ".resume")
         ok = None
         if self.rank == 0:
-            ok = source.exists()
-            if ok:
-                if source == self.partial:
-                    os.replace(self.partial, src_name)
-                else:
-                    import shutil
+            # a .resume left by a restart killed while copying is the complete source
+            ok = True
+            if src_name.exists():
+                pass
+            elif self.partial.exists():
+                os.replace(self.partial, src_name)
+            elif self.path.exists():
+                import shutil
 
-                    shutil.copyfile(self.path, src_name)
+                shutil.copyfile(self.path, src_name)
+            else:
+                ok = False
         if self.size > 1:
             ok = self.comm.bcast(ok, root=0)
         if not ok:
@@ -209,7 +212,7 @@ class OutputFile:
         limit = t * (1 + 1e-12)
         with h5py.File(src_name, "r", locking=False) as src:
             if src.attrs.get("format") != FORMAT:
-                raise ValueError(f"{source}: format {src.attrs.get('format')!r}, expected "
+                raise ValueError(f"{src_name}: format {src.attrs.get('format')!r}, expected "
                                  f"{FORMAT!r}")
             keep = {}  # dataset path -> rows kept along its first axis
             snap_k = int(np.searchsorted(src["snapshot/time"][...], limit, side="right"))
@@ -252,6 +255,9 @@ class OutputFile:
                     self._put_whole(d, obj[: shape[0]] if shape else obj[()])
 
             src.visititems(copy)
+        self.flush()  # the new .partial is complete before its source goes
+        if self.size > 1:
+            self.comm.Barrier()
         if self.rank == 0:
             src_name.unlink()
         g = f["diagnostics"]

@@ -133,6 +133,7 @@ class Simulation:
         self._callbacks: list[_Scheduled] = []
         self.rebalance_log: list[dict] = []
         self._ckpt: dict | None = None
+        self._outputs: list = []  # attached output files, flushed before a checkpoint
         self._stop_signal = 0
         self._agreed = (False, False)
         self.dt = self._first_dt()
@@ -218,6 +219,7 @@ class Simulation:
         schedule, diagnostics records on the `diagnostics` schedule (each record is
         also appended to `keep`, when given)."""
         f = self.owned_floes
+        self._outputs.append(out)
         if static:
             out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
                              f.floe_id)
@@ -435,6 +437,8 @@ class Simulation:
         ck = self._ckpt
         if ck is None:
             raise RuntimeError("enable_checkpoints() first")
+        for out in self._outputs:  # all records up to now are on disk before the
+            out.flush()            # checkpoint that says they were written
         path = checkpoint_path(ck["output"], self.iteration)
         if faulty:
             path = path.with_name(path.stem + ".faulty.h5")

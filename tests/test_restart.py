@@ -166,3 +166,44 @@ def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path
     run(small_shear("time.t_end=100"), output=out, comm=comm, restart=first)
     comm.Barrier()
     assert_same_output(ref, out, sums_exact=comm.Get_size() == 1)
+
+
+def _mpirun_driver(args):
+    cmd = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n", "2", sys.executable,
+           "-m", "mpi4py", str(ROOT / "drivers" / "shear.py"), *args]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            cwd=ROOT, env=dict(os.environ, PYTHONUNBUFFERED="1"),
+                            start_new_session=True)
+
+
+def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoint(tmp_path):
+    """Kill the whole job (SIGKILL, no warning) while it writes checkpoints every step or
+    so, again and again, restarting each time from the newest surviving checkpoint:
+    every surviving checkpoint reads, and the run finally equals an uninterrupted one."""
+    import random
+
+    sets = [*DRIVER_SETS, "--quiet", "--t-end", "120"]
+    ref = tmp_path / "ref.h5"
+    p = _mpirun_driver(["--output", str(ref), *sets])
+    assert p.wait(timeout=300) == 0, p.stdout.read()
+    out = tmp_path / "k.h5"
+    often = ["--set", "output.checkpoint_interval=2", "--set", "output.checkpoint_keep=2"]
+    rng = random.Random(5)
+    kills = 0
+    for _attempt in range(12):
+        restart = ["--restart", "latest"] if _checkpoints(out) else ["--overwrite"]
+        p = _mpirun_driver(["--output", str(out), *sets, *often, *restart])
+        if kills < 5:
+            time.sleep(rng.uniform(2.5, 6.0))  # start-up takes ~2 s, then it checkpoints
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait(timeout=60)
+                kills += 1
+                for ck in _checkpoints(out):  # every complete checkpoint survives intact
+                    read_checkpoint(ck)
+                continue
+        assert p.wait(timeout=300) == 0, p.stdout.read()
+        break
+    assert kills >= 3, "the job finished before it could be killed often enough"
+    # a restart decomposes afresh, so sums over ranks may round differently (1e-12)
+    assert_same_output(ref, out, sums_exact=False)
