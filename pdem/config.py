@@ -164,6 +164,8 @@ class Time:
     dt_max: float = _pos(1.0, "s", "largest adaptive time step")
     output_interval: float = _pos(100.0, "s", "interval between progress log lines")
     diagnostics_interval: float = _pos(10.0, "s", "interval between diagnostics records")
+    fault_move_fraction: float = _pos(0.1, "1", "stop when a floe moves more than this "
+                                      "fraction of its bounding radius in one step")
 
 
 @dataclass(frozen=True)

@@ -567,8 +567,13 @@ def _open(path: str | os.PathLike, need: tuple[str, ...]) -> h5py.File:
     # no file lock: a running job's .partial can be looked at (as of its last flush)
     f = h5py.File(path, "r", locking=False)
     missing = [f"dataset /{n}" for n in need if not isinstance(f.get(n), h5py.Dataset)]
-    if not str(f.attrs.get("format", "")).startswith("pdem-output"):
+    fmt = str(f.attrs.get("format", ""))
+    if not fmt.startswith("pdem-output"):
         missing.insert(0, "root attribute format = 'pdem-output-*'")
+    elif fmt != FORMAT:
+        f.close()
+        raise ValueError(f"{path}: output format {fmt!r}, this pdem reads {FORMAT!r} only "
+                         f"(written by another pdem version; read it with that version)")
     if missing:
         f.close()
         raise ValueError(f"{path} is not a pdem output: missing {', '.join(missing)}")

@@ -33,6 +33,7 @@ from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
 from pdem.forcing.gridded import sample_pair
 from pdem.kernels.drag import add_drag
+from pdem.kernels.faults import largest_move
 from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
 from pdem.walls import Walls
@@ -45,7 +46,13 @@ def _mpi_lor():
     return MPI.LOR
 
 
-class NonFiniteStateError(RuntimeError):
+class NumericalFaultError(RuntimeError):
+    """A step went wrong (non-finite state, a floe jumping too far); the message names
+    the step, the floes and the likely cause, and the faulty checkpoint if one was
+    written."""
+
+
+class NonFiniteStateError(NumericalFaultError):
     """The state became NaN or infinite; the message names the step, floes and likely cause."""
 
 
@@ -136,6 +143,7 @@ class Simulation:
         self._outputs: list = []  # attached output files, flushed before a checkpoint
         self._stop_signal = 0
         self._agreed = (False, False)
+        self._move = (-1, 0.0)
         self.dt = self._first_dt()
 
     # ----------------------------------------------------------------- set-up
@@ -358,6 +366,10 @@ class Simulation:
                      fx, fy, mz)
         bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
+        fast, ratio = largest_move(f.n, dt, f.u, f.v, f.omega, f.radius)
+        self._move = (fast, ratio)
+        if bad < 0 and ratio > self.config.time.fault_move_fraction:
+            bad = -2 - fast  # a floe moved too far: a fault of its own kind
         self._check(bad, fx, mz)
         self.time += dt
         self.iteration += 1
@@ -405,12 +417,15 @@ class Simulation:
         ck = self._ckpt
         wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
                         >= ck["wall"])
-        flags = np.array([bad >= 0, self._stop_signal != 0, wall_due], dtype=np.int64)
+        kind = 2 if bad >= 0 else (1 if bad <= -2 else 0)  # non-finite > moved too far
+        flags = np.array([kind, self._stop_signal != 0, wall_due], dtype=np.int64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
 
             self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
         self._agreed = (bool(flags[1]), bool(flags[2]))
+        if flags[0] == 1:
+            self._fail_move(bad)
         if flags[0]:
             self._fail(bad, fx, mz)
 
@@ -483,12 +498,31 @@ class Simulation:
         else:
             cause = (f"the step dt = {self.dt:g} s is too large for the forces on these floes "
                      f"(critical step {crit:.3g} s): lower time.dt_safety or time.dt_max")
-        where = ""
-        if self._ckpt is not None:
-            where = f"; the state of this step is in {self.write_checkpoint(faulty=True)}"
+        where = self._faulty_checkpoint()
         raise NonFiniteStateError(
             f"non-finite floe state at step {self.iteration + 1} (t = {self.time:g} s), "
             f"floe gid(s) {gids}: {cause}{where}")
+
+    def _faulty_checkpoint(self) -> str:
+        if self._ckpt is None:
+            return ""
+        return f"; the state of this step is in {self.write_checkpoint(faulty=True)}"
+
+    def _fail_move(self, code: int) -> None:
+        """A floe moved more than time.fault_move_fraction of its size in one step."""
+        f = self.floes
+        frac = self.config.time.fault_move_fraction
+        i, ratio = self._move
+        gid = int(f.gid[i]) if 0 <= i < f.n and ratio > frac else None
+        who = (f"floe gid {gid} moved {ratio:.3g} of its bounding radius "
+               f"({f.radius[i]:.4g} m) at {np.hypot(f.u[i], f.v[i]):.3g} m/s, "
+               f"{abs(f.omega[i]):.3g} rad/s" if gid is not None else "a floe on another rank")
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        raise NumericalFaultError(
+            f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "
+            f"in one step of dt = {self.dt:g} s (time.fault_move_fraction = {frac:g}); likely "
+            f"cause: the step is too large for the stiffness (critical step {crit:.3g} s; "
+            f"unset time.dt or lower time.dt_safety / time.dt_max){self._faulty_checkpoint()}")
 
     # ------------------------------------------------------------------- run
 

@@ -207,3 +207,31 @@ def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoi
     assert kills >= 3, "the job finished before it could be killed often enough"
     # a restart decomposes afresh, so sums over ranks may round differently (1e-12)
     assert_same_output(ref, out, sums_exact=False)
+
+
+def test_an_output_file_of_another_format_version_is_refused(tmp_path):
+    out = tmp_path / "v.h5"
+    run(small_shear("time.t_end=10"), output=out)
+    pdem.open_output(out)
+    with h5py.File(out, "r+") as h:
+        h.attrs["format"] = "pdem-output-99"
+    with pytest.raises(ValueError, match="pdem-output-99"):
+        pdem.open_output(out)
+    with pytest.raises(ValueError, match="pdem-output-99"):
+        pdem.open_diagnostics(out)
+
+
+def test_a_step_too_large_for_the_stiffness_stops_with_a_faulty_checkpoint(tmp_path):
+    from pdem.simulation import NumericalFaultError
+
+    out = tmp_path / "f.h5"
+    cfg = small_shear("time.t_end=2000", "time.dt=40", "output.checkpoint_interval=1000")
+    with pytest.raises(NumericalFaultError) as err:
+        run(cfg, output=out)
+    msg = str(err.value)
+    assert msg.startswith("numerical fault at step ")
+    assert "floe gid" in msg and "too large for the stiffness" in msg
+    faulty = list(tmp_path.glob("f.ckpt-*.faulty.h5"))
+    assert len(faulty) == 1 and str(faulty[0]) in msg
+    assert read_checkpoint(faulty[0]).faulty
+    assert not _checkpoints(out)  # a faulty checkpoint is never "latest"
