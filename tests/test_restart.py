@@ -115,7 +115,7 @@ def test_sigterm_checkpoints_exits_75_and_the_restart_has_the_same_bits(tmp_path
     assert p.wait(timeout=300) == 0, p.stdout.read()
     out = tmp_path / "s.h5"
     p = _driver(["--t-end", "150", "--output", str(out), *DRIVER_SETS, "--set",
-                 "time.output_interval=1", "--set", "output.checkpoint_interval=1000"])
+                 "time.output_interval=1"])  # no checkpoint interval: on the signal only
     # wait until it steps (a progress line), then ask it to stop, as Slurm does
     deadline = time.time() + 240
     seen = ""
