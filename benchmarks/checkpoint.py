@@ -21,7 +21,7 @@ from fields import packed_floes
 
 from pdem import cases, config
 from pdem.bonds import freeze
-from pdem.checkpoint import read_checkpoint, write_checkpoint
+from pdem.checkpoint import read_checkpoint
 from pdem.forcing import flow_from_config
 from pdem.simulation import Simulation
 
