@@ -177,12 +177,14 @@ def _mpirun_driver(args):
 
 
 def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoint(tmp_path):
-    """Kill the whole job (SIGKILL, no warning) while it writes checkpoints every step or
-    so, again and again, restarting each time from the newest surviving checkpoint:
-    every surviving checkpoint reads, and the run finally equals an uninterrupted one."""
+    """Kill the whole job (SIGKILL, no warning) while it writes a checkpoint every 2 model
+    seconds (every ~20 steps), five times, each time just after a new checkpoint
+    appeared, i.e. at a random moment of the next ones; restart from the newest
+    surviving checkpoint: every surviving checkpoint reads, and the run finally equals
+    an uninterrupted one."""
     import random
 
-    sets = [*DRIVER_SETS, "--quiet", "--t-end", "120"]
+    sets = [*DRIVER_SETS, "--quiet", "--t-end", "160"]
     ref = tmp_path / "ref.h5"
     p = _mpirun_driver(["--output", str(ref), *sets])
     assert p.wait(timeout=300) == 0, p.stdout.read()
@@ -190,21 +192,26 @@ def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoi
     often = ["--set", "output.checkpoint_interval=2", "--set", "output.checkpoint_keep=2"]
     rng = random.Random(5)
     kills = 0
-    for _attempt in range(12):
-        restart = ["--restart", "latest"] if _checkpoints(out) else ["--overwrite"]
+    while True:
+        before = [c.name for c in _checkpoints(out)]
+        restart = ["--restart", "latest"] if before else ["--overwrite"]
         p = _mpirun_driver(["--output", str(out), *sets, *often, *restart])
-        if kills < 5:
-            time.sleep(rng.uniform(2.5, 6.0))  # start-up takes ~2 s, then it checkpoints
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGKILL)
-                p.wait(timeout=60)
-                kills += 1
-                for ck in _checkpoints(out):  # every complete checkpoint survives intact
-                    read_checkpoint(ck)
-                continue
-        assert p.wait(timeout=300) == 0, p.stdout.read()
-        break
-    assert kills >= 3, "the job finished before it could be killed often enough"
+        if kills == 5:
+            assert p.wait(timeout=300) == 0, p.stdout.read()
+            break
+        deadline = time.time() + 120
+        while p.poll() is None and time.time() < deadline:
+            now = [c.name for c in _checkpoints(out)]
+            if now and (not before or now[-1] > before[-1]):
+                break  # it is stepping and checkpointing
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 0.15))
+        assert p.poll() is None, "the run ended before it could be killed: " + p.stdout.read()
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait(timeout=60)
+        kills += 1
+        for ck in _checkpoints(out):  # every complete checkpoint survives intact
+            read_checkpoint(ck)
     # a restart decomposes afresh, so sums over ranks may round differently (1e-12)
     assert_same_output(ref, out, sums_exact=False)
 
