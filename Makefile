@@ -10,7 +10,7 @@ NP ?= 2
 MPIRUN := mpirun --allow-run-as-root --oversubscribe
 MPI_TEST_TIMEOUT ?= 1200
 
-.PHONY: setup shear run uniaxial reanalysis test test-serial test-mpi lint bench lock clean \
+.PHONY: setup shear run uniaxial reanalysis test test-slurm test-serial test-mpi lint bench lock clean \
 	clean-output
 
 setup: $(STAMP)
@@ -33,10 +33,14 @@ uniaxial: setup
 reanalysis: setup
 	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
 
-test: setup lint test-serial test-mpi
+test: setup lint test-slurm test-serial test-mpi
 
 lint: setup
 	$(VENV)/bin/ruff check .
+
+# The Slurm scripts' restart/resubmit logic against fake srun/sbatch/scontrol (< 1 s).
+test-slurm:
+	bash slurm/test_scripts.sh > /dev/null
 
 test-serial: setup
 	$(PY) -m pytest -q
