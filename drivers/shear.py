@@ -159,6 +159,13 @@ def main(argv: list[str] | None = None) -> int:
             return cli.failed(e, prog="shear", comm=world)
         walls[sigma] = time.perf_counter() - t0
     comm.Free()
+    if args.sweep and groups > 1:
+        # this group is done: a time-limit signal must not kill it while the other
+        # groups checkpoint and stop (they exit with 75 and end the job)
+        import signal
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, signal.SIG_IGN)
     gathered = world.gather((results, walls), root=0)
     if world.Get_rank() != 0:
         return 0
