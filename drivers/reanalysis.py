@@ -21,16 +21,12 @@ with the free-drift speed of eqs 2-3 for comparison), and prints a summary.
 import dataclasses
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from pdem import cli
-from pdem.checkpoint import CheckpointError, RunInterrupted
-from pdem.experiments import run
-from pdem.forcing import ForcingError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -177,18 +173,11 @@ def main(argv: list[str] | None = None) -> int:
     def fields(rec):
         return progress_fields({**rec, "_mass": total_mass})
 
-    t0 = time.perf_counter()
-    try:
-        rec = run(cfg, output=args.output, overwrite=args.overwrite, restart=args.restart,
-                  progress=False,
-                  driver="reanalysis", comm=comm,
-                  on_record=cli.progress_reporter("reanalysis", cfg.time.output_interval,
-                                                  args.quiet or not rank0, fields))
-    except RunInterrupted as e:
-        return cli.stopped(e)
-    except (CheckpointError, ForcingError) as e:
-        return cli.failed(e, prog="reanalysis")
-    wall = time.perf_counter() - t0
+    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="reanalysis",
+                                     comm=comm, label="reanalysis", fields=fields,
+                                     quiet=args.quiet or not rank0)
+    if status:
+        return status
     if not rank0:
         return 0
     print(summary(cfg, args.output, rec, wall, comm.Get_size()))

@@ -17,22 +17,19 @@ and ``<output>_ridges.png`` (Fig. 14: ridge count against time).
 """
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from pdem import cli, config
-from pdem.checkpoint import CheckpointError, RunInterrupted
-from pdem.experiments import run
-from pdem.forcing import ForcingError
+from pdem.checkpoint import CheckpointError
 
 PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
 
 
 def _has_checkpoint(output: Path, comm) -> bool:
-    from pdem.checkpoint import CheckpointError, latest_checkpoint
+    from pdem.checkpoint import latest_checkpoint
 
     try:
         latest_checkpoint(output)
@@ -144,20 +141,15 @@ def main(argv: list[str] | None = None) -> int:
         if comm.Get_rank() == 0 and not args.quiet:
             print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
                   f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
-        t0 = time.perf_counter()
         restart = args.restart
         if restart == "latest" and args.sweep and not _has_checkpoint(paths[sigma], comm):
-            restart = None  # this strength had not started: run it from the beginning
-        try:
-            results[sigma] = run(case, output=paths[sigma], overwrite=args.overwrite,
-                                 restart=restart, progress=False, driver="shear", comm=comm,
-                                 on_record=cli.progress_reporter(
-                                     label, case.time.output_interval, quiet, progress_fields))
-        except RunInterrupted as e:
-            return cli.stopped(e, comm=world)
-        except (CheckpointError, ForcingError) as e:
-            return cli.failed(e, prog="shear", comm=world)
-        walls[sigma] = time.perf_counter() - t0
+            restart = False  # this strength had not started: run it from the beginning
+        rec, walls[sigma], status = cli.run_case(
+            case, output=paths[sigma], args=args, driver="shear", comm=comm, label=label,
+            fields=progress_fields, quiet=quiet, restart=restart)
+        if status:
+            return status
+        results[sigma] = rec
     comm.Free()
     if args.sweep and groups > 1:
         # this group is done: a time-limit signal must not kill it while the other

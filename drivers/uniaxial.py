@@ -16,16 +16,12 @@ those times; red line width proportional to the ridge width W_r) and
 """
 
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from pdem import cli
-from pdem.checkpoint import CheckpointError, RunInterrupted
-from pdem.experiments import run
-from pdem.forcing import ForcingError
 
 PAPER_TIMES = (1000.0, 5000.0, 10000.0, 14000.0)  # s, the panels of Fig. 9
 
@@ -158,18 +154,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"[ridging] {cfg.domain.n_floes} floes on {world.Get_size()} rank(s), "
               f"t_end {cfg.time.t_end:g} s, snapshots every {cfg.output.snapshot_interval:g} s"
               f" -> {args.output}", flush=True)
-    t0 = time.perf_counter()
-    try:
-        rec = run(cfg, output=args.output, overwrite=args.overwrite, restart=args.restart,
-                  progress=False,
-                  driver="uniaxial", comm=world,
-                  on_record=cli.progress_reporter("ridging", cfg.time.output_interval,
-                                                 args.quiet or not rank0, progress_fields))
-    except RunInterrupted as e:
-        return cli.stopped(e)
-    except (CheckpointError, ForcingError) as e:
-        return cli.failed(e, prog="uniaxial")
-    wall = time.perf_counter() - t0
+    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="uniaxial",
+                                     comm=world, label="ridging", fields=progress_fields,
+                                     quiet=args.quiet or not rank0)
+    if status:
+        return status
     if not rank0:
         return 0
     times = wanted_times(cfg.time.t_end)

@@ -168,6 +168,34 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     return args, cfg
 
 
+def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet: bool,
+             restart=None):
+    """pdem.experiments.run as every driver runs it: progress lines ``[label] ...`` (see
+    progress_reporter), ``--overwrite`` and ``--restart`` from args (restart overrides
+    it; False: start afresh, e.g. one strength of a sweep). Returns (records, wall seconds, status):
+    status 0, or the exit status for a stop signal (stopped) or a bad checkpoint or
+    forcing file (failed), with records None."""
+    import time
+
+    from pdem.checkpoint import CheckpointError, RunInterrupted
+    from pdem.experiments import run
+    from pdem.forcing import ForcingError
+
+    t0 = time.perf_counter()
+    try:
+        records = run(cfg, output=output, overwrite=args.overwrite,
+                      restart=args.restart if restart is None else (restart or None),
+                      progress=False,
+                      driver=driver, comm=comm,
+                      on_record=progress_reporter(label, cfg.time.output_interval, quiet,
+                                                  fields))
+    except RunInterrupted as e:
+        return None, time.perf_counter() - t0, stopped(e, comm=comm)
+    except (CheckpointError, ForcingError) as e:
+        return None, time.perf_counter() - t0, failed(e, prog=driver, comm=comm)
+    return records, time.perf_counter() - t0, 0
+
+
 def stopped(exc, *, comm=None) -> int:
     """What a driver does when a signal stopped the run (pdem.checkpoint.RunInterrupted):
     rank 0 says where the checkpoint is and how to continue; the exit status is
