@@ -339,7 +339,11 @@ def _coerce(v, tp, key, source):
         return None
     if tp is str and hasattr(v, "isoformat") and not isinstance(v, str):
         v = v.isoformat()  # a TOML date-time (geo.start_date = 2024-03-01T00:00:00)
-    ok, out = _convert(v, _inner(tp) if _optional(tp) else tp)
+    try:
+        ok, out = _convert(v, _inner(tp) if _optional(tp) else tp)
+    except OverflowError as e:  # an integer too large for a float
+        raise ConfigError(f"{source}: {key} = {_show(v)} is out of range: too large for a "
+                          f"float", key=key, value=v, source=source) from e
     if not ok:
         raise ConfigError(f"{source}: {key} = {_show(v)} has the wrong type: expected "
                           f"{_tname(tp)}, got {_vname(v)}", key=key, value=v, source=source)
@@ -529,7 +533,7 @@ def load(path, preset: str | None = None) -> Config:
             data = tomllib.load(fh)
     except OSError as e:
         raise ConfigError(f"{source}: cannot read: {e.strerror}", source=source) from e
-    except tomllib.TOMLDecodeError as e:
+    except ValueError as e:  # TOMLDecodeError, bad UTF-8, an integer of > 4300 digits
         raise ConfigError(f"{source}: not valid TOML: {e}", source=source) from e
     return from_dict(data, source, preset)
 
@@ -538,7 +542,7 @@ def loads(text: str, source: str = "<text>", preset: str | None = None) -> Confi
     """Config from TOML text (e.g. the ``config`` attribute of an output file)."""
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
+    except ValueError as e:  # TOMLDecodeError, or an integer of > 4300 digits
         raise ConfigError(f"{source}: not valid TOML: {e}", source=source) from e
     return from_dict(data, source, preset)
 
@@ -602,7 +606,7 @@ def _parse_value(text, tp):
         parsed = tomllib.loads(f"v = {text}")
         if list(parsed) == ["v"]:
             return parsed["v"]
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or an integer of > 4300 digits
         pass
     word = text.strip()
     if _optional(tp) and word.lower() in ("none", "null", "unset"):
@@ -626,7 +630,12 @@ def apply_overrides(cfg: Config, items: Iterable[str], source: str = "--set") ->
         f = _fields(sec).get(name) if sec in _SECTIONS else None
         tp = f.type if f else str
         if name:
-            d.setdefault(sec, {})[name] = _parse_value(text, tp)
+            sub = d.setdefault(sec, {})
+            if not isinstance(sub, dict):  # an earlier item set sec itself to a non-table
+                raise ConfigError(f"{source}: {item!r} sets a key of {sec!r}, but an earlier "
+                                  f"item set {sec} = {_show(sub)}", key=key, value=text,
+                                  source=source)
+            sub[name] = _parse_value(text, tp)
         else:
             d[sec] = _parse_value(text, tp)
     return validate(_merge(cfg, d, source), source)

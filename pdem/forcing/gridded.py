@@ -221,8 +221,10 @@ class GriddedFlow(Flow):
         u = np.ascontiguousarray(u[rows_raw - rlo])
         v = np.ascontiguousarray(v[rows_raw - rlo])
         self.reads += 1
-        bad = np.isnan(u) | np.isnan(v)
-        if bad.any() and self.missing == "zero":
+        bad = ~(np.isfinite(u) & np.isfinite(v))  # NaN (missing) or +-inf (no velocity)
+        if bad.any() and self.missing == "error":
+            u[bad] = v[bad] = np.nan  # the kernel reports them under a floe (inf may not be)
+        elif bad.any():
             if not self._warned:
                 warnings.warn(f"{f.label}: {int(bad.sum())} missing values of {f.u_name}/"
                               f"{f.v_name} in the box read at slice {k} (land or grid edge) "

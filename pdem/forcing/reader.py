@@ -67,6 +67,11 @@ def expand_paths(pattern: str) -> list[Path]:
     return paths
 
 
+def _text(value):
+    """An attribute's value if it is text, else None (attributes may be numbers or arrays)."""
+    return value if isinstance(value, str) else None
+
+
 def _find_variable(ds, path, kind, u_name, v_name):
     names = list(ds.data_vars)
     if u_name or v_name:
@@ -77,7 +82,7 @@ def _find_variable(ds, path, kind, u_name, v_name):
                                    path=path, variable=n)
         return u_name, v_name, "east_north"
     std_en, std_xy, common = COMPONENT_NAMES[kind]
-    by_std = {ds[n].attrs.get("standard_name"): n for n in names}
+    by_std = {_text(ds[n].attrs.get("standard_name")): n for n in names}
     if std_en[0] in by_std and std_en[1] in by_std:
         return by_std[std_en[0]], by_std[std_en[1]], "east_north"
     if std_xy[0] in by_std and std_xy[1] in by_std:
@@ -98,8 +103,8 @@ def _dim_of(da, names, std=None, axis=None):
         if d in names:
             return d
         c = da.coords.get(d)
-        if c is not None and ((std and c.attrs.get("standard_name") == std)
-                              or (axis and c.attrs.get("axis") == axis)):
+        if c is not None and ((std and _text(c.attrs.get("standard_name")) == std)
+                              or (axis and _text(c.attrs.get("axis")) == axis)):
             return d
     return None
 
@@ -118,8 +123,8 @@ def _seconds(raw, attrs, path, tname, start_date):
     import cftime
 
     units = attrs.get("units")
-    calendar = attrs.get("calendar", "standard")
-    if not units or "since" not in str(units):
+    calendar = str(attrs.get("calendar", "standard"))
+    if not isinstance(units, str) or "since" not in units:
         raise ForcingError(f"{path}: time axis {tname!r} has no CF units ('<unit> since "
                            f"<date>'), got {units!r}", path=path, variable=tname, value=units)
     try:
@@ -131,7 +136,7 @@ def _seconds(raw, attrs, path, tname, start_date):
         start = cftime.datetime(s.year, s.month, s.day, s.hour, s.minute, s.second,
                                 s.microsecond, calendar=calendar)
         sec = cftime.date2num(dates, f"seconds since {start.isoformat()}", calendar=calendar)
-    except (ValueError, TypeError) as e:
+    except (ValueError, TypeError, KeyError, OverflowError) as e:  # cftime raises all four
         raise ForcingError(f"{path}: cannot decode time axis {tname!r} (units {units!r}, "
                            f"calendar {calendar!r}, start {start_date!r}): {e}", path=path,
                            variable=tname, value=units) from e
@@ -191,8 +196,13 @@ class FieldFiles:
             if sel:
                 da = da.isel(sel)
             da = da.transpose(*self.dims)
-            a = np.asarray(da.isel({self.dims[0]: rows, self.dims[1]: cols}).values,
-                           dtype=np.float64)
+            try:
+                a = np.asarray(da.isel({self.dims[0]: rows, self.dims[1]: cols}).values,
+                               dtype=np.float64)
+            except (OSError, RuntimeError) as e:  # a damaged file (netCDF: HDF error)
+                path = self.paths[fi]
+                raise ForcingError(f"{path}: cannot read {name} (time slice {k}): {e}",
+                                   path=str(path), variable=name) from e
             if self.factor != 1.0:
                 a = a * self.factor
             out.append(a)
@@ -241,6 +251,10 @@ def open_field(pattern, kind: str, *, start_date: str, u_name: str = "", v_name:
             if cu is not None and cv is not None and not np.array_equal(cu.values, cv.values):
                 raise ForcingError(f"{path}: {un} and {vn} have different {d!r} coordinates: "
                                    f"u and v must share one grid", path=str(path), variable=vn)
+        for n, da in ((un, u), (vn, v)):
+            if da.dtype.kind not in "iuf":
+                raise ForcingError(f"{path}: variable {n!r} holds {da.dtype} values, not "
+                                   f"numbers", path=str(path), variable=n)
         factor = _units_factor(u, path, un)
         if _units_factor(v, path, vn) != factor:
             raise ForcingError(f"{path}: {un} and {vn} have different units "
@@ -266,8 +280,12 @@ def open_field(pattern, kind: str, *, start_date: str, u_name: str = "", v_name:
                                f"to do with {sorted(others)} (drop or select them first, "
                                f"e.g. with forcing/era5_to_pdem.py)", path=str(path),
                                variable=un)
-        axis_a = np.asarray(ds[col].values, dtype=np.float64) if col in ds.coords else None
-        axis_b = np.asarray(ds[row].values, dtype=np.float64) if row in ds.coords else None
+        try:
+            axis_a = np.asarray(ds[col].values, dtype=np.float64) if col in ds.coords else None
+            axis_b = np.asarray(ds[row].values, dtype=np.float64) if row in ds.coords else None
+        except (ValueError, TypeError) as e:  # text or dates as coordinates
+            raise ForcingError(f"{path}: axes {row!r}/{col!r} are not numbers: {e}",
+                               path=str(path), variable=un) from e
         if axis_a is None or axis_b is None:
             raise ForcingError(f"{path}: axes {row!r}/{col!r} have no coordinate values",
                                path=str(path), variable=un)
@@ -282,13 +300,17 @@ def open_field(pattern, kind: str, *, start_date: str, u_name: str = "", v_name:
         if frame is None:
             frame = "east_north" if geographic else "grid"
         crs_attrs = {}
-        gm = u.attrs.get("grid_mapping")
+        gm = _text(u.attrs.get("grid_mapping"))
         if gm and gm in ds.variables:
             crs_attrs = dict(ds[gm].attrs)
         depth_index = 0
         if zdim is not None:
-            levels = np.abs(np.asarray(ds[zdim].values, dtype=np.float64)) \
-                if zdim in ds.coords else np.arange(u.sizes[zdim], dtype=np.float64)
+            try:
+                levels = np.abs(np.asarray(ds[zdim].values, dtype=np.float64)) \
+                    if zdim in ds.coords else np.arange(u.sizes[zdim], dtype=np.float64)
+            except (ValueError, TypeError) as e:
+                raise ForcingError(f"{path}: depth axis {zdim!r} is not numbers: {e}",
+                                   path=str(path), variable=zdim) from e
             depth_index = int(np.argmin(np.abs(levels - depth)))
         if tdim is not None and tdim in ds.variables:
             sec, dd = _seconds(ds[tdim].values, ds[tdim].attrs, path, tdim, start_date)
