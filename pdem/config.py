@@ -166,6 +166,8 @@ class Time:
     diagnostics_interval: float = _pos(10.0, "s", "interval between diagnostics records")
     fault_move_fraction: float = _pos(0.1, "1", "stop when a floe moves more than this "
                                       "fraction of its bounding radius in one step")
+    fault_overlap_fraction: float = _pos(0.25, "1", "stop when two floes overlap by more than "
+                                         "this fraction of the smaller bounding radius")
 
 
 @dataclass(frozen=True)
@@ -189,6 +191,7 @@ class Output:
     checkpoint_wall_interval: float | None = _pos(None, "s", "wall-clock time between "
                                                   "checkpoints; unset: none")
     checkpoint_keep: int = _f(3, "1", "checkpoints kept (older ones deleted); 0: all", 0)
+    checkpoint_steps: int = _f(0, "1", "steps between checkpoints; 0: none", 0)
 
 
 def _md(doc):

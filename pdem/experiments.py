@@ -102,7 +102,8 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         return records
     o = cfg.output  # checkpoints on the intervals set, and always on SIGTERM/SIGINT
     sim.enable_checkpoints(output, interval=o.checkpoint_interval,
-                           wall_interval=o.checkpoint_wall_interval, keep=o.checkpoint_keep)
+                           wall_interval=o.checkpoint_wall_interval, keep=o.checkpoint_keep,
+                           steps=o.checkpoint_steps)
     attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver}
     with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs,
                     resume_at=None if ckpt is None else ckpt.time) as out:

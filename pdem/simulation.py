@@ -32,8 +32,9 @@ from pdem.diagnostics import RIDGE_UNITS, failed_bonds
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
 from pdem.forcing.gridded import sample_pair
+from pdem.kernels.contact import SX, SY, VOL
 from pdem.kernels.drag import add_drag
-from pdem.kernels.faults import largest_move
+from pdem.kernels.faults import largest_move, largest_overlap
 from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
 from pdem.walls import Walls
@@ -144,6 +145,7 @@ class Simulation:
         self._stop_signal = 0
         self._agreed = (False, False)
         self._move = (-1, 0.0)
+        self._overlap = (-1, -1, 0.0)
         self.dt = self._first_dt()
 
     # ----------------------------------------------------------------- set-up
@@ -349,6 +351,12 @@ class Simulation:
         else:  # the next step is at most twice this one
             reach = min(float(t.dt_max), 2.0 * dt)
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach)
+        if mechanics is None and mech.n:
+            k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.radius,
+                                       VOL, SX, SY)
+            self._overlap = (int(local.gid[mech.ia[k]]), int(local.gid[mech.ib[k]]), ratio)
+        elif mechanics is None:
+            self._overlap = (-1, -1, 0.0)
         if owned is None:
             return lfx, lfy, lmz, stats, bstats
         idx = np.flatnonzero(owned)
@@ -368,8 +376,11 @@ class Simulation:
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
         fast, ratio = largest_move(f.n, dt, f.u, f.v, f.omega, f.radius)
         self._move = (fast, ratio)
-        if bad < 0 and ratio > self.config.time.fault_move_fraction:
-            bad = -2 - fast  # a floe moved too far: a fault of its own kind
+        t = self.config.time
+        if bad < 0 and self._overlap[2] > t.fault_overlap_fraction:
+            bad = -3  # floes overlap too deeply
+        elif bad < 0 and ratio > t.fault_move_fraction:
+            bad = -2  # a floe moved too far
         self._check(bad, fx, mz)
         self.time += dt
         self.iteration += 1
@@ -417,7 +428,8 @@ class Simulation:
         ck = self._ckpt
         wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
                         >= ck["wall"])
-        kind = 2 if bad >= 0 else (1 if bad <= -2 else 0)  # non-finite > moved too far
+        # fault kinds, the most severe wins: 3 non-finite, 2 overlap, 1 moved too far
+        kind = 3 if bad >= 0 else {-3: 2, -2: 1}.get(bad, 0)
         flags = np.array([kind, self._stop_signal != 0, wall_due], dtype=np.int64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
@@ -426,6 +438,8 @@ class Simulation:
         self._agreed = (bool(flags[1]), bool(flags[2]))
         if flags[0] == 1:
             self._fail_move(bad)
+        if flags[0] == 2:
+            self._fail_overlap()
         if flags[0]:
             self._fail(bad, fx, mz)
 
@@ -433,14 +447,15 @@ class Simulation:
 
     def enable_checkpoints(self, output: str | os.PathLike, *, interval: float | None = None,
                            wall_interval: float | None = None, keep: int = 3,
-                           signals: bool = True) -> None:
+                           signals: bool = True, steps: int = 0) -> None:
         """Write checkpoints (pdem.checkpoint) beside `output`: every `interval` s of
-        model time and/or every `wall_interval` s of wall time (rank 0's decision
-        shared by all), keeping the last `keep`; on a numerical fault (marked
+        model time, every `steps` steps and/or every `wall_interval` s of wall time
+        (agreed by all ranks), keeping the last `keep`; on a numerical fault (marked
         faulty); and, with signals, when SIGTERM or SIGINT arrives: every rank
         finishes its step, writes a checkpoint and run() raises RunInterrupted (a
         second signal exits at once, status 128 + signal)."""
         self._ckpt = {"output": Path(output), "interval": interval, "wall": wall_interval,
+                      "steps": int(steps),
                       "keep": int(keep), "signals": bool(signals),
                       "next": self.time + interval if interval else math.inf,
                       "last_wall": wallclock.perf_counter(), "written": []}
@@ -466,7 +481,8 @@ class Simulation:
     def _checkpoint_if_due(self) -> None:
         ck = self._ckpt
         stop, wall_due = self._agreed
-        due = wall_due or self.time >= ck["next"] * (1 - 1e-12)
+        due = (wall_due or self.time >= ck["next"] * (1 - 1e-12)
+               or (ck["steps"] and self.iteration % ck["steps"] == 0))
         if due or stop:
             path = self.write_checkpoint()
             while ck["next"] <= self.time * (1 + 1e-12):
@@ -507,6 +523,21 @@ class Simulation:
         if self._ckpt is None:
             return ""
         return f"; the state of this step is in {self.write_checkpoint(faulty=True)}"
+
+    def _fail_overlap(self) -> None:
+        """Two floes overlap by more than time.fault_overlap_fraction of their size."""
+        frac = self.config.time.fault_overlap_fraction
+        a, b, ratio = self._overlap
+        who = (f"floes {a} and {'a wall' if b < 0 else b} overlap by {ratio:.3g} of the "
+               f"smaller bounding radius" if ratio > frac else "two floes on another rank "
+               "overlap too deeply")
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        raise NumericalFaultError(
+            f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "
+            f"(time.fault_overlap_fraction = {frac:g}) with dt = {self.dt:g} s; likely cause: "
+            f"the step is too large for the stiffness (critical step {crit:.3g} s), or a "
+            f"contact law too soft for the loads (contact.k_ne, energy_length)"
+            f"{self._faulty_checkpoint()}")
 
     def _fail_move(self, code: int) -> None:
         """A floe moved more than time.fault_move_fraction of its size in one step."""

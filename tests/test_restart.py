@@ -242,3 +242,25 @@ def test_a_step_too_large_for_the_stiffness_stops_with_a_faulty_checkpoint(tmp_p
     assert len(faulty) == 1 and str(faulty[0]) in msg
     assert read_checkpoint(faulty[0]).faulty
     assert not _checkpoints(out)  # a faulty checkpoint is never "latest"
+
+
+def test_floes_overlapping_beyond_the_bound_stop_the_run():
+    from pdem import cases
+    from pdem.simulation import NumericalFaultError, Simulation
+
+    cfg = small_shear("bond.enabled=false", "time.fault_overlap_fraction=0.01")
+    floes = cases.initial_floes(cfg)
+    floes.x[1] = floes.x[0] + 0.5 * floes.radius[0]  # push floe 1 deep into floe 0
+    floes.y[1] = floes.y[0]
+    sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg))
+    with pytest.raises(NumericalFaultError, match="overlap by"):
+        sim.step()
+
+
+def test_checkpoints_every_n_steps(tmp_path):
+    out = tmp_path / "n.h5"
+    run(small_shear("time.t_end=20", "output.checkpoint_steps=50",
+                    "output.checkpoint_keep=0"), output=out)
+    steps = [read_checkpoint(c).iteration for c in _checkpoints(out)]
+    assert steps and all(s % 50 == 0 for s in steps)
+    assert steps == list(range(50, 50 * len(steps) + 1, 50))

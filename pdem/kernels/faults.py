@@ -19,3 +19,24 @@ def largest_move(n, dt, u, v, omega, radius):
             best = q
             worst = i
     return worst, best
+
+
+@njit(cache=True)
+def largest_overlap(geom, n, ia, ib, radius, vol_col, sx_col, sy_col):
+    """(index, ratio) of the contact whose mean overlap width delta = V / |S_n| (m) is
+    largest relative to the smaller bounding radius of its floes (walls: the floe's);
+    (-1, 0.0) for no contacts."""
+    worst = -1
+    best = 0.0
+    for p in range(n):
+        s = (geom[p, sx_col] ** 2 + geom[p, sy_col] ** 2) ** 0.5
+        if s <= 0.0 or geom[p, vol_col] <= 0.0:
+            continue
+        r = radius[ia[p]]
+        if ib[p] >= 0:
+            r = min(r, radius[ib[p]])
+        q = geom[p, vol_col] / s / r
+        if q > best:
+            best = q
+            worst = p
+    return worst, best

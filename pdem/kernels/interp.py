@@ -8,6 +8,8 @@ the *global* axes and the box only shifts the index, so the weights, and
 therefore the bits, do not depend on which box a rank loaded.
 """
 
+import math
+
 from numba import njit
 
 #: Return codes of :func:`bilinear_in_time` (>= 0: index of a point with a
@@ -115,7 +117,7 @@ def bilinear_in_time(ax, ay, inv_dx, inv_dy, i_box, j_box, u0, v0, u1, v1, w_tim
         if w_time > 0.0:
             ue += w_time * (_lerp2(u1, lj, li, fx, fy) - ue)
             ve += w_time * (_lerp2(v1, lj, li, fx, fy) - ve)
-        if ue != ue or ve != ve:
+        if not (math.isfinite(ue) and math.isfinite(ve)):  # missing, or overflow
             return k
         u_out[k] = ue
         v_out[k] = ve
