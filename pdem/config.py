@@ -166,8 +166,8 @@ class Time:
     diagnostics_interval: float = _pos(10.0, "s", "interval between diagnostics records")
     fault_move_fraction: float = _pos(0.1, "1", "stop when a floe moves more than this "
                                       "fraction of its bounding radius in one step")
-    fault_overlap_fraction: float = _pos(0.25, "1", "stop when two floes overlap by more than "
-                                         "this fraction of the smaller bounding radius")
+    fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
+                                         "this fraction of the smaller floe's area")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from pdem.diagnostics import RIDGE_UNITS, failed_bonds
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
 from pdem.forcing.gridded import sample_pair
-from pdem.kernels.contact import SX, SY, VOL
+from pdem.kernels.contact import VOL
 from pdem.kernels.drag import add_drag
 from pdem.kernels.faults import largest_move, largest_overlap
 from pdem.kernels.integrate import leapfrog
@@ -352,8 +352,8 @@ class Simulation:
             reach = min(float(t.dt_max), 2.0 * dt)
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach)
         if mechanics is None and mech.n:
-            k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.radius,
-                                       VOL, SX, SY)
+            k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.h,
+                                       local.area, VOL)
             self._overlap = (int(local.gid[mech.ia[k]]), int(local.gid[mech.ib[k]]), ratio)
         elif mechanics is None:
             self._overlap = (-1, -1, 0.0)
@@ -528,9 +528,8 @@ class Simulation:
         """Two floes overlap by more than time.fault_overlap_fraction of their size."""
         frac = self.config.time.fault_overlap_fraction
         a, b, ratio = self._overlap
-        who = (f"floes {a} and {'a wall' if b < 0 else b} overlap by {ratio:.3g} of the "
-               f"smaller bounding radius" if ratio > frac else "two floes on another rank "
-               "overlap too deeply")
+        who = (f"floes {a} and {b} overlap over {ratio:.3g} of the smaller floe's area"
+               if ratio > frac else "two floes on another rank overlap too deeply")
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
         raise NumericalFaultError(
             f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "

@@ -123,7 +123,9 @@ def test_load_balance_moves_the_cut_and_keeps_the_bits(comm):
     size = comm.Get_size()
     side = 300.0
     cfg = config.apply_overrides(config.preset("ridging"),
-                                 ["parallel.rebalance_every=5", "parallel.imbalance_threshold=0.1"])
+                                 ["parallel.rebalance_every=5", "parallel.imbalance_threshold=0.1",
+                                  # squeezed on purpose (below): no overlap fault
+                                  "time.fault_overlap_fraction=100"])
     box = walls.box((0.0, 0.0, side, side))
     wind = ShearFlow(10.0, 0.0, side)
 

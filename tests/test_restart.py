@@ -253,7 +253,7 @@ def test_floes_overlapping_beyond_the_bound_stop_the_run():
     floes.x[1] = floes.x[0] + 0.5 * floes.radius[0]  # push floe 1 deep into floe 0
     floes.y[1] = floes.y[0]
     sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg))
-    with pytest.raises(NumericalFaultError, match="overlap by"):
+    with pytest.raises(NumericalFaultError, match="smaller floe's area"):
         sim.step()
 
 

@@ -22,20 +22,17 @@ def largest_move(n, dt, u, v, omega, radius):
 
 
 @njit(cache=True)
-def largest_overlap(geom, n, ia, ib, radius, vol_col, sx_col, sy_col):
-    """(index, ratio) of the contact whose mean overlap width delta = V / |S_n| (m) is
-    largest relative to the smaller bounding radius of its floes (walls: the floe's);
-    (-1, 0.0) for no contacts."""
+def largest_overlap(geom, n, ia, ib, h, area, vol_col):
+    """(index, ratio) of the floe-floe contact whose overlap area a_c = V / min(h_A, h_B)
+    (eq 11) is largest relative to the smaller floe's area; (-1, 0.0) for none."""
     worst = -1
     best = 0.0
     for p in range(n):
-        s = (geom[p, sx_col] ** 2 + geom[p, sy_col] ** 2) ** 0.5
-        if s <= 0.0 or geom[p, vol_col] <= 0.0:
+        a = ia[p]
+        b = ib[p]
+        if b < 0 or geom[p, vol_col] <= 0.0:
             continue
-        r = radius[ia[p]]
-        if ib[p] >= 0:
-            r = min(r, radius[ib[p]])
-        q = geom[p, vol_col] / s / r
+        q = geom[p, vol_col] / min(h[a], h[b]) / min(area[a], area[b])
         if q > best:
             best = q
             worst = p
