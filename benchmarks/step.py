@@ -22,7 +22,7 @@ are removed afterwards). Only the kernels a step calls are reported:
                    (CellList), orient_pairs
   narrow phase     pair_geometry (GJK + clipping)
   contact forces   compact_contacts + carry_state (pair tables), contact_forces,
-                   accumulate, summarize (ContactStats sums), wall_candidates +
+                   accumulate, summarize (ContactStats counts), wall_candidates +
                    wall_geometry (walls), approach_time_step (critical step)
   drag             add_drag
   integration      leapfrog

@@ -24,10 +24,13 @@ from pdem.floes import FloeSet
 from pdem.geometry import shared_edges
 from pdem.kernels import bonds as kb
 from pdem.kernels.contact import NCOL
+from pdem.kernels.exactsum import column_sums
 from pdem.kernels.forces import NFCOL, accumulate
 from pdem.workspace import Workspace
 
 __all__ = ["BondMechanics", "BondNetwork", "BondStats", "BondTable", "freeze"]
+
+_ENERGY = np.array([kb.ENERGY], dtype=np.int64)  # the bond-result column summed exactly
 
 
 @dataclass
@@ -194,7 +197,6 @@ class BondStats:
 
     n_bonds: int = 0
     n_failed: int = 0
-    energy: float = 0.0
     max_stress_ratio: float = 0.0
     dt_critical: float = np.inf
 
@@ -220,6 +222,15 @@ class BondMechanics:
         self.failed_times: list[float] = []
         self._buf = Workspace()
         self._get = self._buf.get
+        self._last: tuple[int, np.ndarray | None] = (0, None)
+
+    def partials(self, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
+        """Add the elastic energy (J) of the last step's bonds whose floe A this rank
+        owns, as an exact expansion, to row q of p (pdem.kernels.exactsum)."""
+        n, owned = self._last
+        if n:
+            res, ia = self._get("res", n, cols=kb.NBOUT), self._get("ia", n, np.int64)
+            column_sums(res, n, _ENERGY, ia, owned, p, cnt, q)
 
     def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Sorted keys of the intact bonds (pairs that feel no contact force)."""
@@ -257,6 +268,7 @@ class BondMechanics:
                 ia[: t.n] = a[keep]
                 ib[: t.n] = b[keep]
         n = t.n
+        self._last = (n, owned)  # the rows of `res` and `ia` that partials() sums
         stats = BondStats()
         if n == 0:
             return stats
@@ -285,7 +297,6 @@ class BondMechanics:
             self.failed_times.append(float(time))
         stats.n_failed = int((failed & own_a).sum())
         stats.n_bonds = int((~failed & own_a).sum())
-        stats.energy = float(r[own_a, kb.ENERGY].sum())
         ratio = np.maximum(r[own_a, kb.SIG_N], 0.0) * self.scale / self.sigma_n
         stats.max_stress_ratio = float(ratio.max()) if ratio.size else 0.0
         stats.dt_critical = float(r[:, kb.BDTC].min())

@@ -167,7 +167,8 @@ class Time:
     fault_move_fraction: float = _pos(0.1, "1", "stop when a floe moves more than this "
                                       "fraction of its bounding radius in one step")
     fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
-                                         "this fraction of the smaller floe's area")
+                                         "this fraction of the smaller floe's area (a floe "
+                                         "in a wall: of its own area)")
 
 
 @dataclass(frozen=True)

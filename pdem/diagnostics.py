@@ -2,14 +2,21 @@
 
 Every quantity is a sum over the floes or contacts a rank owns, reduced over
 all ranks, so the record is the same on every rank. Kinetic energies use the
-half-step velocities of the leapfrog integrator.
+half-step velocities of the leapfrog integrator. Float sums are exact: each rank
+keeps its terms as Shewchuk expansions (pdem.kernels.exactsum), the expansions of
+all ranks are gathered and rounded once (math.fsum), so every sum is the
+correctly rounded sum of its terms and has the same bits on any number of ranks.
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
+
+from pdem.kernels.exactsum import new_partials, weighted_square, weighted_squares
+from pdem.mechanics import ContactMechanics
 
 if TYPE_CHECKING:
     from pdem.simulation import Simulation
@@ -46,12 +53,38 @@ RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": 
                "length": "m", "width": "m"}
 
 
-def kinetic_energy(floes) -> tuple[float, float]:
-    """Translational and rotational kinetic energy (J) of the floes."""
+#: The float sums of the record, in the row order of exact_sums.
+SUMS = ("kinetic_energy_translational", "kinetic_energy_rotational", *ContactMechanics.SUMS,
+        "bond_energy")
+
+_NO_MASK = np.zeros(0, dtype=np.int8)
+
+
+def _kinetic_partials(floes, p, cnt) -> None:
+    """Rows 0 and 1 += the translational and rotational kinetic energy (J)."""
     f = floes
-    trans = 0.5 * float(np.dot(f.mass, f.u * f.u + f.v * f.v))
-    rot = 0.5 * float(np.dot(f.inertia, f.omega * f.omega))
-    return trans, rot
+    weighted_squares(f.n, f.mass, f.u, f.v, _NO_MASK, p, cnt, 0)
+    weighted_square(f.n, f.inertia, f.omega, _NO_MASK, p, cnt, 1)
+
+
+def sum_over_ranks(p: np.ndarray, cnt: np.ndarray, comm=None) -> list[float]:
+    """The correctly rounded totals of the expansions (p, cnt) of every rank of comm
+    (None or one rank: this rank's): the same bits for any split of the terms."""
+    rows = [p[q, : cnt[q]].copy() for q in range(len(cnt))]
+    if comm is not None and comm.Get_size() > 1:
+        every = comm.allgather(rows)
+        rows = [np.concatenate([r[q] for r in every]) for q in range(len(cnt))]
+    return [math.fsum(r) if np.isfinite(r).all() else float(np.sum(r)) for r in rows]
+
+
+def exact_sums(sim: Simulation) -> dict[str, float]:
+    """The float sums of the record (SUMS: J, J, N, N, N, W, m, J) over every rank."""
+    p, cnt = new_partials(len(SUMS))
+    _kinetic_partials(sim.owned_floes, p, cnt)
+    sim.mechanics.partials(p, cnt, 2)
+    if sim.bonds is not None:
+        sim.bonds.partials(p, cnt, len(SUMS) - 1)
+    return dict(zip(SUMS, sum_over_ranks(p, cnt, sim.comm), strict=True))
 
 
 def failed_bonds(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
@@ -103,13 +136,10 @@ def lead_segments(network, failed_ids: np.ndarray) -> int:
 
 def record(sim: Simulation) -> dict[str, float | int]:
     """The diagnostics of the current state, reduced over the simulation's ranks."""
-    trans, rot = kinetic_energy(sim.owned_floes)
     st = sim.contact_stats
     bs = sim.bond_stats
-    sums = [trans, rot, st.normal_force, st.viscoelastic_force, st.ridging_force,
-            st.contact_power, st.ridge_length, bs.energy]
+    sums = exact_sums(sim)
     counts = [st.n_contacts, st.n_wall_contacts, st.n_ridges, st.n_yielding, bs.n_bonds]
-    sums = sim.reduce_sum(sums)
     counts = sim.reduce_sum(counts)
     ratio = bs.max_stress_ratio
     if sim.comm is not None and sim.comm.Get_size() > 1:
@@ -124,23 +154,24 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "time": sim.time,
         "step": sim.iteration,
         "dt": sim.dt,
-        "kinetic_energy": sums[0] + sums[1],
-        "kinetic_energy_translational": sums[0],
-        "kinetic_energy_rotational": sums[1],
+        "kinetic_energy": sums["kinetic_energy_translational"]
+        + sums["kinetic_energy_rotational"],
+        "kinetic_energy_translational": sums["kinetic_energy_translational"],
+        "kinetic_energy_rotational": sums["kinetic_energy_rotational"],
         "n_contacts": int(counts[0]),
         "n_wall_contacts": int(counts[1]),
         "n_ridges": int(counts[2]),
         "n_yielding": int(counts[3]),
-        "normal_force": sums[2],
-        "viscoelastic_force": sums[3],
-        "ridging_force": sums[4],
-        "contact_power": sums[5],
-        "ridge_length": sums[6],
+        "normal_force": sums["normal_force"],
+        "viscoelastic_force": sums["viscoelastic_force"],
+        "ridging_force": sums["ridging_force"],
+        "contact_power": sums["contact_power"],
+        "ridge_length": sums["ridge_length"],
         "n_bonds": int(counts[4]),
         "n_broken_bonds": len(ids),
         "n_leads": n_leads,
         "lead_length": lead_length,
         "n_lead_segments": n_segments,
-        "bond_energy": sums[7],
+        "bond_energy": sums["bond_energy"],
         "bond_stress_ratio": ratio,
     }

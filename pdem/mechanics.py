@@ -17,9 +17,11 @@ from pdem.kernels.bonds import drop_bonded
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
     NFCOL,
+    VPN,
     accumulate,
     approach_time_step,
     contact_forces,
+    contact_partials,
     summarize,
 )
 from pdem.kernels.pairtable import (
@@ -37,17 +39,13 @@ from pdem.workspace import Workspace
 
 @dataclass
 class ContactStats:
-    """Global-free summary of one step's contacts (sums over this rank's table)."""
+    """Counts of one step's contacts on this rank (a pair counted where its floe A is
+    owned) and the smallest critical step. Force sums: ContactMechanics.partials."""
 
     n_contacts: int = 0
     n_wall_contacts: int = 0
     n_ridges: int = 0
     n_yielding: int = 0
-    normal_force: float = 0.0
-    viscoelastic_force: float = 0.0
-    ridging_force: float = 0.0
-    contact_power: float = 0.0
-    ridge_length: float = 0.0
     dt_critical: float = np.inf
     counted: int = 0  # contacts of the table counted here (floe A owned)
 
@@ -86,6 +84,7 @@ class ContactMechanics:
         if owned is None:
             owned = self.buf.get("owned", nf, dtype=np.int8)
             owned[:nf] = 1
+        self._owned = owned
         verts = self.buf.get("verts", f.offsets[-1], cols=2)
         csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
         pi, pj = self.cells.pairs(f.x, f.y, f.radius)
@@ -104,7 +103,7 @@ class ContactMechanics:
         mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
         pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
                       geom, cnt, known)
-        self.n, self.geom, self.ia, self.ib = self._table(
+        self.n, self.geom, self.ia, self.ib, _ = self._table(
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
         stats = ContactStats()
         self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f, dt,
@@ -122,14 +121,13 @@ class ContactMechanics:
             wcnt = self.buf.get("wcnt", nwc, dtype=np.int64)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
                           wl.nx, wl.ny, wf, ww, nwc, wgeom, wcnt)
-            self.nw, self.wgeom, self.wia, self.wib = self._table(
+            self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._table(
                 "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
                                       self.wib, f, dt, fx, fy, mz, wstats, owned)
             stats.n_wall_contacts = wstats.counted
-            for name in ("n_ridges", "n_yielding", "normal_force", "viscoelastic_force",
-                         "ridging_force", "contact_power", "ridge_length"):
+            for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
         k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging, ell = self.params
@@ -140,6 +138,8 @@ class ContactMechanics:
         return stats
 
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
+        """Compact the overlapping pairs and carry their state: (n, geometry rows, local
+        ids of A, local ids of B (-1 for a wall), keys of B (the wall index for a wall))."""
         ia = self.buf.get(tag + "ia", npair, dtype=np.int64)
         ib = self.buf.get(tag + "ib", npair, dtype=np.int64)
         ga = self.buf.get(tag + "ga", npair, dtype=np.int64)
@@ -147,7 +147,7 @@ class ContactMechanics:
         cgeom = self.buf.get(tag + "cgeom", npair, cols=NCOL)
         n = compact_contacts(pi, pj, npair, cnt, geom, gid, wall, ia, ib, ga, gb, cgeom)
         table.update(ga, gb, n)
-        return n, cgeom, ia, ib
+        return n, cgeom, ia, ib, gb
 
     def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats, owned):
         out = self.buf.get(tag + "force", n, cols=NFCOL)
@@ -161,32 +161,49 @@ class ContactMechanics:
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
         entry = self.buf.get("entry", 2 * n, dtype=np.int64)
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
-        (stats.n_ridges, stats.n_yielding, stats.normal_force, stats.viscoelastic_force,
-         stats.ridging_force, stats.contact_power, stats.counted,
-         stats.dt_critical, stats.ridge_length) = summarize(out, n, st[:, VP], ia, owned, geom)
+        (stats.n_ridges, stats.n_yielding, stats.counted,
+         stats.dt_critical) = summarize(out, n, ia, owned)
         return out
+
+    #: The sums of partials(), in row order (units N, N, N, W, m).
+    SUMS = ("normal_force", "viscoelastic_force", "ridging_force", "contact_power",
+            "ridge_length")
+
+    def partials(self, p: np.ndarray, cnt: np.ndarray, q0: int = 0) -> None:
+        """Add the last step's contact sums (SUMS: ΣF_n, ΣF_ve, ΣF_rg in N, the contact
+        power in W, the ridge length Σ L_r in m; floe–floe and floe–wall contacts whose
+        floe A this rank owns) as exact expansions to rows q0.. of p
+        (pdem.kernels.exactsum), so their global sum is independent of the ranks."""
+        rows = p[q0:q0 + len(self.SUMS)]
+        counts = cnt[q0:q0 + len(self.SUMS)]
+        if self.n:
+            contact_partials(self.force, self.geom, self.n, self.ia,
+                             self._owned, rows, counts)
+        if self.nw:
+            contact_partials(self.wforce, self.wgeom, self.nw,
+                             self.wia, self._owned, rows, counts)
 
     def ridges(self, gid: np.ndarray, owned: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """This step's ridges (contacts with a ridged volume, floe A owned), paper §3.2:
         position (m), unit normal, length L_r = |S_n|/h and width W_r = V_c/(h L_r) (m),
         the floe pair (gid_b = -1 - wall index for a wall)."""
         parts = []
-        for n, geom, ia, ib, table, wall in (
+        for n, geom, ia, ib, force, wall in (
                 (self.n, getattr(self, "geom", None), getattr(self, "ia", None),
-                 getattr(self, "ib", None), self.pairs, False),
+                 getattr(self, "ib", None), getattr(self, "force", None), False),
                 (self.nw, getattr(self, "wgeom", None), getattr(self, "wia", None),
-                 getattr(self, "wib", None), self.wall_pairs, True)):
+                 getattr(self, "wgb", None), getattr(self, "wforce", None), True)):
             if not n:
                 continue
             g = geom[:n]
             a = ia[:n]
-            m = table.state[:n, VP] > 0.0
+            m = force[:n, VPN] > 0.0  # the ridged volume of this step (rows, not table)
             if owned is not None:
                 m &= owned[a] != 0
             g = g[m]
             s = np.hypot(g[:, SX], g[:, SY])
             h = g[:, VOL] / g[:, AREA]
-            gb = (-1 - table.key_b[:n][m]) if wall else gid[ib[:n][m]]
+            gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
             parts.append(dict(gid_a=gid[a[m]], gid_b=gb, x=g[:, CPX], y=g[:, CPY],
                               nx=g[:, SX] / s, ny=g[:, SY] / s, length=s / h,
                               width=g[:, VOL] / s))

@@ -351,16 +351,29 @@ class Simulation:
         else:  # the next step is at most twice this one
             reach = min(float(t.dt_max), 2.0 * dt)
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach)
-        if mechanics is None and mech.n:
-            k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.h,
-                                       local.area, VOL)
-            self._overlap = (int(local.gid[mech.ia[k]]), int(local.gid[mech.ib[k]]), ratio)
-        elif mechanics is None:
-            self._overlap = (-1, -1, 0.0)
+        if mechanics is None:
+            self._overlap = self._largest_overlap(mech, local)
         if owned is None:
             return lfx, lfy, lmz, stats, bstats
         idx = np.flatnonzero(owned)
         return lfx[idx], lfy[idx], lmz[idx], stats, bstats
+
+    @staticmethod
+    def _largest_overlap(mech: ContactMechanics, local: FloeSet) -> tuple[int, int, float]:
+        """(gid A, gid B or -1 - wall index, ratio) of the deepest contact of this step:
+        overlap area over the smaller floe's area (floe A's for a wall)."""
+        worst = (-1, -1, 0.0)
+        if mech.n:
+            k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.h,
+                                       local.area, VOL)
+            if k >= 0:
+                worst = (int(local.gid[mech.ia[k]]), int(local.gid[mech.ib[k]]), ratio)
+        if mech.nw:
+            k, ratio = largest_overlap(mech.wgeom, mech.nw, mech.wia, mech.wib, local.h,
+                                       local.area, VOL)
+            if k >= 0 and ratio > worst[2]:
+                worst = (int(local.gid[mech.wia[k]]), -1 - int(mech.wgb[k]), ratio)
+        return worst
 
     def step(self) -> None:
         """Advance the state by one time step of length self.dt."""
@@ -528,8 +541,12 @@ class Simulation:
         """Two floes overlap by more than time.fault_overlap_fraction of their size."""
         frac = self.config.time.fault_overlap_fraction
         a, b, ratio = self._overlap
-        who = (f"floes {a} and {b} overlap over {ratio:.3g} of the smaller floe's area"
-               if ratio > frac else "two floes on another rank overlap too deeply")
+        if ratio <= frac:
+            who = "two floes on another rank overlap too deeply"
+        elif b < 0:
+            who = f"floe {a} overlaps wall {-1 - b} over {ratio:.3g} of its area"
+        else:
+            who = f"floes {a} and {b} overlap over {ratio:.3g} of the smaller floe's area"
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
         raise NumericalFaultError(
             f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "

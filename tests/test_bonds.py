@@ -7,11 +7,12 @@ import pytest
 
 from pdem import config
 from pdem.bonds import BondMechanics, BondTable, freeze
-from pdem.diagnostics import lead_segments, lead_statistics
+from pdem.diagnostics import lead_segments, lead_statistics, sum_over_ranks
 from pdem.floes import FloeSet
 from pdem.geometry import field_from_polygons, voronoi_field
 from pdem.kernels import bonds as kb
 from pdem.kernels.bonds import INT0, INT1
+from pdem.kernels.exactsum import new_partials
 from pdem.simulation import Simulation
 
 A = 1000.0  # square side (m)
@@ -74,13 +75,20 @@ def test_tension_force_is_stress_times_face_area():
     cfg = bond_config("bond.sigma_n=1e12")  # unbreakable
     e_n, _ = moduli(cfg)
     d = 1e-3
-    _, stats, fx, fy, mz = load(squares(), cfg, d, 0.0)
+    mech, _, fx, fy, mz = load(squares(), cfg, d, 0.0)
     sigma = e_n * d / A  # eq (17), L = A
     # Four corners, each sigma x (A h / 4): B is pulled back with sigma A h.
     assert fx[1] == pytest.approx(-sigma * A * 1.0, rel=1e-9)
     assert fx[0] == -fx[1] and fy[1] == pytest.approx(0.0, abs=1e-6 * abs(fx[1]))
     assert mz[1] == pytest.approx(0.0, abs=1e-6 * abs(fx[1]) * A)
-    assert stats.energy == pytest.approx(0.5 * (sigma * A) * d, rel=1e-9)
+    assert bond_energy(mech) == pytest.approx(0.5 * (sigma * A) * d, rel=1e-9)
+
+
+def bond_energy(mech):
+    """The elastic energy (J) of a BondMechanics' last step."""
+    p, cnt = new_partials(1)
+    mech.partials(p, cnt, 0)
+    return sum_over_ranks(p, cnt)[0]
 
 
 def _first_break(cfg, direction, steps=4000, d_max=None, strength=1.0):

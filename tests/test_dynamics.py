@@ -181,7 +181,7 @@ def test_floe_pushed_against_a_wall_comes_to_rest():
     assert min(lowest) > -1e-2
     d = cfg.drag
     wind_drag = 0.5 * d.c_a * d.rho_a * side * side * 10.0**2
-    assert sim.contact_stats.normal_force == pytest.approx(wind_drag, rel=1e-3)
+    assert sim.diagnostics()["normal_force"] == pytest.approx(wind_drag, rel=1e-3)
 
 
 def test_a_non_finite_state_stops_the_run_at_once_with_a_clear_error():

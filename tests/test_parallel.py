@@ -90,13 +90,10 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm, mpi_tmp_path):
     counts = comm.allreduce(np.bincount(mine.gid, minlength=floes.n))
     np.testing.assert_array_equal(counts, 1)
     np.testing.assert_array_equal(exchange.decomposition.owner(mine.x, mine.y), comm.Get_rank())
-    # Global diagnostics: counts exact, energies to summation order.
+    # Global diagnostics: the same bits, counts and (exact) sums alike.
     d_par, d_ref = sim.diagnostics(), reference.diagnostics()
-    for key in ("n_contacts", "n_wall_contacts", "n_ridges", "n_yielding", "step"):
-        assert d_par[key] == d_ref[key], key
-    for key in ("kinetic_energy", "normal_force"):
-        assert d_par[key] == pytest.approx(d_ref[key], rel=1e-12, abs=1e-300), key
-    assert d_par["dt"] == d_ref["dt"]
+    assert d_par == d_ref
+    assert d_par["normal_force"] > 0 and d_par["n_ridges"] > 0
     if size > 1:
         migrated = comm.allreduce(len(set().union(*owners) - owners[0]))
         assert migrated > 0, "no floe crossed a cut: the test does not exercise migration"

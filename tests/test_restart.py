@@ -33,10 +33,9 @@ def small_shear(*sets):
         "output.snapshot_interval=20", "time.diagnostics_interval=5", *sets])
 
 
-def assert_same_output(a, b, sums_exact=True):
-    """Snapshots, diagnostics and tables of two output files are bitwise equal (sums
-    over ranks, such as energies, to 1e-12 when the files come from different rank
-    counts: the order of a parallel sum changes its last bit)."""
+def assert_same_output(a, b):
+    """Snapshots, diagnostics and tables of two output files are bitwise equal (also
+    the sums over ranks, such as energies: they are exact, pdem.diagnostics)."""
     da, db = pdem.open_output(a), pdem.open_output(b)
     np.testing.assert_array_equal(da["time"].values, db["time"].values)
     for k in STATE:
@@ -44,11 +43,7 @@ def assert_same_output(a, b, sums_exact=True):
     ga, gb = pdem.open_diagnostics(a), pdem.open_diagnostics(b)
     assert set(ga.data_vars) == set(gb.data_vars)
     for k in ga.data_vars:
-        if sums_exact or ga[k].dtype.kind == "i" or k in ("time", "dt", "step"):
-            np.testing.assert_array_equal(ga[k].values, gb[k].values, err_msg=k)
-        else:
-            np.testing.assert_allclose(ga[k].values, gb[k].values, rtol=1e-12, atol=1e-300,
-                                       err_msg=k)
+        np.testing.assert_array_equal(ga[k].values, gb[k].values, err_msg=k)
     for name in ("ridge", "broken_bond"):
         ta, tb = pdem.open_table(a, name), pdem.open_table(b, name)
         for k in ta.variables:
@@ -154,7 +149,7 @@ def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path
     if rank == 0:
         run(small_shear("time.t_end=100"), output=out, comm=MPI.COMM_SELF,
             restart=_checkpoints(out)[0])
-        assert_same_output(ref, out, sums_exact=comm.Get_size() == 1)
+        assert_same_output(ref, out)
     comm.Barrier()
     # one, then P ranks
     out = mpi_tmp_path / "1_then_p.h5"
@@ -165,7 +160,7 @@ def test_restart_on_another_number_of_ranks_has_the_same_bits(comm, mpi_tmp_path
     first = comm.bcast(_checkpoints(out)[0] if rank == 0 else None, root=0)
     run(small_shear("time.t_end=100"), output=out, comm=comm, restart=first)
     comm.Barrier()
-    assert_same_output(ref, out, sums_exact=comm.Get_size() == 1)
+    assert_same_output(ref, out)
 
 
 def _mpirun_driver(args):
@@ -212,8 +207,8 @@ def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoi
         kills += 1
         for ck in _checkpoints(out):  # every complete checkpoint survives intact
             read_checkpoint(ck)
-    # a restart decomposes afresh, so sums over ranks may round differently (1e-12)
-    assert_same_output(ref, out, sums_exact=False)
+    # a restart decomposes afresh; the output is still the same bits (exact sums)
+    assert_same_output(ref, out)
 
 
 def test_an_output_file_of_another_format_version_is_refused(tmp_path):
@@ -264,3 +259,37 @@ def test_checkpoints_every_n_steps(tmp_path):
     steps = [read_checkpoint(c).iteration for c in _checkpoints(out)]
     assert steps and all(s % 50 == 0 for s in steps)
     assert steps == list(range(50, 50 * len(steps) + 1, 50))
+
+
+def test_the_ridge_table_and_sums_refer_to_the_force_step_not_to_later_table_changes():
+    """A migration merges rows into the pair tables after the forces of a step; the
+    ridge table and the diagnostics of that step must not change with it."""
+    from pdem import cases
+    from pdem.simulation import Simulation
+
+    cfg = config.preset("collision")  # two floes that ridge from the first second
+    sim = Simulation(cases.initial_floes(cfg), cfg, walls=cases.basin_walls(cfg))
+    sim.run(5.0, progress=False)
+    before, record = sim.ridge_table(), sim.diagnostics()
+    assert len(before["gid_a"]) > 0, "no ridges: the test does not exercise the table"
+    t = sim.mechanics.pairs  # an immigrant's fresh contact, sorted in first
+    state = np.vstack([np.zeros((1, t.state.shape[1])), t.state[: t.n]])
+    t.load(np.concatenate([[-2], t.key_a[: t.n]]), np.concatenate([[-1], t.key_b[: t.n]]),
+           state)
+    after = sim.ridge_table()
+    for k in before:
+        np.testing.assert_array_equal(before[k], after[k], err_msg=k)
+    assert sim.diagnostics() == record
+
+
+def test_a_floe_deep_in_a_wall_stops_the_run_naming_the_wall():
+    from pdem import cases
+    from pdem.simulation import NumericalFaultError, Simulation
+
+    cfg = small_shear("bond.enabled=false", "time.fault_overlap_fraction=0.2")
+    floes = cases.initial_floes(cfg)
+    i = int(np.argmin(floes.x))  # the leftmost floe, centred on the left wall's line
+    floes.x[i] = 0.0
+    sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg))
+    with pytest.raises(NumericalFaultError, match=rf"floe {int(floes.gid[i])} overlaps wall"):
+        sim.step()

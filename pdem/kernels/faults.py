@@ -23,16 +23,20 @@ def largest_move(n, dt, u, v, omega, radius):
 
 @njit(cache=True)
 def largest_overlap(geom, n, ia, ib, h, area, vol_col):
-    """(index, ratio) of the floe-floe contact whose overlap area a_c = V / min(h_A, h_B)
-    (eq 11) is largest relative to the smaller floe's area; (-1, 0.0) for none."""
+    """(index, ratio) of the contact whose overlap area a_c = V / min(h_A, h_B) (eq 11)
+    is largest relative to the smaller floe's area; (-1, 0.0) for none. ib[p] < 0 is a
+    wall (a_c = V / h_A over floe A's area)."""
     worst = -1
     best = 0.0
     for p in range(n):
         a = ia[p]
         b = ib[p]
-        if b < 0 or geom[p, vol_col] <= 0.0:
+        if geom[p, vol_col] <= 0.0:
             continue
-        q = geom[p, vol_col] / min(h[a], h[b]) / min(area[a], area[b])
+        if b < 0:
+            q = geom[p, vol_col] / h[a] / area[a]
+        else:
+            q = geom[p, vol_col] / min(h[a], h[b]) / min(area[a], area[b])
         if q > best:
             best = q
             worst = p

@@ -21,10 +21,11 @@ V the contact volume (m^3) and S = |S_n| (m^2):
 from numba import njit
 
 from pdem.kernels.contact import AREA, CPX, CPY, DVDT, SX, SY, VOL
+from pdem.kernels.exactsum import grow
 
 #: Columns of a contact-force row.
-NFCOL = 9
-FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK = range(NFCOL)
+NFCOL = 10
+FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK, VPN = range(NFCOL)
 
 
 @njit(cache=True)
@@ -92,13 +93,15 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     A gets the opposite, both at the contact point), FN applied normal force,
     FVE viscoelastic branch, FRG ridging branch, FT tangential force
     magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
-    contact (s), WORK the power of the contact force on the pair (W).
+    contact (s), WORK the power of the contact force on the pair (W), VPN the
+    ridged volume V_p after this step (m^3; the table row may move later).
     ell: the length scale of the energy function (m; 0: the contact thickness h).
     """
     for p in range(n):
         for c_ in range(NFCOL):
             out[p, c_] = 0.0
         out[p, DTC] = 1e300
+        out[p, VPN] = vp[p]
         a = ia[p]
         b = ib[p]
         vol = geom[p, VOL]
@@ -141,6 +144,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             if f_tr > f_y0 + k_np * vp[p]:
                 vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_dt, dt, k_np, f_y0)
                 vp[p] = vpn
+                out[p, VPN] = vpn
                 f_rg = f_y0 + k_np * vpn
                 ve = vol - vpn
                 out[p, PLASTIC] = 1.0
@@ -344,34 +348,39 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
 
 
 @njit(cache=True)
-def summarize(out, n, vp, ia, owned, geom):
-    """Sums over the n contact-force rows whose floe A (ia) is owned (owned[a] != 0,
+def summarize(out, n, ia, owned):
+    """Counts over the n contact-force rows whose floe A (ia) is owned (owned[a] != 0,
     so a pair that two ranks both compute counts once): (ridges with V_p > 0,
-    contacts yielding, ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W)), the number counted,
-    the smallest critical step of all n rows (s) and the total length of the
-    ridges, Σ L_r = Σ |S_n|/h (m, paper §3.2)."""
+    contacts yielding, the number counted) and the smallest critical step of all n
+    rows (s). The force sums are exact and taken when recorded (contact_partials)."""
     ridges = 0
     yielding = 0
-    fn = 0.0
-    fve = 0.0
-    frg = 0.0
-    work = 0.0
     dtc = 1e300
     counted = 0
-    ridge_length = 0.0
     for p in range(n):
         dtc = min(dtc, out[p, DTC])
         if owned[ia[p]] == 0:
             continue
         counted += 1
-        if vp[p] > 0.0:
+        if out[p, VPN] > 0.0:
             ridges += 1
-            s = (geom[p, SX] ** 2 + geom[p, SY] ** 2) ** 0.5
-            ridge_length += s * geom[p, AREA] / geom[p, VOL]
         if out[p, PLASTIC] != 0.0:
             yielding += 1
-        fn += out[p, FN]
-        fve += out[p, FVE]
-        frg += out[p, FRG]
-        work += out[p, WORK]
-    return ridges, yielding, fn, fve, frg, work, counted, dtc, ridge_length
+    return ridges, yielding, counted, dtc
+
+
+@njit(cache=True)
+def contact_partials(out, geom, n, ia, owned, p, cnt):
+    """Exact sums (pdem.kernels.exactsum) over the n rows whose floe A is owned, into
+    rows 0-4 of p: ΣF_n, ΣF_ve, ΣF_rg (N), Σ power (W) and the total ridge length
+    Σ L_r = Σ |S_n|/h over the contacts with V_p > 0 (m, paper §3.2)."""
+    for k in range(n):
+        if owned[ia[k]] == 0:
+            continue
+        grow(p, cnt, 0, out[k, FN])
+        grow(p, cnt, 1, out[k, FVE])
+        grow(p, cnt, 2, out[k, FRG])
+        grow(p, cnt, 3, out[k, WORK])
+        if out[k, VPN] > 0.0:
+            s = (geom[k, SX] ** 2 + geom[k, SY] ** 2) ** 0.5
+            grow(p, cnt, 4, s * geom[k, AREA] / geom[k, VOL])
