@@ -232,16 +232,53 @@ class BondMechanics:
             res, ia = self._get("res", n, cols=kb.NBOUT), self._get("ia", n, np.int64)
             column_sums(res, n, _ENERGY, ia, owned, p, cnt, q)
 
+    def needed_strength(self) -> tuple[np.ndarray, np.ndarray]:
+        """Ids of the intact bonds of the last step whose floe A this rank owns, and the
+        normal strength σ̄_n (Pa) each would need to survive its present load: the
+        smallest σ̄_n for which (19) does not hold, from the bond's largest tensile and
+        shear corner stresses (an upper bound where they sit at different ends), with
+        its strength factor, C = cohesion_ratio σ̄_n and the configured shear-strength
+        reading. A bond breaks at a strength below its need."""
+        n, owned = self._last
+        t = self.table
+        if n == 0:
+            return np.zeros(0, dtype=np.int64), np.zeros(0)
+        res = self._get("res", n, cols=kb.NBOUT)[:n]
+        ia = self._get("ia", n, np.int64)[:n]
+        intact = res[:, kb.FAILED] == 0  # the rows the table kept, in its order
+        mine = (owned[ia] != 0)[intact]
+        r = res[intact][mine]
+        ids = t.state[: t.n, kb.BID][mine].astype(np.int64)
+        f = t.state[: t.n, kb.STRENGTH][mine]
+        tension = np.maximum(r[:, kb.SIG_N], 0.0) * self.scale
+        shear = r[:, kb.SIG_S] * self.scale
+        ratio = self.cohesion / self.sigma_n  # C = ratio σ̄_n
+        if self.stress_mode == 0:  # σ̄_s = (ratio - tanθ) σ̄_n: (19) is a circle
+            return ids, np.hypot(tension, shear / (ratio - self.tan_theta)) / f
+        lo, hi = np.zeros_like(tension), 2.0 * (tension + shear) / f + 1.0
+        normal = r[:, kb.SIG_N] * self.scale
+        for _ in range(80):  # bisection on the monotone failure test
+            mid = 0.5 * (lo + hi)
+            s_bar = f * ratio * mid - self.tan_theta * normal
+            fails = (s_bar <= 0.0) & (shear > 0.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                crit = (tension / (f * mid)) ** 2 + np.where(s_bar > 0, (shear / s_bar) ** 2, 0.0)
+            fails |= crit >= 1.0
+            lo = np.where(fails, mid, lo)
+            hi = np.where(fails, hi, mid)
+        return ids, hi
+
     def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Sorted keys of the intact bonds (pairs that feel no contact force)."""
         t = self.table
         return t.key_a, t.key_b, t.n
 
     def forces(self, floes: FloeSet, time: float, fx: np.ndarray, fy: np.ndarray,
-               mz: np.ndarray, owned: np.ndarray | None = None) -> BondStats:
+               mz: np.ndarray, owned: np.ndarray | None = None, dt: float = 0.0) -> BondStats:
         """Fracture and bond forces of this step, added to fx, fy (N) and mz (N m).
 
-        floes: the local floes sorted by gid; owned: int8 per floe (None: all)."""
+        floes: the local floes sorted by gid; time (s): now, recorded with failures;
+        owned: int8 per floe (None: all); dt (s): the step (the dashpot's decay)."""
         f = floes
         t = self.table
         ia = self._get("ia", t.n, np.int64)
@@ -277,7 +314,7 @@ class BondMechanics:
         res = self._get("res", n, cols=kb.NBOUT)
         kb.bond_forces(t.state, n, ia, ib, f.x, f.y, f.theta, f.u, f.v, f.omega, f.mass,
                        f.inertia, self.e_n, self.e_s, self.sigma_n, self.cohesion,
-                       self.tan_theta, self.stress_mode, self.scale, self.damping, fout,
+                       self.tan_theta, self.stress_mode, self.scale, self.damping, dt, fout,
                        pout, res)
         ia2 = self._get("ia2", 2 * n, np.int64)
         ib2 = self._get("ib2", 2 * n, np.int64)

@@ -341,7 +341,7 @@ class Simulation:
         bstats = BondStats()
         bonded = None
         if bonds is not None:
-            bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned)
+            bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned, dt)
             bonded = bonds.pair_keys()
         t = self.config.time
         if t.dt:

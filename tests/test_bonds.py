@@ -286,3 +286,95 @@ def test_bonded_pairs_feel_no_contact_force_failed_pairs_do():
     sim2.floes.x[1] -= 1.0
     sim2.step()
     assert sim2.contact_stats.n_contacts == 1
+
+
+def _ringing_pair(zeta, dt=None, steps=None, t_end=None):
+    """Two bonded squares pulled apart at ±2 mm/s, no drag: the gap's history (s, m)
+    and the analytic decay rate (1/s) of its amplitude, c inv_m / 2 with c = 2 c_d the
+    two ends' dashpots c_d = 2ζ√(k_n/inv_m') on the relative translation (inv_m = 2/m;
+    inv_m' adds the rotation arms r²/I of both floes at the face end, docs/model.md §8)."""
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    floes.u[0], floes.u[1] = -2e-3, 2e-3
+    sets = ["bond.sigma_n=1e12", f"bond.damping_ratio={zeta}", "drag.enabled=false",
+            "domain.walls=[]"]
+    if dt is not None:
+        sets.append(f"time.dt={float(dt)!r}")
+    cfg = bond_config(*sets)
+    sim = Simulation(floes, cfg, bonds=net)
+    e_n, _ = moduli(cfg)
+    kn = e_n * 0.5 * A * 1.0 / A  # one end: two corners of A h/4, lever L = A
+    m, inertia = floes.mass[0], floes.inertia[0]
+    inv_m = 2.0 / m
+    arm = 2.0 * (0.5 * A * A) / inertia  # r² = (A/2)² + (A/2)² from each centroid
+    c_d = 2.0 * zeta * (kn / (inv_m + arm)) ** 0.5
+    omega_n = (2.0 * kn * inv_m) ** 0.5
+    t, gap = [], []
+    n = 0
+    while (steps is None or n < steps) and (t_end is None or sim.time < t_end):
+        sim.step()
+        n += 1
+        t.append(sim.time)
+        gap.append(sim.floes.x[1] - sim.floes.x[0] - A)
+    return np.array(t), np.array(gap), 2.0 * c_d * inv_m / 2.0, omega_n
+
+
+def _decay_rate(t, gap):
+    """The amplitude's decay rate (1/s) from a fit of log |gap| at its maxima."""
+    inner = (gap[1:-1] > gap[:-2]) & (gap[1:-1] >= gap[2:]) & (gap[1:-1] > 0)
+    k = np.flatnonzero(inner) + 1
+    assert len(k) >= 3, "fewer than three oscillations"
+    return -np.polyfit(t[k], np.log(gap[k]), 1)[0]
+
+
+@pytest.mark.parametrize("zeta", [0.2, 0.5])
+def test_bond_damping_decays_at_the_analytic_rate(zeta):
+    """At the automatic step the amplitude decays as exp(-c inv_m t / 2) (within 7 %:
+    the exact-decay factor is taken for the end's fastest motion, with rotation, so
+    the slower translation is damped a little less, docs/model.md §8)."""
+    _, _, rate, omega_n = _ringing_pair(zeta, steps=1)
+    t, gap, rate, _ = _ringing_pair(zeta, t_end=8 * 2 * np.pi / omega_n)
+    assert _decay_rate(t, gap) == pytest.approx(rate, rel=0.07)
+
+
+@pytest.mark.parametrize("omega_dt", [0.6, 1.2])
+def test_coarse_steps_never_damp_the_bonds_more_than_the_dashpot(omega_dt):
+    """An explicit dashpot over-damps at coarse steps (its step removes γ dt of the
+    relative velocity, more than the 1 - exp(-γ dt) that the dashpot removes over dt);
+    the exact-decay form damps at most at the analytic rate."""
+    _, _, rate, omega_n = _ringing_pair(0.5, steps=1)
+    t, gap, rate, _ = _ringing_pair(0.5, dt=omega_dt / omega_n,
+                                    t_end=8 * 2 * np.pi / omega_n)
+    assert 0.5 * rate < _decay_rate(t, gap) <= 1.01 * rate
+
+
+def test_critically_damped_bonds_stay_stable_beyond_the_explicit_dashpot_limit():
+    """ζ = 1 at ω dt = 1.3: an explicit dashpot is unstable there (ω²dt² + 2γdt > 4);
+    the exact-decay form rings down."""
+    _, _, rate, omega_n = _ringing_pair(1.0, steps=1)
+    gamma = 2.0 * rate
+    dt = 1.3 / omega_n
+    assert (omega_n * dt) ** 2 + 2 * gamma * dt > 4.0
+    _, gap, _, _ = _ringing_pair(1.0, dt=dt, steps=400)
+    first = np.abs(gap[:20]).max()
+    assert np.all(np.isfinite(gap)) and np.abs(gap[-50:]).max() < 1e-3 * first
+
+
+@pytest.mark.parametrize("mode", ["strength", "stress"])
+def test_needed_strength_is_where_eq19_starts_to_hold(mode):
+    """A bond loaded in tension and shear: below its needed strength it breaks, above
+    it holds; in pure tension the need is the scaled normal stress."""
+    d = (2e-4, 3e-4)  # opening and sliding of floe B (m)
+    cfg = bond_config("bond.sigma_n=1e12", f"bond.shear_strength={mode}",
+                      "bond.stress_scale=3")
+    mech, *_ = load(squares(), cfg, *d)
+    ids, need = mech.needed_strength()
+    assert list(ids) == [0] and need[0] > 0
+    for factor, breaks in ((0.999, True), (1.001, False)):
+        c = bond_config(f"bond.sigma_n={float(need[0] * factor)!r}", f"bond.shear_strength={mode}",
+                        "bond.stress_scale=3")
+        _, stats, *_ = load(squares(), c, *d)
+        assert stats.n_failed == int(breaks), (factor, mode)
+    e_n, _ = moduli(cfg)
+    mech, *_ = load(squares(), cfg, d[0], 0.0)
+    assert mech.needed_strength()[1][0] == pytest.approx(3 * e_n * d[0] / A, rel=1e-9)

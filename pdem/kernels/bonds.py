@@ -15,7 +15,7 @@ import math
 from numba import njit
 
 from pdem.kernels.contact import CPX, CPY
-from pdem.kernels.forces import FX, FY, _critical_step
+from pdem.kernels.forces import FX, FY
 
 #: Columns of a bond row.
 BOND_COLUMNS = ("bond_id", "vertex_0", "vertex_1",
@@ -49,7 +49,7 @@ def locate(gid, n, keys, nkeys, out):
 
 @njit(cache=True)
 def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s, sigma_n,
-                cohesion, tan_theta, stress_mode, scale, damping, fout, pout, res):
+                cohesion, tan_theta, stress_mode, scale, damping, dt, fout, pout, res):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
     local floes ia[p] (A) and ib[p] (B).
 
@@ -57,7 +57,8 @@ def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s
     strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
     formula) or C − tanθ·σ_n with the corner's current normal stress (stress_mode
     1, Mohr–Coulomb); scale multiplies the stresses in the test (bond.stress_scale);
-    damping: ratio of critical damping of each end's spring.
+    damping: ratio ζ of critical damping of each end's spring, c = 2ζ√(k/inv_m);
+    dt (s): the step, for the dashpot's exact-decay form (below).
 
     Each end that meets (19) loses its corners (st intact columns updated); the
     intact ends then act. fout[2p + e, FX:FY+1] is the force (N) on B at end e
@@ -143,6 +144,13 @@ def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s
         res[p, FAILED] = 1.0 if failed else 0.0
         inv_m += arm
         c_d = 2.0 * damping * ((kn if kn > ks else ks) / inv_m) ** 0.5
+        # Exact decay per step (docs/model.md §8, Damping): with g = c_d inv_m dt (inv_m
+        # of the end's fastest motion) the dashpot acts as c_d (1 - e^-g)/g, so one
+        # step removes at most the fraction 1 - e^-g of that motion's velocity, what
+        # the dashpot removes over dt, never more (an explicit dashpot removes g).
+        g = c_d * inv_m * dt
+        if g > 1e-9:
+            c_d *= (1.0 - math.exp(-g)) / g
         for e in range(2):
             r = 2 * p + e
             fout[r, FX] = 0.0
@@ -164,7 +172,10 @@ def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s
             fout[r, FY] = fn * ny + fs * ty
             res[p, ENERGY] += 0.5 * (kn * dn * dn + ks * ds * ds)
         k_pair = 2.0 * (kn if kn > ks else ks)
-        res[p, BDTC] = 1e300 if failed else _critical_step(k_pair, 2.0 * c_d, inv_m)
+        # Leapfrog with a dashpot that removes the fraction a per step is stable for
+        # ω² dt² <= 4 - 2a (both ends: a = 2 c_d inv_m dt < 2).
+        a_damp = min(2.0 * c_d * inv_m * dt, 1.9)
+        res[p, BDTC] = 1e300 if failed else ((4.0 - 2.0 * a_damp) / (k_pair * inv_m)) ** 0.5
 
 
 @njit(cache=True)
