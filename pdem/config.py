@@ -247,7 +247,7 @@ def _ridging():
 
 def _shear():
     return Config(name="shear", contact=Contact(**FIELD_CONTACT),
-                  bond=Bond(enabled=True, stress_scale=40.0),
+                  bond=Bond(enabled=True, stress_scale=40.0, damping_ratio=1.0),
                   wind=Flow(kind="shear", speed=10.0, direction_deg=0.0),
                   domain=Domain(walls=("left", "right")),
                   time=Time(t_end=10000.0), output=Output(path="output/shear.h5"))

@@ -107,3 +107,24 @@ def test_literal_bond_stresses_stay_far_below_the_strength():
         peak = max(peak, sim.bond_stats.max_stress_ratio)
     assert sim.diagnostics()["n_broken_bonds"] == 0
     assert 0.0 < peak < 6e3 / 30e3
+
+
+def _fracture_history(sigma_n, t_end):
+    """(first failure time (s), broken bonds, lead segments) of the small cover."""
+    sim = build(small_cover(f"bond.sigma_n={sigma_n!r}", "parallel.debug=false"))
+    first = np.inf
+    while sim.time < t_end:
+        sim.step()
+        if first == np.inf and len(sim.bonds.failed_ids):
+            first = sim.time
+    r = sim.diagnostics()
+    return first, r["n_broken_bonds"], r["n_lead_segments"]
+
+
+def test_a_stronger_cover_breaks_later_and_into_fewer_leads():
+    """Paper §3.3 (Figs 12-13), graded by strength: with the preset's damped bonds a
+    weaker cover starts to break earlier and has more broken bonds and lead segments."""
+    weak, strong = _fracture_history(4e3, 600.0), _fracture_history(8e3, 600.0)
+    assert strong[1] > 0, "the strong cover never broke: the test shows no grading"
+    assert weak[0] < strong[0]
+    assert weak[1] > strong[1] and weak[2] > strong[2]
