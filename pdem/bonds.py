@@ -223,6 +223,19 @@ class BondMechanics:
         self._buf = Workspace()
         self._get = self._buf.get
         self._last: tuple[int, np.ndarray | None] = (0, None)
+        self._lookup_gid: np.ndarray | None = None
+        self._lookup_size = 1
+
+    def _gid_lookup(self, f: FloeSet) -> tuple[np.ndarray, int]:
+        """A dense map gid -> index in the local floes f (-1: absent), rebuilt only
+        when f's gid array is a new one (the view changed)."""
+        if f.gid is not self._lookup_gid:
+            size = int(f.gid[: f.n].max()) + 1 if f.n else 1
+            lookup = self._get("lookup", size, np.int64)
+            lookup[:size] = -1
+            lookup[f.gid[: f.n]] = np.arange(f.n)
+            self._lookup_gid, self._lookup_size = f.gid, size
+        return self._get("lookup", self._lookup_size, np.int64), self._lookup_size
 
     def partials(self, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
         """Add the elastic energy (J) of the last step's bonds whose floe A this rank
@@ -283,27 +296,22 @@ class BondMechanics:
         t = self.table
         ia = self._get("ia", t.n, np.int64)
         ib = self._get("ib", t.n, np.int64)
-        kb.locate(f.gid, f.n, t.key_a, t.n, ia)
-        kb.locate(f.gid, f.n, t.key_b, t.n, ib)
+        lookup, size = self._gid_lookup(f)
+        kb.locate_dense(lookup, size, t.key_a, t.n, ia)
+        kb.locate_dense(lookup, size, t.key_b, t.n, ib)
         if owned is None:  # one rank: every bonded floe is local and owned
             owned = self._get("owned", f.n, np.int8)
             owned[: f.n] = 1
         elif t.n:  # prune the rows whose floes this rank no longer owns
-            a, b = ia[: t.n], ib[: t.n]
-            present = (a >= 0) & (b >= 0)
-            mine = (np.where(a >= 0, owned[np.maximum(a, 0)], 0)
-                    | np.where(b >= 0, owned[np.maximum(b, 0)], 0)) != 0
-            orphan = mine & ~present
-            if orphan.any():
-                k = int(np.flatnonzero(orphan)[0])
+            keep = self._get("keep", t.n, np.bool_)[: t.n]
+            kept, orphan = kb.prune_rows(ia, ib, t.n, owned, keep)
+            if orphan >= 0:
                 raise RuntimeError(
-                    f"bond ({t.key_a[k]}, {t.key_b[k]}): a bonded partner of an owned floe "
-                    f"is missing from the halo (halo too narrow for the bonded floes)")
-            keep = mine & present
-            if not keep.all():
+                    f"bond ({t.key_a[orphan]}, {t.key_b[orphan]}): a bonded partner of an "
+                    f"owned floe is missing from the halo (halo too narrow for the bonded "
+                    f"floes)")
+            if kept < t.n:
                 t.keep(keep)
-                ia[: t.n] = a[keep]
-                ib[: t.n] = b[keep]
         n = t.n
         self._last = (n, owned)  # the rows of `res` and `ia` that partials() sums
         stats = BondStats()
@@ -326,17 +334,12 @@ class BondMechanics:
         accumulate(nfl, ia2, ib2, 2 * n, fout, pout, f.x, f.y,
                    self._get("count", nfl, np.int64), self._get("start", nfl + 1, np.int64),
                    self._get("entry", 4 * n, np.int64), fx, fy, mz)
-        r = res[:n]
-        own_a = owned[ia[:n]] != 0
-        failed = r[:, kb.FAILED] != 0
-        for k in np.flatnonzero(failed & own_a).tolist():
-            self.failed_ids.append(int(t.state[k, kb.BID]))
-            self.failed_times.append(float(time))
-        stats.n_failed = int((failed & own_a).sum())
-        stats.n_bonds = int((~failed & own_a).sum())
-        ratio = np.maximum(r[own_a, kb.SIG_N], 0.0) * self.scale / self.sigma_n
-        stats.max_stress_ratio = float(ratio.max()) if ratio.size else 0.0
-        stats.dt_critical = float(r[:, kb.BDTC].min())
-        if failed.any():
+        (stats.n_failed, stats.n_bonds, stats.max_stress_ratio, stats.dt_critical,
+         any_failed) = kb.summarize_bonds(res, n, ia, owned, self.scale, self.sigma_n)
+        if any_failed:
+            failed = res[:n, kb.FAILED] != 0
+            for k in np.flatnonzero(failed & (owned[ia[:n]] != 0)).tolist():
+                self.failed_ids.append(int(t.state[k, kb.BID]))
+                self.failed_times.append(float(time))
             t.keep(~failed)
         return stats

@@ -329,9 +329,7 @@ class Simulation:
         if self.exchange is None:
             local, owned = f, None
         else:
-            ghosts = self.exchange.ghosts(f)
-            local, owned = self.exchange.local_view(f, ghosts)
-            owned = owned.astype(np.int8)
+            local, owned = self.exchange.view(f)
         if mechanics is None:  # the state the ridge table refers to
             self._local_gid, self._owned = local.gid, owned
         lfx, lfy, lmz = (self._array(k, local.n) for k in ("lfx", "lfy", "lmz"))

@@ -48,6 +48,59 @@ def locate(gid, n, keys, nkeys, out):
 
 
 @njit(cache=True)
+def locate_dense(lookup, size, keys, nkeys, out):
+    """out[k] = lookup[keys[k]] (the local index of gid keys[k], -1 when absent) for
+    keys below size, else -1: O(1) per key with the dense gid map of the view."""
+    for k in range(nkeys):
+        g = keys[k]
+        out[k] = lookup[g] if 0 <= g < size else -1
+
+
+@njit(cache=True)
+def prune_rows(ia, ib, n, owned, keep):
+    """keep[k] = both floes of row k are local and one is owned. Returns (kept, the
+    first row with an owned floe whose partner is missing, or -1)."""
+    kept = 0
+    orphan = -1
+    for k in range(n):
+        a = ia[k]
+        b = ib[k]
+        mine = (a >= 0 and owned[a] != 0) or (b >= 0 and owned[b] != 0)
+        keep[k] = mine and a >= 0 and b >= 0
+        if keep[k]:
+            ia[kept] = a
+            ib[kept] = b
+            kept += 1
+        elif mine and orphan < 0:
+            orphan = k
+    return kept, orphan
+
+
+@njit(cache=True)
+def summarize_bonds(res, n, ia, owned, scale, sigma_n):
+    """Over the n result rows (floe A owned for the counts): (failed this step,
+    intact, the largest <σ_n> s/σ̄_n, the smallest critical step (all rows, s),
+    whether any row failed)."""
+    failed = 0
+    intact = 0
+    ratio = 0.0
+    dtc = 1e300
+    any_failed = False
+    for k in range(n):
+        dtc = min(dtc, res[k, BDTC])
+        f = res[k, FAILED] != 0.0
+        any_failed = any_failed or f
+        if owned[ia[k]] == 0:
+            continue
+        if f:
+            failed += 1
+        else:
+            intact += 1
+        ratio = max(ratio, max(res[k, SIG_N], 0.0) * scale / sigma_n)
+    return failed, intact, ratio, dtc, any_failed
+
+
+@njit(cache=True)
 def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s, sigma_n,
                 cohesion, tan_theta, stress_mode, scale, damping, dt, fout, pout, res):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between

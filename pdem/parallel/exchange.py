@@ -54,6 +54,10 @@ _EXACT = 2**53
 
 _TAG_GHOST = 11
 _TAG_MIGRATE = 12
+_TAG_VIEW = 13
+
+#: The per-floe arrays that change in a step; everything else is fixed per gid.
+STATE = ("x", "y", "theta", "u", "v", "omega")
 
 
 def empty_floes(density: float = 920.0) -> FloeSet:
@@ -223,6 +227,16 @@ class FloeExchange:
         self.halo = float(halo)
         self.n_total = None if n_total is None else int(n_total)
         self.neighbours = decomposition.neighbours(self.rank)
+        self.reset_view()
+
+    def reset_view(self) -> None:
+        """Forget the cached local view (the next :meth:`view` sends everything)."""
+        self._sent: dict[int, np.ndarray] = {}  # gids last sent to each neighbour
+        self._parts: dict[int, FloeSet] = {}  # ghosts last received from each
+        self._view: FloeSet | None = None
+        self._view_owned: FloeSet | None = None
+        self._mask = np.zeros(0, dtype=np.int8)
+        self._pos: dict[int, np.ndarray] = {}  # rank (own: self.rank) -> rows of view
 
     def redecompose(self, decomposition: Decomposition) -> None:
         """Use new cuts from now on (the next ``migrate`` moves floes to their new owners)."""
@@ -231,6 +245,7 @@ class FloeExchange:
             raise ValueError("redecompose: the new decomposition has another rank count")
         self.decomposition = decomposition
         self.neighbours = decomposition.neighbours(self.rank)
+        self.reset_view()
 
     def close(self) -> None:
         """Free the duplicated communicator (collective)."""
@@ -371,6 +386,64 @@ class FloeExchange:
         recv, _ = self._exchange(send, _TAG_GHOST)
         parts = [unpack_floes(recv[r], owned.density) for r in self.neighbours if recv[r].size]
         return sort_by_gid(concat_floes(parts, density=owned.density))
+
+    def view(self, owned: FloeSet) -> tuple[FloeSet, np.ndarray]:
+        """The local view, owned floes and ghosts sorted by gid, and an int8 mask of
+        the owned: what ``local_view(owned, ghosts(owned))`` gives, bit for bit, but
+        incremental. A neighbour whose ghost selection (the gids it would send) is
+        the one it sent last step sends only the six state arrays (STATE); when all
+        do and this rank's owned FloeSet is the same object as last step (no
+        migration), the cached view's state is overwritten in place and nothing
+        else is built. The geometry of a floe never changes within a run."""
+        send = {}
+        for r in self.neighbours:
+            mask = self.decomposition.ghost_mask(r, owned.x, owned.y, self.halo)
+            gids = owned.gid[mask]
+            last = self._sent.get(r)
+            if last is not None and np.array_equal(gids, last):
+                idx = np.flatnonzero(mask)
+                send[r] = np.concatenate([[0.0]] + [getattr(owned, k)[idx] for k in STATE])
+            else:
+                send[r] = np.concatenate([[1.0], pack_floes(owned, mask)])
+                self._sent[r] = gids
+        recv, _ = self._exchange(send, _TAG_VIEW)
+        full = False
+        for r in self.neighbours:
+            buf = recv[r]
+            if buf[0] == 1.0 or r not in self._parts:
+                self._parts[r] = unpack_floes(buf[1:], owned.density)
+                full = True
+            else:
+                part = self._parts[r]
+                state = buf[1:].reshape(len(STATE), part.n)
+                for k, name in enumerate(STATE):
+                    getattr(part, name)[:] = state[k]
+        if full or owned is not self._view_owned or self._view is None:
+            self._rebuild_view(owned)
+            return self._view, self._mask
+        v = self._view
+        for name in STATE:
+            a = getattr(v, name)
+            a[self._pos[self.rank]] = getattr(owned, name)
+            for r in self.neighbours:
+                a[self._pos[r]] = getattr(self._parts[r], name)
+        return v, self._mask
+
+    def _rebuild_view(self, owned: FloeSet) -> None:
+        """Concatenate owned floes and every neighbour's ghosts, sort by gid, and keep
+        where each source's floes landed."""
+        sources = [self.rank, *self.neighbours]
+        parts = [owned] + [self._parts[r] for r in self.neighbours]
+        both = concat_floes(parts, density=owned.density)
+        order = np.argsort(both.gid, kind="stable")
+        where = np.empty_like(order)
+        where[order] = np.arange(len(order))
+        starts = np.cumsum([0] + [p.n for p in parts])
+        self._pos = {r: where[starts[k] : starts[k + 1]] for k, r in enumerate(sources)}
+        self._view = both.take(order)
+        self._mask = np.zeros(both.n, dtype=np.int8)
+        self._mask[self._pos[self.rank]] = 1
+        self._view_owned = owned
 
     @staticmethod
     def local_view(owned: FloeSet, ghosts: FloeSet) -> tuple[FloeSet, np.ndarray]:
