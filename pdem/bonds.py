@@ -320,7 +320,9 @@ class BondMechanics:
         fout = self._get("fout", 2 * n, cols=NFCOL)
         pout = self._get("pout", 2 * n, cols=NCOL)
         res = self._get("res", n, cols=kb.NBOUT)
-        kb.bond_forces(t.state, n, ia, ib, f.x, f.y, f.theta, f.u, f.v, f.omega, f.mass,
+        cos_t, sin_t = self._get("cos", f.n), self._get("sin", f.n)
+        kb.headings(f.theta, f.n, cos_t, sin_t)
+        kb.bond_forces(t.state, n, ia, ib, f.x, f.y, cos_t, sin_t, f.u, f.v, f.omega, f.mass,
                        f.inertia, self.e_n, self.e_s, self.sigma_n, self.cohesion,
                        self.tan_theta, self.stress_mode, self.scale, self.damping, dt, fout,
                        pout, res)

@@ -48,6 +48,14 @@ def locate(gid, n, keys, nkeys, out):
 
 
 @njit(cache=True)
+def headings(theta, n, cos_t, sin_t):
+    """cos_t[i], sin_t[i] = cos, sin of the heading theta[i] (rad), for i < n."""
+    for i in range(n):
+        cos_t[i] = math.cos(theta[i])
+        sin_t[i] = math.sin(theta[i])
+
+
+@njit(cache=True)
 def locate_dense(lookup, size, keys, nkeys, out):
     """out[k] = lookup[keys[k]] (the local index of gid keys[k], -1 when absent) for
     keys below size, else -1: O(1) per key with the dense gid map of the view."""
@@ -101,10 +109,10 @@ def summarize_bonds(res, n, ia, owned, scale, sigma_n):
 
 
 @njit(cache=True)
-def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s, sigma_n,
-                cohesion, tan_theta, stress_mode, scale, damping, dt, fout, pout, res):
+def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, u, v, omega, mass, inertia, e_n, e_s,
+                sigma_n, cohesion, tan_theta, stress_mode, scale, damping, dt, fout, pout, res):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
-    local floes ia[p] (A) and ib[p] (B).
+    local floes ia[p] (A) and ib[p] (B); cos_t, sin_t: the floes' headings (headings).
 
     e_n = E(1-ν)/((1+ν)(1-2ν)), e_s = E/(2(1+ν)) (Pa); sigma_n (Pa) the normal
     strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
@@ -123,10 +131,10 @@ def bond_forces(st, n, ia, ib, x, y, theta, u, v, omega, mass, inertia, e_n, e_s
     for p in range(n):
         a = ia[p]
         b = ib[p]
-        ca = math.cos(theta[a])
-        sa = math.sin(theta[a])
-        cb = math.cos(theta[b])
-        sb = math.sin(theta[b])
+        ca = cos_t[a]
+        sa = sin_t[a]
+        cb = cos_t[b]
+        sb = sin_t[b]
         nx = ca * st[p, NAX] - sa * st[p, NAY] + cb * st[p, NBX] - sb * st[p, NBY]
         ny = sa * st[p, NAX] + ca * st[p, NAY] + sb * st[p, NBX] + cb * st[p, NBY]
         nn = (nx * nx + ny * ny) ** 0.5
