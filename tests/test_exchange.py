@@ -267,3 +267,28 @@ def test_constructor_validates():
         FloeExchange(MPI.COMM_SELF, Decomposition.uniform(BOUNDS, (2, 1)), 100.0)
     with pytest.raises(ValueError, match="narrower than the halo"):
         FloeExchange(MPI.COMM_SELF, Decomposition.uniform(BOUNDS, (2, 1)), 0.6 * L)
+
+
+@pytest.mark.mpi
+def test_the_incremental_view_equals_a_full_rebuild_step_after_step(comm):
+    """FloeExchange.view reuses last step's view while the ghost selections hold and
+    rebuilds it when they change or floes migrate: always the bits of
+    local_view(owned, ghosts(owned))."""
+    f = global_field()
+    _, _, ex = setup(comm, f)
+    owned = ex.scatter_initial(f)
+    rebuilt = 0
+    for step in range(12):
+        before = ex._view
+        view, mask = ex.view(owned)
+        full, is_owned = ex.local_view(owned, ex.ghosts(owned))
+        assert_bitwise(view, full)
+        np.testing.assert_array_equal(mask, is_owned.astype(np.int8))
+        rebuilt += view is not before
+        # drift: most steps move floes a little (state only); every 4th one far
+        # enough that some cross the cut or enter a halo
+        owned.x += (2e3 if step % 4 == 3 else 1.0) * np.cos(owned.theta)
+        owned.theta += 0.01
+        owned = ex.migrate(owned)
+    if comm.Get_size() > 1:
+        assert 1 < comm.allreduce(rebuilt) < 12 * comm.Get_size()  # both paths taken
