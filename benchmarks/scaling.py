@@ -20,14 +20,13 @@ Reported on rank 0:
 
   floe-steps/s   total floes * steps / wall time of the timed steps
   us/step        wall time per step
-  comm us/step   time inside FloeExchange.ghosts + FloeExchange.migrate + the
+  comm us/step   time inside FloeExchange.view (the ghost exchange and the
+                 incremental local view) + FloeExchange.migrate + the
                  Simulation's allreduce calls (the exchange instance's methods and
                  the Simulation's communicator are wrapped by timers during the
                  timed steps), max over ranks; it includes the time a rank waits
                  for slower neighbours (load imbalance), not just transfers
   comm share     comm us/step / us/step
-  local_view     us/step merging owned and ghost floes (max over ranks), not
-                 counted as communication
   owned          owned floes per rank after the timed steps, min/max
   ghosts         ghosts per rank (last timed step), min/max
 
@@ -101,32 +100,30 @@ class TimedComm:
 
 
 class StepTimers:
-    """Timers on the exchange's ghosts / migrate / local_view and the Simulation's
-    allreduce calls, installed on the instances (nothing in pdem is changed)."""
+    """Timers on the exchange's view / migrate and the Simulation's allreduce
+    calls, installed on the instances (nothing in pdem is changed)."""
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
-        self.ghosts, self.migrate, self.allreduce, self.local_view = (
-            Timer(), Timer(), Timer(), Timer())
+        self.view, self.migrate, self.allreduce = Timer(), Timer(), Timer()
 
     def __enter__(self):
         ex, sim = self.sim.exchange, self.sim
-        ex.ghosts = self.ghosts.wrap(type(ex).ghosts.__get__(ex))
+        ex.view = self.view.wrap(type(ex).view.__get__(ex))
         ex.migrate = self.migrate.wrap(type(ex).migrate.__get__(ex))
-        ex.local_view = self.local_view.wrap(type(ex).local_view)
         self._comm = sim.comm
         sim.comm = TimedComm(sim.comm, self.allreduce)
         return self
 
     def __exit__(self, *exc) -> None:
         ex = self.sim.exchange
-        for name in ("ghosts", "migrate", "local_view"):
+        for name in ("view", "migrate"):
             vars(ex).pop(name, None)
         self.sim.comm = self._comm
 
     @property
     def comm_seconds(self) -> float:
-        return self.ghosts.seconds + self.migrate.seconds + self.allreduce.seconds
+        return self.view.seconds + self.migrate.seconds + self.allreduce.seconds
 
 
 # --------------------------------------------------------------- benchmark
@@ -149,13 +146,13 @@ def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm) -> dict
         wall = time.perf_counter() - t0
     wall = comm.allreduce(wall, op=MPI.MAX)
 
-    ghosts = timers.ghosts.last
-    mine = (sim.floes.n, 0 if ghosts is None else ghosts.n, timers.comm_seconds,
-            timers.ghosts.seconds, timers.migrate.seconds, timers.allreduce.seconds,
-            timers.allreduce.calls, timers.local_view.seconds,
-            sim.contact_stats.n_contacts)
+    last = timers.view.last  # (local view, owned mask) of the last step
+    n_ghost = 0 if last is None else int(len(last[1]) - last[1].sum())
+    mine = (sim.floes.n, n_ghost, timers.comm_seconds,
+            timers.view.seconds, timers.migrate.seconds, timers.allreduce.seconds,
+            timers.allreduce.calls, sim.contact_stats.n_contacts)
     rows = comm.allgather(mine)
-    owned, nghost, comm_s, gh_s, mig_s, red_s, red_calls, lv_s, contacts = map(
+    owned, nghost, comm_s, gh_s, mig_s, red_s, red_calls, contacts = map(
         np.asarray, zip(*rows, strict=True))
     if int(owned.sum()) != n:
         raise RuntimeError(f"owned floes sum to {int(owned.sum())}, not {n}")
@@ -163,9 +160,9 @@ def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm) -> dict
     return {
         "n": n, "ranks": comm.Get_size(), "steps": steps, "setup": setup, "wall": wall,
         "rate": n * steps / wall, "step": wall / steps,
-        "comm": comm_s.max() / steps, "ghosts_t": gh_s.max() / steps,
+        "comm": comm_s.max() / steps, "view_t": gh_s.max() / steps,
         "migrate_t": mig_s.max() / steps, "allreduce_t": red_s.max() / steps,
-        "allreduce_calls": red_calls.max() / steps, "local_view": lv_s.max() / steps,
+        "allreduce_calls": red_calls.max() / steps,
         "owned": (int(owned.min()), int(owned.max())),
         "ghosts": (int(nghost.min()), int(nghost.max())),
         "contacts": int(contacts.sum()),
@@ -182,10 +179,10 @@ def report(r: dict) -> None:
     print(f"\n== {r['n']} floes on {r['ranks']} rank(s){dims}: set-up {r['setup']:.1f} s, "
           f"{r['steps']} timed steps in {r['wall']:.2f} s, {r['contacts']} contacts")
     print(f"   {r['rate']:.3g} floe-steps/s, {us * r['step']:.0f} us/step; communication "
-          f"{us * r['comm']:.0f} us/step ({100 * r['comm'] / r['step']:.1f} %) = ghosts "
-          f"{us * r['ghosts_t']:.0f} + migrate {us * r['migrate_t']:.0f} + allreduce "
+          f"{us * r['comm']:.0f} us/step ({100 * r['comm'] / r['step']:.1f} %) = view "
+          f"{us * r['view_t']:.0f} + migrate {us * r['migrate_t']:.0f} + allreduce "
           f"{us * r['allreduce_t']:.0f} ({r['allreduce_calls']:.0f} calls/step) "
-          f"(each max over ranks); local_view {us * r['local_view']:.0f} us/step")
+          f"(each max over ranks)")
     print(f"   owned floes per rank {r['owned'][0]}..{r['owned'][1]} "
           f"(imbalance max/mean {r['owned'][1] * r['ranks'] / r['n']:.3f}), "
           f"ghosts per rank {r['ghosts'][0]}..{r['ghosts'][1]}")
