@@ -29,6 +29,7 @@ from pdem.forcing import flow_from_config
 from pdem.simulation import Simulation, TimeInterval
 
 PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
+FLOOR = 1e-5  # fractions are drawn on a log axis from 1e-4: none is drawn below it
 
 
 def needs_over_time(cfg: config.Config, t_end: float, every: float):
@@ -105,10 +106,10 @@ def figure(runs: dict, path: Path) -> None:
         for k, color in zip(np.searchsorted(t, [200.0, 800.0, t[-1]]).clip(0, len(t) - 1),
                             ("C0", "C1", "C2"), strict=True):
             now = needs[k][0]
-            ax0.plot(grid / 1e3, [(now > g).mean() for g in grid], ls, color=color,
+            ax0.plot(grid / 1e3, [max((now > g).mean(), FLOOR) for g in grid], ls, color=color,
                      label=f"ζ = {zeta:g}, t = {t[k]:.0f} s")
         for s, color in zip(PAPER_STRENGTHS, ("C0", "C1", "C2", "C3", "C4"), strict=True):
-            ax1.plot(t, [(p > s).mean() for _, p in needs], ls, color=color,
+            ax1.plot(t, [max((p > s).mean(), FLOOR) for _, p in needs], ls, color=color,
                      label=f"{s / 1e3:.0f} kPa, ζ = {zeta:g}")
     for s in PAPER_STRENGTHS:
         ax0.axvline(s / 1e3, color="0.8", lw=0.8, zorder=0)

@@ -105,3 +105,21 @@ def test_reanalysis_driver_drifts_floes_with_the_sample_files(tmp_path, capsys):
     speed = np.hypot(ds["u"].values[-1], ds["v"].values[-1])
     # 20 minutes into the spin-up under a 5-15 m/s wind: moving, slower than free drift
     assert np.all(speed > 0.01) and np.all(speed < 0.4)
+
+
+def test_bond_stress_driver_reports_the_need_of_an_intact_cover(tmp_path, capsys):
+    drv = load_driver("bond_stress")
+    out = tmp_path / "need"
+    assert drv.main(["--t-end", "60", "--every", "10", "--damping", "0", "1",
+                     "--set", "domain.n_floes=60", "--set", "domain.size=[20e3, 20e3]",
+                     "--output", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert (tmp_path / "need.png").stat().st_size > 0
+    assert text.count("ever, by the end") == 2
+    # the needs are fractions of bonds: each printed value lies in [0, 1] and a
+    # higher strength is exceeded by no more bonds than a lower one
+    for line in text.splitlines():
+        if line.strip().startswith("ever"):
+            values = [float(v) for v in line.split()[-5:]]
+            assert all(0.0 <= v <= 1.0 for v in values)
+            assert values == sorted(values, reverse=True)
