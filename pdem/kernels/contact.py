@@ -65,6 +65,21 @@ def gjk_pairs(offsets, verts, x, y, pair_i, pair_j, npairs, hit):
 
 
 @njit(cache=True)
+def _apart_along_centres(ax, ay, na, bx, by, nb, dx, dy):
+    """True when the line of centres d = (dx, dy) separates polygons A and B with a
+    margin (max over A of v·d + 1e-9 |d|² < min over B of v·d): a sufficient test
+    of no overlap (a separating axis) that costs one pass over the vertices, so
+    GJK runs only for the pairs it cannot settle. Neither answer changes a contact."""
+    amax = -1e300
+    for k in range(na):
+        amax = max(amax, ax[k] * dx + ay[k] * dy)
+    bmin = 1e300
+    for k in range(nb):
+        bmin = min(bmin, bx[k] * dx + by[k] * dy)
+    return amax + 1e-9 * (dx * dx + dy * dy) < bmin
+
+
+@njit(cache=True)
 def pair_geometry(
     offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
     known=None,
@@ -73,8 +88,9 @@ def pair_geometry(
 
     offsets, verts: CSR world vertices (m); x, y: centroids (m); u, v (m/s),
     omega (rad/s): rigid velocities; h: thickness (m). use_gjk: run the GJK
-    test before clipping, except for pairs with known[p] != 0 (in contact at the
-    last step, so GJK would only confirm it; None: no such pairs). out[p, :]
+    test before clipping (after a one-pass separating-axis test along the line of
+    centres), except for pairs with known[p] != 0 (in contact at the last step,
+    so GJK would only confirm it; None: no such pairs). out[p, :]
     receives (a_c m^2, S_x m^2, S_y m^2, G_n m^3, contact point x, y m,
     dV_c/dt m^3/s, V_c m^3); a pair without positive overlap gets a zero row and
     overlap_count[p] = 0, otherwise the overlap polygon's vertex count.
@@ -98,6 +114,9 @@ def pair_geometry(
         na = _load(offsets, verts, i, ox, oy, ax, ay)
         nb = _load(offsets, verts, j, ox, oy, bx, by)
         skip = known is not None and known[p] != 0
+        if use_gjk and not skip and _apart_along_centres(ax, ay, na, bx, by, nb,
+                                                         x[j] - ox, y[j] - oy):
+            continue
         if use_gjk and not skip and not gjk_overlap(ax, ay, na, bx, by, nb):
             continue
         m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
