@@ -290,5 +290,6 @@ def test_the_incremental_view_equals_a_full_rebuild_step_after_step(comm):
         owned.x += (2e3 if step % 4 == 3 else 1.0) * np.cos(owned.theta)
         owned.theta += 0.01
         owned = ex.migrate(owned)
-    if comm.Get_size() > 1:
-        assert 1 < comm.allreduce(rebuilt) < 12 * comm.Get_size()  # both paths taken
+    # one rank: built once, then updated in place; more: both paths taken
+    total = comm.allreduce(rebuilt)
+    assert total == 1 if comm.Get_size() == 1 else 1 < total < 12 * comm.Get_size()
