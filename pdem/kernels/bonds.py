@@ -32,22 +32,6 @@ SIG_N, SIG_S, FAILED, BROKE_END, ENERGY, BDTC = range(NBOUT)
 
 
 @njit(cache=True)
-def locate(gid, n, keys, nkeys, out):
-    """out[k] = index of keys[k] in the increasing gid[:n], or -1 (binary search)."""
-    for k in range(nkeys):
-        g = keys[k]
-        lo = 0
-        hi = n
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if gid[mid] < g:
-                lo = mid + 1
-            else:
-                hi = mid
-        out[k] = lo if (lo < n and gid[lo] == g) else -1
-
-
-@njit(cache=True)
 def headings(theta, n, cos_t, sin_t):
     """cos_t[i], sin_t[i] = cos, sin of the heading theta[i] (rad), for i < n."""
     for i in range(n):
