@@ -297,15 +297,15 @@ class Simulation:
         return self._reduce_min(min(t.dt_max, t.dt_safety * crit))
 
     def _next_dt(self) -> float:
-        """dt_safety × the smallest critical step of the contacts and of the contacts
-        that candidate pairs could form (see pdem.kernels.forces), at most dt_max and
-        at most twice the last step."""
+        """This rank's bound on the next step: dt_safety × the smallest critical step
+        of the contacts and of the contacts that candidate pairs could form (see
+        pdem.kernels.forces), at most dt_max and at most twice the last step. The
+        minimum over ranks rides on the step's one flag reduction (_check)."""
         t = self.config.time
         if t.dt:
             return float(t.dt)
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
-        dt = min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
-        return self._reduce_min(dt)
+        return min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
 
     # ------------------------------------------------------------------ step
 
@@ -392,7 +392,7 @@ class Simulation:
             bad = -3  # floes overlap too deeply
         elif bad < 0 and ratio > t.fault_move_fraction:
             bad = -2  # a floe moved too far
-        self._check(bad, fx, mz)
+        dt_next = self._check(bad, fx, mz, self._next_dt())
         self.time += dt
         self.iteration += 1
         if self.exchange is not None:
@@ -404,7 +404,7 @@ class Simulation:
             self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
-        self.dt = self._next_dt()
+        self.dt = dt_next
 
     def _rebalance_if_due(self) -> bool:
         """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
@@ -432,16 +432,18 @@ class Simulation:
             ex.redecompose(new)
         return bool(record["rebalanced"])
 
-    def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray) -> None:
+    def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray, dt_next: float) -> float:
         """Stop every rank when any rank's state became non-finite. The same reduction
-        agrees on a pending stop signal and a due wall-clock checkpoint (one
-        collective per step for all three)."""
+        agrees on a pending stop signal, a due wall-clock checkpoint and the next time
+        step (the minimum of the ranks' dt_next, returned): one collective per step
+        for all four."""
         ck = self._ckpt
         wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
                         >= ck["wall"])
         # fault kinds, the most severe wins: 3 non-finite, 2 overlap, 1 moved too far
         kind = 3 if bad >= 0 else {-3: 2, -2: 1}.get(bad, 0)
-        flags = np.array([kind, self._stop_signal != 0, wall_due], dtype=np.int64)
+        # all small integers or a negated step: exact in float64, and MAX of -dt is -min dt
+        flags = np.array([kind, self._stop_signal != 0, wall_due, -dt_next], dtype=np.float64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
 
@@ -453,6 +455,7 @@ class Simulation:
             self._fail_overlap()
         if flags[0]:
             self._fail(bad, fx, mz)
+        return float(-flags[3])
 
     # ------------------------------------------------------------ checkpoints
 
