@@ -212,7 +212,7 @@ def state_nbytes(sim: Simulation) -> dict[str, int]:
         "floes": list(vars(sim.floes).values()),
         "simulation work arrays": list(vars(sim).values()),
         "mechanics buffers": [*mech.buf._a.values(), *vars(mech.cells).values(),
-                              *vars(mech).values()],
+                              *vars(mech.cells.cells).values(), *vars(mech).values()],
         "pair tables": [*vars(mech.pairs).values(), *vars(mech.wall_pairs).values()],
     }
     seen: set[int] = set()
@@ -341,7 +341,7 @@ def bench(n: int, steps: int, repeat: int, dt: float, cost: tuple[float, float])
 
     st = sim.contact_stats
     f = sim.floes
-    pi, pj = sim.mechanics.cells.pairs(f.x, f.y, f.radius)
+    pi, pj = sim.mechanics.cells.pairs(f.x, f.y, f.radius, f.gid)
     res = Result(
         n=n, pairs=len(pi), contacts=st.n_contacts, wall_contacts=st.n_wall_contacts,
         dt_critical=st.dt_critical, steps=steps, plain=plain, trials=trials,

@@ -1,11 +1,13 @@
-"""Paper §3.2: ridging of a loose pack driven by a uniform wind against the lower wall.
+"""Paper §3.2: ridging of a packed field driven by a uniform wind against the lower wall.
 
-A 100 km basin with walls on all four sides, 1,000 Voronoi floes of 1 m ice each
-shrunk by 5 % about its centroid (concentration 0.9025), no current, a uniform
-5 m/s wind toward the lower wall (direction 270 deg), 14,000 s, with the
-floe-scale contact calibration of the ``ridging`` preset (contact.energy_length
-= 30 m, contact.k_r = 2.75e4 N/m^3). A ridge is a contact (floe-floe or
-floe-wall) with a ridged volume V_p > 0.
+A 100 km basin with walls on all four sides, 1,000 Voronoi floes of 1 m ice that
+fill it (the Voronoi cut of the square, as Table 2's 1,000 x 10 km^2), no current,
+a uniform 5 m/s wind toward the lower wall (direction 270 deg), 14,000 s, with
+§3.2's floe-scale contact calibration of the ``ridging`` preset (docs/model.md §7:
+contact.energy_length = 30 m, contact.k_r = 1e3 N/m^3, a ridging pressure of 1 kPa
+below the wind's 3.2 kN/m load over the basin, and contact.k_np = k_r/16 as in
+Table 2). A ridge is a contact (floe-floe or floe-wall) with a ridged volume
+V_p > 0.
 
 Writes ``<output>.h5`` and the figures ``<output>_fig9.png`` (Fig. 9: the cover
 with its ridges at 1,000, 5,000, 10,000 and 14,000 s, or the snapshots nearest

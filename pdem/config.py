@@ -70,6 +70,10 @@ class Contact:
     mindlin_kappa: float = _f(1.5, "1", "Mindlin exponent kappa", 1.0)
     k_s: float = _nonneg(1e7, "N/m^kappa", "tangential (Mindlin) stiffness")
     ridging: bool = _f(True, "-", "use the plastic ridging branch (15)")
+    verlet_skin: float = _nonneg(0.05, "1", "broad-phase skin as a fraction of the largest "
+                                 "bounding radius: candidate pairs are reused until a floe "
+                                 "moves half of it (0: a fresh cell list every step); any "
+                                 "value gives the same results")
     energy_length: float | None = _pos(None, "m", "length l in omega = k_ne l^(4-3m) V^m; "
                                        "unset or 0 = contact thickness h", zero_is_none=True)
 
@@ -238,10 +242,16 @@ def _collision():
 FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4)
 
 
+#: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the
+#: start under a 5 m/s wind, so the ridging pressure k_r h (1 kPa for 1 m ice) must lie
+#: below the wind's load over the basin (3.2 kN/m); k_np keeps Table 2's k_np/k_r = 1/16.
+RIDGING_CONTACT = FIELD_CONTACT | dict(k_r=1e3, k_np=62.5)
+
+
 def _ridging():
-    return Config(name="ridging", contact=Contact(**FIELD_CONTACT),
+    return Config(name="ridging", contact=Contact(**RIDGING_CONTACT),
                   wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
-                  domain=Domain(shrink=0.05),
+                  domain=Domain(shrink=0.0),
                   time=Time(t_end=14000.0), output=Output(path="output/ridging.h5"))
 
 
@@ -250,7 +260,10 @@ def _shear():
                   bond=Bond(enabled=True, stress_scale=40.0, damping_ratio=1.0),
                   wind=Flow(kind="shear", speed=10.0, direction_deg=0.0),
                   domain=Domain(walls=("left", "right")),
-                  time=Time(t_end=10000.0), output=Output(path="output/shear.h5"))
+                  # half the stability limit: the statistics are those of 0.1-0.2
+                  # (docs/model.md §5), at 2-4 times fewer steps
+                  time=Time(t_end=10000.0, dt_safety=0.5),
+                  output=Output(path="output/shear.h5"))
 
 
 def _reanalysis():

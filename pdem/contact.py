@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdem.kernels.broadphase import cell_list_pairs, grid_extent
+from pdem.kernels.broadphase import cell_list_pairs, grid_extent, moved_beyond, touching_pairs
 from pdem.kernels.contact import AREA, CPX, CPY, DVDT, GN, NCOL, SX, SY, VOL, pair_geometry
 from pdem.kernels.contact import clip_pair as _clip_pair
 
@@ -60,6 +60,76 @@ class CellList:
                 return self.pair_i[:count], self.pair_j[:count]
             self.pair_i = np.empty(count + count // 2, dtype=np.int64)
             self.pair_j = np.empty(count + count // 2, dtype=np.int64)
+
+
+class VerletList:
+    """Candidate pairs kept across steps (a Verlet list with a skin).
+
+    The list holds the pairs whose bounding circles come within a skin s of each
+    other, s = skin_fraction × the largest bounding radius at the build (m), found
+    by a CellList over radii r + s/2. While no floe has moved more than s/2 since
+    the build and the floe set (n and the gid order) is the same, every pair that
+    touches now is in the list, and each step filters it to exactly the pairs a
+    fresh CellList would give, in the same (i, j) order: the results are the same
+    bits for any skin. skin_fraction = 0: a fresh CellList every step.
+    """
+
+    def __init__(self, skin_fraction: float = 0.0) -> None:
+        if not skin_fraction >= 0.0:
+            raise ValueError(f"skin_fraction must be >= 0, got {skin_fraction!r}")
+        self.skin_fraction = float(skin_fraction)
+        self.skin = 0.0
+        self.cells = CellList()
+        self.n = -1
+        self.m = 0
+        self.builds = 0
+        self.gid0 = np.empty(0, dtype=np.int64)
+        self.x0 = np.empty(0)
+        self.y0 = np.empty(0)
+        self.r_skin = np.empty(0)
+        self.list_i = np.empty(0, dtype=np.int64)
+        self.list_j = np.empty(0, dtype=np.int64)
+        self.out_i = np.empty(0, dtype=np.int64)
+        self.out_j = np.empty(0, dtype=np.int64)
+
+    def _valid(self, x: np.ndarray, y: np.ndarray, gid: np.ndarray, n: int) -> bool:
+        return (n == self.n and np.array_equal(gid[:n], self.gid0[:n])
+                and not moved_beyond(x, y, self.x0, self.y0, n, 0.5 * self.skin * (1 - 1e-9)))
+
+    def _build(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
+               n: int) -> None:
+        if self.x0.shape[0] < n:
+            cap = n + n // 4
+            self.gid0 = np.empty(cap, dtype=np.int64)
+            self.x0, self.y0, self.r_skin = np.empty(cap), np.empty(cap), np.empty(cap)
+        self.skin = self.skin_fraction * float(r[:n].max())
+        self.gid0[:n] = gid[:n]
+        self.x0[:n] = x[:n]
+        self.y0[:n] = y[:n]
+        np.add(r[:n], 0.5 * self.skin, out=self.r_skin[:n])
+        li, lj = self.cells.pairs(self.x0[:n], self.y0[:n], self.r_skin[:n], n)
+        m = len(li)
+        if self.list_i.shape[0] < m:
+            cap = m + m // 4
+            self.list_i, self.list_j = (np.empty(cap, dtype=np.int64) for _ in range(2))
+            self.out_i, self.out_j = (np.empty(cap, dtype=np.int64) for _ in range(2))
+        self.list_i[:m] = li
+        self.list_j[:m] = lj
+        self.n, self.m = n, m
+        self.builds += 1
+
+    def pairs(self, x: np.ndarray, y: np.ndarray, r: np.ndarray,
+              gid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate pairs (i < j, sorted) of the floes with centres x, y (m), bounding
+        radii r (m) and global ids gid: the CellList pairs, as views into arrays the
+        caller may overwrite until the next call."""
+        n = len(x)
+        if self.skin_fraction == 0.0 or n < 2:
+            return self.cells.pairs(x, y, r, n)
+        if not self._valid(x, y, gid, n):
+            self._build(x, y, r, gid, n)
+        k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
+        return self.out_i[:k], self.out_j[:k]
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pdem.config import Config
-from pdem.contact import CellList
+from pdem.contact import VerletList
 from pdem.floes import FloeSet
 from pdem.kernels.bonds import drop_bonded
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
@@ -58,7 +58,7 @@ class ContactMechanics:
         self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
                        bool(c.ridging), float(c.energy_length or 0.0))
         self.walls = walls
-        self.cells = CellList()
+        self.cells = VerletList(c.verlet_skin)
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
@@ -87,7 +87,7 @@ class ContactMechanics:
         self._owned = owned
         verts = self.buf.get("verts", f.offsets[-1], cols=2)
         csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
-        pi, pj = self.cells.pairs(f.x, f.y, f.radius)
+        pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
         npair = len(pi)
         ordered = orient_pairs(f.gid, pi, pj, npair)
         if not ordered:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from pdem.contact import CellList
+from pdem.contact import CellList, VerletList
 
 
 def brute_force(x, y, r):
@@ -50,3 +50,38 @@ def test_touching_circles_are_candidates():
     r = np.ones(3)
     pi, pj = CellList().pairs(x, y, r)
     assert list(zip(pi.tolist(), pj.tolist(), strict=True)) == [(0, 1)]
+
+
+@pytest.mark.parametrize("skin_fraction", [0.0, 0.02, 0.3])
+def test_verlet_list_gives_the_fresh_pairs_every_step(skin_fraction):
+    """Floes random-walking, the floe set reordered and shrunk now and then: every
+    step the Verlet list's pairs are the brute-force pairs, in order, while it is
+    rebuilt only when a floe has moved half the skin or the floe set changed."""
+    rng = np.random.default_rng(7)
+    n = 400
+    x, y = rng.uniform(0, 200.0, (2, n))
+    r = rng.uniform(4.0, 7.0, n)
+    gid = np.arange(n)
+    vl = VerletList(skin_fraction)
+    for step in range(300):
+        x += rng.normal(0.0, 0.05, len(x))
+        y += rng.normal(0.0, 0.05, len(x))
+        if step in (100, 200):  # a migration: another floe set and order
+            keep = rng.permutation(len(x))[: len(x) - 20]
+            x, y, r, gid = x[keep], y[keep], r[keep], gid[keep]
+        pi, pj = vl.pairs(x, y, r, gid)
+        bi, bj = brute_force(x, y, r)
+        np.testing.assert_array_equal(pi, bi)
+        np.testing.assert_array_equal(pj, bj)
+        pi[:] = -1  # the caller may overwrite the pairs it was given
+    if skin_fraction == 0.0:
+        assert vl.builds == 0
+    elif skin_fraction == 0.3:  # skin 2.1 m: the fastest of 400 walkers needs ~40 steps
+        assert 3 <= vl.builds <= 30  # to move 1.05 m (10 builds here)
+    else:  # skin 0.14 m, about one step's move: rebuilt (nearly) every step
+        assert vl.builds > 100
+
+
+def test_verlet_list_rejects_a_negative_skin():
+    with pytest.raises(ValueError, match="skin_fraction must be >= 0"):
+        VerletList(-0.1)

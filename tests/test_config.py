@@ -47,11 +47,15 @@ def test_ridging_preset_is_table_2():
     assert r.domain.size == (100e3, 100e3) and r.domain.layout == "voronoi"
     assert r.wind.kind == "uniform" and r.wind.speed == 5.0 and r.wind.direction_deg == 270.0
     assert r.current.speed == 0.0
-    # Table 2, except the documented floe-scale calibration (docs/model.md §7).
-    assert (r.contact.k_ne, r.contact.k_np, r.contact.eta) == (1e7, 5e5, 5e6)
-    assert (r.contact.k_r, r.contact.energy_length) == (2.75e4, 30.0)
+    # Table 2, except the documented floe-scale calibration (docs/model.md §7): the
+    # ridging pressure k_r h below the wind's load over the basin, k_np/k_r as in Table 2
+    assert (r.contact.k_ne, r.contact.eta) == (1e7, 5e6)
+    assert (r.contact.k_r, r.contact.k_np, r.contact.energy_length) == (1e3, 62.5, 30.0)
+    assert r.contact.k_np / r.contact.k_r == C.Contact().k_np / C.Contact().k_r
+    tau_a = r.drag.rho_a * r.drag.c_a * r.wind.speed ** 2  # Pa
+    assert r.contact.k_r * r.ice.thickness < tau_a * r.domain.size[1] / r.ice.thickness
     assert C.Contact().k_r == 8e6 and C.Contact().energy_length is None  # Table 2 literally
-    assert r.domain.shrink == 0.05
+    assert r.domain.shrink == 0.0  # the Voronoi cut of the square: 1000 x 10 km^2 fill it
     assert (r.drag.c_a, r.drag.c_w, r.drag.rho_a, r.drag.rho_w) == (0.001, 0.005, 1.293, 1000.0)
     assert r.drag.enabled and r.ice.thickness == 1.0
     assert r.time.t_end == 14000.0
@@ -61,7 +65,12 @@ def test_ridging_preset_is_table_2():
 
 def test_shear_preset_is_section_3_3():
     s, r = C.preset("shear"), C.preset("ridging")
-    assert (s.contact, s.drag, s.ice) == (r.contact, r.drag, r.ice)  # "as in Table 2"
+    assert (s.drag, s.ice) == (r.drag, r.ice)  # "as in Table 2"
+    # the contact law as §3.2's but for the ridging strength, which §3.3's statements
+    # bound from above (docs/model.md §7); Hibler's P* for 1 m ice
+    assert (s.contact.k_ne, s.contact.eta, s.contact.energy_length) == (
+        r.contact.k_ne, r.contact.eta, r.contact.energy_length)
+    assert (s.contact.k_r, s.contact.k_np) == (2.75e4, 5e5)
     assert s.domain.n_floes == 1000 and s.domain.size == (100e3, 100e3)
     assert s.bond.enabled and s.bond.sigma_n == 50e3 and 30e3 <= s.bond.sigma_n <= 110e3
     assert s.bond.cohesion_ratio == 2.0 and s.bond.tan_theta == 0.3
@@ -70,6 +79,7 @@ def test_shear_preset_is_section_3_3():
     assert s.current.speed == 0.0
     assert s.domain.walls == ("left", "right")
     assert s.time.t_end == 10000.0
+    assert s.time.dt_safety == 0.5 and r.time.dt_safety == C.Time().dt_safety == 0.2
 
 
 def test_presets_are_valid_and_fresh():

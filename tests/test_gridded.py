@@ -207,7 +207,7 @@ def test_a_uniform_wind_file_gives_the_in_memory_trajectories(tmp_path):
                             "x": ("x", gx, {"units": "m"}), "y": ("y", gy, {"units": "m"})})
     ds.to_netcdf(tmp_path / "uni.nc")
     cfg = config.apply_overrides(config.preset("ridging"), [
-        "domain.n_floes=60", "domain.size=[30e3,30e3]", "time.t_end=600",
+        "domain.n_floes=60", "domain.size=[30e3,30e3]", "domain.shrink=0.05", "time.t_end=600",
         "wind.kind=file", f"wind.path={tmp_path / 'uni.nc'}", "wind.speed=0",
         f"geo.start_date={START}", "geo.origin_lonlat=[0.0,80.0]"])
     from pdem import cases

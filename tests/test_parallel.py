@@ -18,6 +18,11 @@ from pdem.simulation import Simulation
 
 STATE = ("x", "y", "theta", "u", "v", "omega")
 
+# The shear preset's ridging law (P*, the literal k_np): these small packed fields are
+# squeezed by a 10 m/s wind, which §3.2's weaker law would let overlap past the fault
+# limit (docs/model.md §7).
+P_STAR = ["contact.k_r=2.75e4", "contact.k_np=5e5"]
+
 
 def packed_field(n=1000, side=300.0, seed=3):
     """A packed Voronoi field of small floes, jittered so neighbours overlap, moving fast
@@ -57,7 +62,7 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm, mpi_tmp_path):
     size = comm.Get_size()
     side = 300.0
     cfg = config.apply_overrides(config.preset("ridging"),
-                                 ["drag.coriolis=true", "parallel.debug=true"])
+                                 [*P_STAR, "drag.coriolis=true", "parallel.debug=true"])
     box = walls.box((0.0, 0.0, side, side))
     wind = ShearFlow(10.0, 0.0, side)
     steps = 500
@@ -120,7 +125,8 @@ def test_load_balance_moves_the_cut_and_keeps_the_bits(comm):
     size = comm.Get_size()
     side = 300.0
     cfg = config.apply_overrides(config.preset("ridging"),
-                                 ["parallel.rebalance_every=5", "parallel.imbalance_threshold=0.1",
+                                 [*P_STAR, "parallel.rebalance_every=5",
+                                  "parallel.imbalance_threshold=0.1",
                                   # squeezed on purpose (below): no overlap fault
                                   "time.fault_overlap_fraction=100"])
     box = walls.box((0.0, 0.0, side, side))
@@ -170,7 +176,7 @@ def test_contacts_on_p_ranks_are_the_contacts_on_one(comm, seed):
     floes.x += rng.normal(0.0, 0.5, floes.n)
     floes.y += rng.normal(0.0, 0.5, floes.n)
     floes.theta += rng.normal(0.0, 0.02, floes.n)
-    cfg = config.preset("ridging")
+    cfg = config.apply_overrides(config.preset("ridging"), P_STAR)
     box = walls.box((0.0, 0.0, side, side))
 
     def contacts(f, owned=None):

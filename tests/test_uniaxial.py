@@ -13,12 +13,14 @@ from pdem.output import open_table, table_at
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# The ridging preset (5 m/s wind toward y = 0, shrink 0.05, floe-scale contact law) on a
-# 40 km basin of 150 floes (about the preset's mean floe area). The pack drifts at a few
-# cm/s; the first floes reach the lower wall after ~2,000 s and the first floe-floe
-# ridges form after ~5,000 s, so 6,000 s shows both (about 30 s on one core).
+# The ridging preset (a packed Voronoi field, floe-scale contact law) on a 40 km basin
+# of 150 floes (about the preset's mean floe area). The wind is raised so that its load
+# over the basin, tau_a L, is the full 100 km basin's at 5 m/s: that load against the
+# ridging pressure k_r h is what decides where and how fast the pack ridges. 3,000 s
+# show the early burst and the slowing after it (about 30 s on one core).
 SIZE = 40e3
-T_END = 6000.0
+T_END = 3000.0
+WIND = 5.0 * (100e3 / SIZE) ** 0.5
 
 
 def load_driver(name):
@@ -32,7 +34,7 @@ def load_driver(name):
 def short_run(tmp_path_factory):
     cfg = config.apply_overrides(config.preset("ridging"), [
         "domain.n_floes=150", f"domain.size=[{SIZE!r}, {SIZE!r}]", f"time.t_end={T_END!r}",
-        "output.snapshot_interval=1000"])
+        f"wind.speed={WIND!r}", "output.snapshot_interval=1000"])
     path = tmp_path_factory.mktemp("uniaxial") / "short.h5"
     rec = run(cfg, output=path, driver="test_uniaxial")
     return rec, path
@@ -53,13 +55,19 @@ def test_ridges_form_against_the_lower_wall_and_grow(short_run):
     between = gid_b >= 0
     assert between.any()
     assert y[between].mean() < 0.5 * SIZE
-    # the ridge count grows from nothing
+    # the ridge count grows from the start (Fig. 10) ...
     t = np.array([r["time"] for r in rec])
     n = np.array([r["n_ridges"] for r in rec])
     assert n[0] == 0
-    half = n[np.argmin(np.abs(t - 0.5 * T_END))]
-    assert n[-1] > half >= 0
-    assert n[-1] > n[: len(n) // 2].mean()
+    assert n[np.searchsorted(t, 100.0)] > 0
+    # ... and its growth rate falls later: the pack ridges where the wind's load
+    # exceeds the ridging pressure, and the hardening k_np V_p stops each ridge
+    def grown(t0, t1):
+        return n[np.searchsorted(t, t1)] - n[np.searchsorted(t, t0)]
+
+    third = T_END / 3
+    assert grown(0.0, third) > 2 * grown(2 * third, T_END - 1e-9) >= 0
+    assert grown(third, 2 * third) > 0
 
 
 def test_figure_times_and_nearest_snapshots():

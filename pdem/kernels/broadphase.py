@@ -99,3 +99,34 @@ def cell_list_pairs(x, y, r, n, rmax, x0, y0, cell, ncx, ncy, start, cell_of, sx
                     b -= 1
                 out_j[b + 1] = v
     return count
+
+
+@njit(cache=True)
+def moved_beyond(x, y, x0, y0, n, limit):
+    """True when any of floes 0..n-1 is more than `limit` (m) from (x0, y0)."""
+    lim2 = limit * limit
+    for i in range(n):
+        dx = x[i] - x0[i]
+        dy = y[i] - y0[i]
+        if dx * dx + dy * dy > lim2:
+            return True
+    return False
+
+
+@njit(cache=True)
+def touching_pairs(li, lj, m, x, y, r, out_i, out_j):
+    """Copy to out_i, out_j the pairs of li, lj[:m] whose bounding circles overlap or
+    touch now, with the arithmetic of cell_list_pairs (so the same pairs, in the
+    same order); returns their number."""
+    count = 0
+    for p in range(m):
+        i = li[p]
+        j = lj[p]
+        dx = x[i] - x[j]
+        dy = y[i] - y[j]
+        rr = r[i] + r[j]
+        if dx * dx + dy * dy <= rr * rr:
+            out_i[count] = i
+            out_j[count] = j
+            count += 1
+    return count
