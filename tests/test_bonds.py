@@ -30,7 +30,7 @@ def bond_config(*sets):
     cfg = config.preset("shear")
     return config.apply_overrides(cfg, ["bond.sigma_n=50e3", "bond.cohesion_ratio=2",
                                         "bond.stress_scale=1", "bond.damping_ratio=0",
-                                        "bond.tan_theta=0.3", *sets])
+                                        "bond.tan_theta=0.3", "time.dt_safety=0.2", *sets])
 
 
 def moduli(cfg):
