@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdem.kernels.broadphase import cell_list_pairs, grid_extent, moved_beyond, touching_pairs
+from pdem.kernels.broadphase import cell_list_pairs, grid_extent, list_still_valid, touching_pairs
 from pdem.kernels.contact import AREA, CPX, CPY, DVDT, GN, NCOL, SX, SY, VOL, pair_geometry
 from pdem.kernels.contact import clip_pair as _clip_pair
 
@@ -93,8 +93,8 @@ class VerletList:
         self.out_j = np.empty(0, dtype=np.int64)
 
     def _valid(self, x: np.ndarray, y: np.ndarray, gid: np.ndarray, n: int) -> bool:
-        return (n == self.n and np.array_equal(gid[:n], self.gid0[:n])
-                and not moved_beyond(x, y, self.x0, self.y0, n, 0.5 * self.skin * (1 - 1e-9)))
+        return n == self.n and list_still_valid(x, y, gid, self.x0, self.y0, self.gid0, n,
+                                                0.5 * self.skin * (1 - 1e-9))
 
     def _build(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
                n: int) -> None:

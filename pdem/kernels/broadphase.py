@@ -102,15 +102,18 @@ def cell_list_pairs(x, y, r, n, rmax, x0, y0, cell, ncx, ncy, start, cell_of, sx
 
 
 @njit(cache=True)
-def moved_beyond(x, y, x0, y0, n, limit):
-    """True when any of floes 0..n-1 is more than `limit` (m) from (x0, y0)."""
+def list_still_valid(x, y, gid, x0, y0, gid0, n, limit):
+    """True while floes 0..n-1 are the floes of the build (gid == gid0) and none is
+    more than `limit` (m) from its position (x0, y0) then."""
     lim2 = limit * limit
     for i in range(n):
+        if gid[i] != gid0[i]:
+            return False
         dx = x[i] - x0[i]
         dy = y[i] - y0[i]
         if dx * dx + dy * dy > lim2:
-            return True
-    return False
+            return False
+    return True
 
 
 @njit(cache=True)
