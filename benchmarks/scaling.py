@@ -50,13 +50,14 @@ from pdem.simulation import Simulation
 # ------------------------------------------------------------------- set-up
 
 
-def make_simulation(n: int, dt: float, skin: float, comm) -> Simulation:
+def make_simulation(n: int, dt: float, skin: float, comm, sets: tuple[str, ...] = ()
+                    ) -> Simulation:
     """The ridging preset with a fixed step, walls on all four sides, wind toward -y,
-    the field split over the ranks of comm."""
+    the field split over the ranks of comm; sets: further KEY=VALUE overrides."""
     side = float(np.sqrt(n * MEAN_AREA))
     cfg = config.apply_overrides(config.preset("ridging"), [
         f"time.dt={dt!r}", f"domain.size=[{side!r}, {side!r}]",
-        f"parallel.halo_skin={skin!r}"])
+        f"parallel.halo_skin={skin!r}", *sets])
     owned, exchange = decompose(packed_floes(n), cfg, comm)
     return Simulation(owned, cfg, walls=walls.box((0.0, 0.0, side, side)),
                       wind=UniformFlow(0.0, -5.0), exchange=exchange)
@@ -129,10 +130,11 @@ class StepTimers:
 # --------------------------------------------------------------- benchmark
 
 
-def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm) -> dict:
+def bench(n: int, steps: int, warmup: int, dt: float, skin: float, comm,
+          sets: tuple[str, ...] = ()) -> dict:
     """Build, warm up and time one field; the figures gathered on every rank."""
     t0 = time.perf_counter()
-    sim = make_simulation(n, dt, skin, comm)
+    sim = make_simulation(n, dt, skin, comm, sets)
     setup = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
     for _ in range(warmup):
         sim.step()
@@ -222,6 +224,9 @@ def main() -> None:
                     help="parallel.halo_skin, m (default 100)")
     ap.add_argument("--baseline", type=float, default=None, metavar="FLOE_STEPS_PER_S",
                     help="1-rank floe-steps/s of the same field, to print the efficiency")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a parameter of the field, e.g. --set contact.verlet_skin=0 "
+                         "(repeatable)")
     args = ap.parse_args()
     if args.steps < 1 or args.warmup < 1 or not args.dt > 0:
         ap.error("--steps and --warmup must be >= 1 and --dt > 0")
@@ -235,10 +240,10 @@ def main() -> None:
         lib = " ".join(MPI.Get_library_version().split()[:3]).rstrip(",")
         print(f"{p} rank(s), {MPI.Get_processor_name()}, {lib}"
               f"; {kind}; {args.warmup} warm-up + {args.steps} timed steps, dt {args.dt:g} s, "
-              f"halo skin {args.skin:g} m", flush=True)
+              f"halo skin {args.skin:g} m" + "".join(f"; {kv}" for kv in args.set), flush=True)
     rows = []
     for n in sizes:
-        rows.append(bench(n, args.steps, args.warmup, args.dt, args.skin, comm))
+        rows.append(bench(n, args.steps, args.warmup, args.dt, args.skin, comm, tuple(args.set)))
         if rank0:
             report(rows[-1])
     if rank0:
