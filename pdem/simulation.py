@@ -632,5 +632,7 @@ class Simulation:
                 bar.set_postfix_str(f"{rate:.0f} steps/s, dt {self.dt:.3g} s", refresh=False)
 
     def diagnostics(self) -> dict[str, float | int]:
-        """The current diagnostics record (see pdem.diagnostics)."""
+        """The current diagnostics record (see pdem.diagnostics). Collective on a
+        decomposed run: every rank must call it (the sums and counts are reduced
+        over the ranks), or the ranks' collectives stop matching and the run hangs."""
         return diagnostics.record(self)
