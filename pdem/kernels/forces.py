@@ -18,6 +18,8 @@ V the contact volume (m^3) and S = |S_n| (m^2):
   δ_n = V/(h L_r) the mean overlap width and L_r = S/h the contact length.
 """
 
+import math
+
 from numba import njit
 
 from pdem.kernels.contact import AREA, CPX, CPY, DVDT, SX, SY, VOL
@@ -232,6 +234,8 @@ def _critical_step(k, c_d, inv_m):
     c_d (N s/m) and effective inverse mass inv_m (1/kg)."""
     if k > 0.0:
         w0 = (k * inv_m) ** 0.5
+        if c_d == 0.0:  # the same value as below, without its two square roots
+            return 2.0 / w0
         zeta = 0.5 * c_d * (inv_m / k) ** 0.5
         return 2.0 / w0 * ((1.0 + zeta * zeta) ** 0.5 - zeta)
     if c_d > 0.0:
@@ -240,31 +244,41 @@ def _critical_step(k, c_d, inv_m):
 
 
 @njit(cache=True)
-def _approach_step(h, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell,
-                   reach_dt):
+def _approach_constants(h, k_ne, k_r, m, ridging, ell):
+    """The per-thickness constants of _approach_step: kh = k_ne l^(4-3m) (l = ell,
+    or h when ell = 0) and the yield volume V_y (m^3; inf without ridging), where
+    m kh V^(m-1) = k_r h."""
+    lh = ell if ell > 0.0 else h
+    kh = k_ne * lh ** (4.0 - 3.0 * m)
+    v_yield = math.inf
+    if ridging:
+        if m == 3.0:
+            v_yield = (k_r * h / (3.0 * kh)) ** 0.5
+        elif m > 1.0:
+            v_yield = (k_r * h / (m * kh)) ** (1.0 / (m - 1.0))
+    return kh, v_yield
+
+
+@njit(cache=True)
+def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
     """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
 
     The deepest contact volume they can reach, V_max, takes all their relative
-    kinetic energy into elastic energy (k_ne l^(4-3m) V^m = ½ v² / inv_m), or
-    stops at the yield volume, where m k_ne l^(4-3m) V^(m-1) = k_r h, while
-    ridging; the contact surface is at most s (m^2); l = ell, or h when ell = 0.
-    Within the next step (at most reach_dt s; 0: no limit) a contact that forms
-    grows by at most speed × reach_dt in width, so V_max <= speed reach_dt s: an
-    existing contact's own step then takes over (docs/model.md §5).
+    kinetic energy into elastic energy (kh V^m = ½ v² / inv_m, kh = k_ne l^(4-3m)),
+    or stops at the yield volume v_yield while ridging (_approach_constants); the
+    contact surface is at most s (m^2). Within the next step (at most reach_dt s;
+    0: no limit) a contact that forms grows by at most speed × reach_dt in width,
+    so V_max <= speed reach_dt s: an existing contact's own step then takes over
+    (docs/model.md §5).
     """
     e = 0.5 * speed * speed / inv_m
     if e <= 0.0:
         return 1e300
-    lh = ell if ell > 0.0 else h
-    kh = k_ne * lh ** (4.0 - 3.0 * m)
     if m == 3.0:
         v_max = (e / kh) ** (1.0 / 3.0)
-        if ridging:
-            v_max = min(v_max, (k_r * h / (3.0 * kh)) ** 0.5)
     else:
         v_max = (e / kh) ** (1.0 / m)
-        if ridging and m > 1.0:
-            v_max = min(v_max, (k_r * h / (m * kh)) ** (1.0 / (m - 1.0)))
+    v_max = min(v_max, v_yield)
     if reach_dt > 0.0:
         v_max = min(v_max, speed * reach_dt * s)
     width = v_max / s
@@ -278,8 +292,12 @@ def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, ome
                        k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
-    the contact surface is bounded by the smaller bounding diameter times h."""
+    the contact surface is bounded by the smaller bounding diameter times h. The
+    per-thickness constants are recomputed only when the thickness changes."""
     best = 1e300
+    h_last = -1.0
+    kh = 0.0
+    v_yield = 0.0
     for p in range(npairs):
         i = pi[p]
         j = pj[p]
@@ -287,17 +305,23 @@ def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, ome
         dv = v[i] - v[j]
         speed = (du * du + dv * dv) ** 0.5 + abs(omega[i]) * r[i] + abs(omega[j]) * r[j]
         hc = min(h[i], h[j])
+        if hc != h_last:
+            kh, v_yield = _approach_constants(hc, k_ne, k_r, m, ridging, ell)
+            h_last = hc
         s = hc * 2.0 * min(r[i], r[j])
         inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
                  + r[j] * r[j] / inertia[j])
-        best = min(best, _approach_step(hc, s, inv_m, speed, k_ne, k_np, k_r, eta, m, kappa,
-                                        k_s, ridging, ell, reach_dt))
+        best = min(best, _approach_step(hc, s, inv_m, speed, kh, v_yield, m, kappa, k_s,
+                                        reach_dt))
     for k in range(nwall):
         f = wf[k]
         speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
+        if h[f] != h_last:
+            kh, v_yield = _approach_constants(h[f], k_ne, k_r, m, ridging, ell)
+            h_last = h[f]
         inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
-        best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, k_ne, k_np, k_r,
-                                        eta, m, kappa, k_s, ridging, ell, reach_dt))
+        best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, kh, v_yield,
+                                        m, kappa, k_s, reach_dt))
     return best
 
 
