@@ -130,10 +130,10 @@ class ContactMechanics:
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
-        k_ne, k_np, k_r, eta, m, _mu, kappa, k_s, ridging, ell = self.params
+        k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell = self.params
         dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
-                                    f.u, f.v, f.omega, k_ne, k_np, k_r, eta, m, kappa, k_s,
-                                    ridging, ell, float(reach_dt))
+                                    f.u, f.v, f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell,
+                                    float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
         return stats
 

@@ -289,7 +289,7 @@ def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
 
 @njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, omega,
-                       k_ne, k_np, k_r, eta, m, kappa, k_s, ridging, ell, reach_dt):
+                       k_ne, k_r, m, kappa, k_s, ridging, ell, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h. The
