@@ -8,6 +8,9 @@ STAMP := $(VENV)/.pdem-setup
 NP ?= 2
 # OpenMPI refuses root without the flag; more ranks than cores needs --oversubscribe.
 MPIRUN := mpirun --allow-run-as-root --oversubscribe
+# The runs go through tools/pdemrun: a kill or Ctrl-C stops them with a checkpoint and
+# status 75 (mpirun signalled itself kills the ranks after 1 s and exits 1).
+PDEMRUN := MPIRUN="$(MPIRUN)" tools/pdemrun
 MPI_TEST_TIMEOUT ?= 1200
 
 .PHONY: setup shear run uniaxial reanalysis test test-slurm test-serial test-mpi lint bench lock clean \
@@ -21,17 +24,17 @@ $(STAMP): tools/setup.sh pyproject.toml requirements/constraints.txt
 
 # The main job: paper §3.3 with the default config (bond.sigma_n = 50 kPa).
 shear: setup
-	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/shear.py --overwrite
+	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/shear.py --overwrite
 
 run: shear
 
 # Paper §3.2, ridging under a uniform wind.
 uniaxial: setup
-	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/uniaxial.py --overwrite
+	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/uniaxial.py --overwrite
 
 # Floes in Fram Strait under the gridded sample forcing (forcing/).
 reanalysis: setup
-	$(MPIRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
+	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
 
 test: setup lint test-slurm test-serial test-mpi
 

@@ -6,7 +6,8 @@ are run, k_np = 10 and 5e5 N/m^3 (``--set contact.k_np=...`` runs one case).
 Writes one HDF5 file per case and the figures of the paper's Figs 5-7:
 ``<output>_knp<k>.h5``, ``<output>_fig5.png`` (forces, k_np = 10),
 ``<output>_fig6.png`` (forces, k_np = 5e5) and ``<output>_fig7.png``
-(kinetic energy of both).
+(kinetic energy of both). Stopped by a signal (status 75) it continues with
+``--restart latest`` (each case from its own checkpoint; a finished case is not rerun).
 
     mpirun -n 1 python drivers/collision.py [--t-end 40] [--set contact.k_np=10] [--quiet]
 """
@@ -17,8 +18,8 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli, config
-from pdem.experiments import run
 
 PAPER_KNP = (10.0, 5e5)
 
@@ -83,6 +84,12 @@ def energy_figure(results: dict[float, list[dict]], path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def progress_fields(rec: dict) -> str:
+    """What a progress line shows: the contact force and the kinetic energy."""
+    return (f"normal force {rec['normal_force']:.3e} N  kinetic energy "
+            f"{rec['kinetic_energy']:.4e} J")
+
+
 def summary(k_np: float, rec: list[dict]) -> str:
     t = series(rec, "time")
     fn = series(rec, "normal_force")
@@ -97,16 +104,16 @@ def summary(k_np: float, rec: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="collision", argv=argv)
-    if args.restart:
-        if MPI.COMM_WORLD.Get_rank() == 0:
-            sys.stderr.write("collision: error: --restart is not supported here (each case "
-                             "runs in seconds; rerun it)\n")
-        return 2
     chosen = any(item.split("=", 1)[0].strip() == "contact.k_np" for item in args.set)
     cases = [cfg.contact.k_np] if chosen else list(PAPER_KNP)
+    if args.restart and len(cases) > 1 and args.restart != "latest":
+        if MPI.COMM_WORLD.Get_rank() == 0:
+            sys.stderr.write("collision: error: with both k_np cases, --restart takes 'latest' "
+                             "(each case continues from its own newest checkpoint)\n")
+        return 2
     existing = [str(case_path(args.output, k)) for k in cases
                 if case_path(args.output, k).exists()]
-    if existing and not args.overwrite:
+    if existing and not args.overwrite and not args.restart:
         sys.stderr.write(f"collision: error: {', '.join(existing)} exist(s); pass --overwrite "
                          "to replace\n")
         return 2
@@ -114,9 +121,14 @@ def main(argv: list[str] | None = None) -> int:
     for k_np in cases:
         case = config.apply_overrides(cfg, [f"contact.k_np={k_np!r}"], source="collision")
         path = case_path(args.output, k_np)
-        results[k_np] = run(case, output=path, overwrite=args.overwrite,
-                            progress=cli.progress_enabled(args), driver="collision",
-                            comm=MPI.COMM_WORLD)
+        restart = cli.case_restart(path, case, args.restart, MPI.COMM_WORLD)
+        rec, _wall, status = cli.run_case(case, output=path, args=args, driver="collision",
+                                          comm=MPI.COMM_WORLD, label=f"k_np = {k_np:g}",
+                                          fields=progress_fields, quiet=args.quiet,
+                                          restart=restart)
+        if status:
+            return status
+        results[k_np] = rec
         cli.announce_output(path)
     if MPI.COMM_WORLD.Get_rank() != 0:
         return 0

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli
 
 ROOT = Path(__file__).resolve().parents[1]

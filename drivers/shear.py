@@ -22,21 +22,10 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli, config
-from pdem.checkpoint import CheckpointError
 
 PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
-
-
-def _has_checkpoint(output: Path, comm) -> bool:
-    from pdem.checkpoint import latest_checkpoint
-
-    try:
-        latest_checkpoint(output)
-        found = True
-    except CheckpointError:
-        found = False
-    return bool(comm.bcast(found, root=0))
 
 
 def case_path(output: Path, sigma_n: float, sweep: bool) -> Path:
@@ -141,9 +130,9 @@ def main(argv: list[str] | None = None) -> int:
         if comm.Get_rank() == 0 and not args.quiet:
             print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
                   f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
-        restart = args.restart
-        if restart == "latest" and args.sweep and not _has_checkpoint(paths[sigma], comm):
-            restart = False  # this strength had not started: run it from the beginning
+        # with --sweep each strength continues, reruns nothing (complete) or starts
+        restart = cli.case_restart(paths[sigma], case, args.restart, comm) if args.sweep \
+            else args.restart
         rec, walls[sigma], status = cli.run_case(
             case, output=paths[sigma], args=args, driver="shear", comm=comm, label=label,
             fields=progress_fields, quiet=quiet, restart=restart)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
+import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli
 
 PAPER_TIMES = (1000.0, 5000.0, 10000.0, 14000.0)  # s, the panels of Fig. 9

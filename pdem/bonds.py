@@ -281,6 +281,21 @@ class BondMechanics:
             hi = np.where(fails, hi, mid)
         return ids, hi
 
+    def stiffest(self) -> tuple[int, int, float]:
+        """(gid A, gid B, critical step s) of the intact bond of the last step with the
+        smallest critical step ((-1, -1, inf) without bonds)."""
+        n = getattr(self, "_rows_before_failure", 0)
+        if not n:
+            return (-1, -1, np.inf)
+        res = self._get("res", n, cols=kb.NBOUT)[:n]
+        intact = res[:, kb.FAILED] == 0  # the rows the table kept, in order
+        dtc = res[intact, kb.BDTC]
+        if not len(dtc):
+            return (-1, -1, np.inf)
+        k = int(np.argmin(dtc))
+        t = self.table
+        return (int(t.key_a[k]), int(t.key_b[k]), float(dtc[k]))
+
     def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Sorted keys of the intact bonds (pairs that feel no contact force)."""
         t = self.table
@@ -314,6 +329,7 @@ class BondMechanics:
                 t.keep(keep)
         n = t.n
         self._last = (n, owned)  # the rows of `res` and `ia` that partials() sums
+        self._rows_before_failure = 0
         stats = BondStats()
         if n == 0:
             return stats
@@ -338,6 +354,7 @@ class BondMechanics:
                    self._get("entry", 4 * n, np.int64), fx, fy, mz)
         (stats.n_failed, stats.n_bonds, stats.max_stress_ratio, stats.dt_critical,
          any_failed) = kb.summarize_bonds(res, n, ia, owned, self.scale, self.sigma_n)
+        self._rows_before_failure = n
         if any_failed:
             failed = res[:n, kb.FAILED] != 0
             for k in np.flatnonzero(failed & (owned[ia[:n]] != 0)).tolist():

@@ -40,8 +40,8 @@ import numpy as np
 from pdem import __version__
 
 __all__ = ["CHECKPOINT_FORMAT", "EXIT_CHECKPOINTED", "Checkpoint", "CheckpointError",
-           "RunInterrupted", "checkpoint_path", "latest_checkpoint", "read_checkpoint",
-           "write_checkpoint"]
+           "RunInterrupted", "checkpoint_path", "foreign_checkpoints", "latest_checkpoint",
+           "read_checkpoint", "write_checkpoint"]
 
 #: Exit status of a run stopped by SIGTERM/SIGINT after writing its checkpoint
 #: (EX_TEMPFAIL: "try again"; slurm/ resubmits on it).
@@ -55,13 +55,18 @@ _NAME = re.compile(r"^(?P<stem>.+)\.ckpt-(?P<step>\d{10})\.h5$")
 
 class RunInterrupted(Exception):
     """Raised on every rank by Simulation.run after a stop signal, once the checkpoint
-    `path` is written; drivers exit with EXIT_CHECKPOINTED."""
+    `path` is written (or, for a signal before the first step of a restarted run, the
+    checkpoint it started from; None when nothing was built yet); drivers exit with
+    EXIT_CHECKPOINTED."""
 
     collective = True  # every rank raises it at the same step (pdem.output closes cleanly)
 
-    def __init__(self, path: Path, signum: int) -> None:
-        super().__init__(f"stopped by signal {signum} at a step boundary; checkpoint {path}")
-        self.path, self.signum = Path(path), int(signum)
+    def __init__(self, path: Path | None, signum: int, *, when: str = "") -> None:
+        where = f"checkpoint {path}" if path is not None else "nothing to save"
+        super().__init__(f"stopped by signal {signum} {when or 'at a step boundary'}; "
+                         f"{where}")
+        self.path = None if path is None else Path(path)
+        self.signum, self.when = int(signum), when
 
 
 class CheckpointError(ValueError):
@@ -78,7 +83,9 @@ def checkpoint_path(output: str | os.PathLike, iteration: int) -> Path:
     return out.with_name(f"{out.stem}.ckpt-{int(iteration):010d}.h5")
 
 
-def _checkpoints(output: str | os.PathLike) -> list[Path]:
+def _checkpoints(output: str | os.PathLike, run_id: str | None = None) -> list[Path]:
+    """The complete checkpoints beside `output`, oldest step first; with run_id, only
+    those of that run (an empty run_id: written before run ids existed, all count)."""
     out = Path(output)
     found = []
     if out.parent.is_dir():
@@ -86,17 +93,55 @@ def _checkpoints(output: str | os.PathLike) -> list[Path]:
             m = _NAME.match(p.name)
             if m and m["stem"] == out.stem:
                 found.append(p)
-    return sorted(found)
+    found.sort()
+    if run_id:
+        from pdem.runfiles import run_id_of
+
+        found = [p for p in found if run_id_of(p) == run_id]
+    return found
 
 
-def latest_checkpoint(output: str | os.PathLike) -> Path:
-    """The newest complete checkpoint of the run writing `output` (a ``.partial``
-    is never complete), or CheckpointError when there is none."""
-    found = _checkpoints(output)
+def foreign_checkpoints(output: str | os.PathLike, run_id: str) -> list[Path]:
+    """The checkpoints beside `output` that another run wrote (or that cannot be read),
+    faulty ones included."""
+    from pdem.runfiles import run_id_of
+
+    out = Path(output)
+    if not out.parent.is_dir():
+        return []
+    mine = re.compile(rf"^{re.escape(out.stem)}\.ckpt-\d{{10}}(\.faulty)?\.h5$")
+    return sorted(p for p in out.parent.iterdir()
+                  if mine.match(p.name) and run_id_of(p) != run_id)
+
+
+def latest_checkpoint(output: str | os.PathLike, run_id: str | None = None) -> Path:
+    """The newest complete checkpoint of the run that writes `output` (a ``.partial`` or
+    a faulty one is never complete), or CheckpointError when there is none.
+
+    The run is `run_id`, else the one whose ``run_id`` the output holds (its
+    ``.partial``, else the finished file): checkpoints of other runs beside it are
+    never picked. With no output at all there is nothing to continue (error)."""
+    from pdem.runfiles import output_run_id
+
+    out = Path(output)
+    if run_id is None:
+        run_id, where = output_run_id(out)
+        if where is None:
+            others = _checkpoints(out)
+            if others:
+                raise CheckpointError(
+                    f"{out}: neither it nor {out.name}.partial exists, so there is no output "
+                    f"to continue; {len(others)} checkpoint(s) of a run whose output is gone "
+                    f"lie beside it (newest {others[-1].name}): start afresh with "
+                    f"--overwrite", path=out)
+    found = _checkpoints(out, run_id)
     if not found:
+        others = _checkpoints(out)
+        extra = (f"; the {len(others)} checkpoint(s) beside it belong to another run"
+                 if others else "")
         raise CheckpointError(f"no checkpoint of {output} found (looked for "
                               f"{checkpoint_path(output, 0).name.replace('0000000000', '*')} "
-                              f"in {Path(output).parent})", path=output)
+                              f"in {out.parent}{extra})", path=output)
     return found[-1]
 
 
@@ -124,11 +169,13 @@ def _table_columns(key_a, key_b, state, names) -> dict[str, np.ndarray]:
 
 
 def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: bool = False,
-                     output: str | os.PathLike | None = None) -> Path:
+                     output: str | os.PathLike | None = None, run_id: str = "") -> Path:
     """Write the state of `sim` to `path` (collective over sim.comm), atomically.
 
-    keep: how many checkpoints of the same `output` run to keep (older ones are
-    deleted after this one is complete; 0 keeps all). Returns the path."""
+    keep: how many checkpoints of the same `output` run to keep (older ones of the
+    same run_id are deleted after this one is complete; 0 keeps all; another run's
+    checkpoints are never touched). run_id: the run's id (pdem.runfiles), stored as
+    a root attribute. Returns the path."""
     from pdem.diagnostics import failed_bonds
     from pdem.kernels.bonds import BOND_COLUMNS
     from pdem.output import OutputFile
@@ -147,6 +194,9 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
         "dt": float(sim.dt),
         "schedules": json.dumps([[bool(c.by_time), float(c.next)] for c in sim._callbacks]),
         "faulty": bool(faulty),
+        "run_id": str(run_id),
+        "n_unstable_steps": int(sim._unstable[1]),
+        "output": "" if output is None else str(output),
     }
     with OutputFile(path, n_floes=n_total, comm=comm, overwrite=True, attrs=attrs) as out:
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
@@ -174,7 +224,7 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
     rank0 = comm is None or comm.Get_rank() == 0
     if rank0 and output is not None:
         if keep > 0:
-            for old in _checkpoints(output)[:-keep]:
+            for old in _checkpoints(output, run_id or None)[:-keep]:
                 old.unlink(missing_ok=True)
         out = Path(output)
         for stale in out.parent.glob(f"{out.stem}.ckpt-*.h5.partial"):  # killed writes
@@ -195,6 +245,9 @@ class Checkpoint:
     faulty: bool
     floes: Any  # FloeSet of all floes, sorted by gid
     tables: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    run_id: str = ""  # "" for a checkpoint written before run ids existed
+    output: str = ""  # the output file of the run that wrote it
+    n_unstable_steps: int = 0  # steps above the stability bound so far (allow_unstable_dt)
 
     def network(self):
         """The frozen BondNetwork, or None for a run without bonds."""
@@ -255,4 +308,10 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                           schedules=[(bool(a), float(b)) for a, b in
                                      json.loads(str(h.attrs["schedules"]))],
                           config_text=cfg, faulty=bool(h.attrs["faulty"]), floes=floes,
-                          tables=tables)
+                          tables=tables, run_id=_text(h.attrs.get("run_id", "")),
+                          output=_text(h.attrs.get("output", "")),
+                          n_unstable_steps=int(h.attrs.get("n_unstable_steps", 0)))
+
+
+def _text(v) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)

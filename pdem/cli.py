@@ -33,7 +33,15 @@ from mpi4py import MPI
 from . import config
 from .config import Config, ConfigError
 
-__all__ = ["announce_output", "parse", "progress_enabled", "progress_reporter"]
+__all__ = ["EXIT_BAD_INPUT", "EXIT_NUMERICAL_FAULT", "announce_output", "parse",
+           "progress_enabled", "progress_reporter"]
+
+#: Exit status for bad input: the command line, config, files, output path,
+#: decomposition or memory need (one line on stderr, before the first step).
+EXIT_BAD_INPUT = 2
+#: Exit status of a run stopped by a numerical fault (pdem.simulation.NumericalFaultError;
+#: the message names the faulty checkpoint).
+EXIT_NUMERICAL_FAULT = 3
 
 
 def _comm(comm=None):
@@ -168,52 +176,138 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     return args, cfg
 
 
+def input_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input met when a run starts (status 2)."""
+    from pdem.checkpoint import CheckpointError
+    from pdem.forcing import ForcingError
+    from pdem.memory import MemoryLimitError
+    from pdem.parallel.decomposition import DecompositionError
+    from pdem.runfiles import OutputBusyError, OutputPathError
+
+    return (CheckpointError, ForcingError, ConfigError, DecompositionError, MemoryLimitError,
+            OutputBusyError, OutputPathError, FileExistsError)
+
+
+def guarded(fn, *, prog: str, comm=None):
+    """Call fn() and turn what a run can end with into an exit status: 0, 75 for a
+    stop signal (stopped), 2 for bad input (failed), 3 for a numerical fault
+    (fault). Returns (fn's value or None, status)."""
+    from pdem.checkpoint import RunInterrupted
+    from pdem.simulation import NumericalFaultError
+
+    try:
+        return fn(), 0
+    except RunInterrupted as e:
+        return None, stopped(e, comm=comm)
+    except NumericalFaultError as e:
+        return None, fault(e, prog=prog, comm=comm)
+    except input_errors() as e:
+        return None, failed(e, prog=prog, comm=comm)
+
+
+def case_restart(output, cfg, restart, comm=None):
+    """What ``--restart latest`` means for one case of a driver that runs several (a
+    sweep's strengths, the two collisions): "done" when the case's output is complete
+    to time.t_end (nothing to rerun: read its records with records_of), "latest" when
+    its run left a checkpoint, False when it never started (run it afresh). Any other
+    restart value is returned as it is. Decided on rank 0 (collective)."""
+    if restart != "latest":
+        return restart
+    plan = None
+    if _rank(comm) == 0:
+        from pdem.checkpoint import CheckpointError, latest_checkpoint
+        from pdem.runfiles import output_end_time
+
+        out = Path(output)
+        partial = out.with_name(out.name + ".partial")
+        if out.exists() and not partial.exists() and \
+                output_end_time(out) >= cfg.time.t_end * (1 - 1e-12):
+            plan = "done"
+        else:
+            try:
+                latest_checkpoint(out)
+                plan = "latest"
+            except CheckpointError:
+                plan = False
+    if comm is not None and comm.Get_size() > 1:
+        plan = comm.bcast(plan, root=0)
+    return plan
+
+
+def records_of(output) -> list[dict]:
+    """The diagnostics records of a finished output file (as pdem.experiments.run
+    returns them)."""
+    import h5py
+
+    with h5py.File(output, "r", locking=False) as h:
+        g = h["diagnostics"]
+        cols = {k: g[k][...] for k in g}
+    n = len(cols.get("time", []))
+    return [{k: (int(v[i]) if v.dtype.kind == "i" else float(v[i])) for k, v in cols.items()}
+            for i in range(n)]
+
+
 def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet: bool,
              restart=None):
     """pdem.experiments.run as every driver runs it: progress lines ``[label] ...`` (see
     progress_reporter), ``--overwrite`` and ``--restart`` from args (restart overrides
-    it; False: start afresh, e.g. one strength of a sweep). Returns (records, wall seconds, status):
-    status 0, or the exit status for a stop signal (stopped) or a bad checkpoint or
-    forcing file (failed), with records None."""
+    it; False: start afresh, e.g. one strength of a sweep). Returns (records, wall
+    seconds, status): status 0, or the exit status (see guarded) with records None."""
     import time
 
-    from pdem.checkpoint import CheckpointError, RunInterrupted
     from pdem.experiments import run
-    from pdem.forcing import ForcingError
 
     t0 = time.perf_counter()
-    try:
-        records = run(cfg, output=output, overwrite=args.overwrite,
-                      restart=args.restart if restart is None else (restart or None),
-                      progress=False,
-                      driver=driver, comm=comm,
-                      on_record=progress_reporter(label, cfg.time.output_interval, quiet,
-                                                  fields))
-    except RunInterrupted as e:
-        return None, time.perf_counter() - t0, stopped(e, comm=comm)
-    except (CheckpointError, ForcingError) as e:
-        return None, time.perf_counter() - t0, failed(e, prog=driver, comm=comm)
-    return records, time.perf_counter() - t0, 0
+    if restart == "done":  # complete already (case_restart): its records, nothing rerun
+        return records_of(output), 0.0, 0
+    records, status = guarded(
+        lambda: run(cfg, output=output, overwrite=args.overwrite,
+                    restart=args.restart if restart is None else (restart or None),
+                    progress=False, driver=driver, comm=comm,
+                    on_record=progress_reporter(label, cfg.time.output_interval, quiet,
+                                                fields)),
+        prog=driver, comm=comm)
+    return records, time.perf_counter() - t0, status
 
 
 def stopped(exc, *, comm=None) -> int:
     """What a driver does when a signal stopped the run (pdem.checkpoint.RunInterrupted):
     rank 0 says where the checkpoint is and how to continue; the exit status is
-    pdem.checkpoint.EXIT_CHECKPOINTED."""
+    pdem.checkpoint.EXIT_CHECKPOINTED (75) also when the signal came before the first
+    step (then nothing new was saved and the same command continues)."""
     from pdem.checkpoint import EXIT_CHECKPOINTED
 
     if _rank(comm) == 0:
-        print(f"stopped by signal {exc.signum}: checkpoint {exc.path}; continue with "
-              f"--restart latest (or --restart {exc.path})", flush=True)
+        if exc.path is not None:
+            print(f"stopped by signal {exc.signum}: checkpoint {exc.path}; continue with "
+                  f"--restart latest (or --restart {exc.path})", flush=True)
+        else:
+            print(f"stopped by signal {exc.signum}: checkpoint none (nothing new to save: "
+                  f"{exc.when}); run the same command again", flush=True)
     return EXIT_CHECKPOINTED
 
 
-def failed(exc, *, prog: str = "pdem", comm=None) -> int:
-    """A clean error line for a bad checkpoint or forcing file met when the run starts
-    (every rank meets it alike); exit status 2, as for a bad command line."""
+def fault(exc, *, prog: str = "pdem", comm=None) -> int:
+    """A numerical fault (pdem.simulation.NumericalFaultError, raised on every rank
+    alike): rank 0 prints its message once, which names the step, the floes, the
+    cause and the faulty checkpoint; exit status EXIT_NUMERICAL_FAULT (3)."""
     if _rank(comm) == 0:
-        sys.stderr.write(f"{prog}: error: {exc}\n")
-    return 2
+        msg = " ".join(str(exc).split())
+        if not msg.startswith("numerical fault"):
+            msg = f"numerical fault: {msg}"
+        sys.stderr.write(f"{prog}: {msg}\n")
+        sys.stderr.flush()
+    return EXIT_NUMERICAL_FAULT
+
+
+def failed(exc, *, prog: str = "pdem", comm=None) -> int:
+    """A clean error line for bad input met when the run starts (a checkpoint, forcing
+    or land file, the output path, the decomposition, the memory need; every rank
+    meets it alike); exit status 2, as for a bad command line."""
+    if _rank(comm) == 0:
+        sys.stderr.write(f"{prog}: error: {' '.join(str(exc).split())}\n")
+        sys.stderr.flush()
+    return EXIT_BAD_INPUT
 
 
 def announce_output(path, *, comm=None) -> None:
@@ -223,11 +317,14 @@ def announce_output(path, *, comm=None) -> None:
 
 
 def progress_enabled(args, *, comm=None) -> bool:
-    """Whether to show a progress bar: rank 0, no ``--quiet`` and stdout a terminal."""
+    """Whether to show a progress bar: rank 0, no ``--quiet``, and stderr (where the bar
+    is drawn) a terminal. Under OpenMPI's mpirun a rank's stdout is a pseudo-terminal
+    even when the job's output is redirected to a file, its stderr a pipe: the bar is
+    then off and the drivers print plain progress lines (progress_reporter)."""
     if getattr(args, "quiet", False) or _rank(comm) != 0:
         return False
     try:
-        return bool(sys.stdout.isatty())
+        return bool(sys.stderr.isatty())
     except (AttributeError, ValueError):
         return False
 

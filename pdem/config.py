@@ -173,6 +173,9 @@ class Time:
     fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
                                          "this fraction of the smaller floe's area (a floe "
                                          "in a wall: of its own area)")
+    allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
+                                 "n_unstable_steps) when a fixed time.dt exceeds the "
+                                 "stability bound of the contacts or bonds; false: stop")
 
 
 @dataclass(frozen=True)
@@ -184,6 +187,11 @@ class Parallel:
     imbalance_threshold: float = _nonneg(0.1, "1", "max/mean floe count - 1 that triggers it")
     halo_skin: float = _nonneg(500.0, "m", "halo width beyond 2 R_max")
     debug: bool = _f(False, "-", "check floe ownership and counts after every step")
+    memory_check: bool = _f(True, "-", "refuse a run whose estimated memory exceeds "
+                            "parallel.memory_limit, before anything is allocated")
+    memory_limit: float | None = _pos(None, "B", "memory a node may use; unset or 0 = what "
+                                      "the node has available (MemAvailable, cgroup limit)",
+                                      zero_is_none=True)
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ UNITS = {
     "n_lead_segments": "1",
     "bond_energy": "J",
     "bond_stress_ratio": "1",
+    "n_unstable_steps": "1",
 }
 
 
@@ -174,4 +175,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "n_lead_segments": n_segments,
         "bond_energy": sums["bond_energy"],
         "bond_stress_ratio": ratio,
+        # steps so far whose fixed time.dt exceeded the stability bound (only with
+        # time.allow_unstable_dt; otherwise such a step stops the run)
+        "n_unstable_steps": int(sim._unstable[1]),
     }

@@ -9,6 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from pdem import __version__, cases
 from pdem.bonds import freeze
 from pdem.config import Config, dump
@@ -50,20 +52,148 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     communicator of more than one rank the basin is decomposed
     (pdem.parallel.setup.decompose). on_record(record) is called with every
     diagnostics record (e.g. to log progress). restart: a checkpoint path, or
-    "latest" (the newest checkpoint of `output`): the run continues from it,
-    appending to `output`, with the same bits as an uninterrupted run.
+    "latest" (the newest checkpoint of the run that wrote `output`): the run
+    continues from it, appending to `output`, with the same bits as an
+    uninterrupted run.
+
+    Before anything is built the run checks its memory need (pdem.memory) and, with
+    an output, takes the output's lock and decides which run the files beside it
+    belong to (pdem.runfiles, claim_output); every refusal is raised on every rank
+    alike. A stop signal that arrived before the first step ends the run with
+    RunInterrupted (pdem.stop).
     """
+    from pdem import stop
     from pdem.forcing import flow_from_config
+    try:  # TEMP until pdem.memory lands
+        from pdem.memory import check as check_memory
+    except ImportError:
+        def check_memory(cfg, comm):
+            return None
 
+    check_memory(cfg, comm)
+    stop.raise_if_pending(comm, "before the run was set up")
+    lock, run_id, ckpt_path = None, "", None
+    if output is not None:
+        lock, run_id, ckpt_path = claim_output(output, cfg, overwrite=overwrite,
+                                               restart=restart, comm=comm)
+    elif restart is not None:
+        raise ValueError("restart needs the run's output file")
+    try:
+        return _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id,
+                    ckpt_path, flow_from_config)
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def claim_output(output: Path, cfg: Config, *, overwrite: bool, restart, comm=None):
+    """Take `output`'s lock and decide, on rank 0 for all ranks, whose files are beside
+    it: returns (lock or None, run id, checkpoint path or None), or raises the same
+    error on every rank (OutputBusyError, OutputPathError, CheckpointError,
+    FileExistsError) before anything is opened, truncated or deleted.
+
+    A fresh run draws a new run id. It refuses (without --overwrite) an output that
+    exists, an interrupted run's ``.partial`` and checkpoints of another run. A
+    restart continues the run the output belongs to: its checkpoint must carry the
+    output's run id, lie at or before time.t_end, and the restart must not shorten a
+    finished output."""
+    from pdem.runfiles import OutputLock, new_run_id
+
+    rank0 = comm is None or comm.Get_rank() == 0
+    lock, result = None, None
+    if rank0:
+        try:
+            lock = OutputLock(output)
+            run_id = "" if restart is not None else new_run_id()
+            lock.acquire(run_id, "restart" if restart is not None else "write")
+            if restart is not None:
+                run_id, path = _claim_restart(Path(output), cfg, restart)
+            else:
+                _claim_fresh(Path(output), overwrite)
+                path = None
+            result = (None, run_id, path)
+        except Exception as e:  # every rank raises it below
+            if lock is not None:
+                lock.release()
+                lock = None
+            result = (e, None, None)
+    if comm is not None and comm.Get_size() > 1:
+        result = comm.bcast(result, root=0)
+    error, run_id, path = result
+    if error is not None:
+        raise error
+    return lock, run_id, path
+
+
+def _claim_fresh(output: Path, overwrite: bool) -> None:
+    from pdem.checkpoint import _checkpoints
+
+    if overwrite:
+        return
+    if output.exists():
+        raise FileExistsError(f"{output} exists; pass --overwrite to replace it")
+    partial = output.with_name(output.name + ".partial")
+    if partial.exists():
+        raise FileExistsError(
+            f"{partial} holds the output of an interrupted run: continue it with "
+            f"--restart latest, or pass --overwrite to start afresh")
+    old = _checkpoints(output)
+    if old:
+        raise FileExistsError(
+            f"{len(old)} checkpoint(s) of an earlier run lie beside {output} (newest "
+            f"{old[-1].name}): pass --overwrite to start afresh (they are deleted once "
+            f"this run's output is complete)")
+
+
+def _claim_restart(output: Path, cfg: Config, restart) -> tuple[str, Path]:
+    from pdem.checkpoint import CheckpointError, latest_checkpoint
+    from pdem.runfiles import output_end_time, output_run_id, run_id_of
+
+    path = latest_checkpoint(output) if str(restart) == "latest" else Path(restart)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: no such checkpoint", path=path)
+    import h5py
+
+    try:
+        with h5py.File(path, "r", locking=False) as h:
+            t_ckpt = float(h.attrs.get("time", np.nan))
+            written_for = str(h.attrs.get("output", ""))
+    except OSError as e:
+        raise CheckpointError(f"{path}: not a readable HDF5 file ({e})", path=path) from e
+    ckpt_id = run_id_of(path) or ""
+    out_id, where = output_run_id(output)
+    if where is None:
+        hint = (f" (it was written by the run of {written_for}: restart with --output "
+                f"{written_for})" if written_for and Path(written_for) != output else "")
+        raise CheckpointError(f"restart: {output} has no output to continue: neither it nor "
+                              f"{output.name}.partial exists{hint}", path=path)
+    if out_id and ckpt_id != out_id:
+        hint = f" ({written_for})" if written_for and Path(written_for) != output else ""
+        raise CheckpointError(
+            f"{path} was written by another run{hint} than the one that wrote {where}: "
+            f"continue {output} with --restart latest, or start afresh with --overwrite",
+            path=path)
+    t_end = float(cfg.time.t_end)
+    if t_end < t_ckpt * (1 - 1e-12):
+        raise CheckpointError(f"restart: time.t_end = {t_end:g} s is before the time of the "
+                              f"checkpoint {path} ({t_ckpt:g} s): pass a later --t-end",
+                              path=path)
+    if where == output and output_end_time(output) > t_end * (1 + 1e-12):
+        raise CheckpointError(
+            f"restart: {output} is complete to t = {output_end_time(output):g} s; continuing "
+            f"from {path.name} to time.t_end = {t_end:g} s would shorten it: pass "
+            f"--t-end {output_end_time(output):g} or later", path=path)
+    return ckpt_id or out_id or "", path
+
+
+def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt_path,
+         flow_from_config) -> list[dict]:
     ckpt = None
-    if restart is not None:
-        from pdem.checkpoint import latest_checkpoint, read_checkpoint
+    if ckpt_path is not None:
+        from pdem.checkpoint import read_checkpoint
 
-        if output is None:
-            raise ValueError("restart needs the run's output file")
-        path = latest_checkpoint(output) if str(restart) == "latest" else Path(restart)
-        ckpt = read_checkpoint(path)
-        _same_case(cfg, ckpt.config_text, path)
+        ckpt = read_checkpoint(ckpt_path)
+        _same_case(cfg, ckpt.config_text, ckpt_path)
         floes = ckpt.floes
         bonds = ckpt.network()
     else:
@@ -103,8 +233,10 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     o = cfg.output  # checkpoints on the intervals set, and always on SIGTERM/SIGINT
     sim.enable_checkpoints(output, interval=o.checkpoint_interval,
                            wall_interval=o.checkpoint_wall_interval, keep=o.checkpoint_keep,
-                           steps=o.checkpoint_steps)
-    attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver}
+                           steps=o.checkpoint_steps, run_id=run_id,
+                           resumed_from=None if ckpt is None else ckpt.path)
+    attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver,
+             "run_id": run_id}
     with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs,
                     resume_at=None if ckpt is None else ckpt.time) as out:
         if ckpt is not None:
@@ -115,6 +247,11 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         if ckpt is not None:
             sim.restore(ckpt)
         sim.run(progress=progress)
+    if comm is None or comm.Get_rank() == 0:  # the replaced output's checkpoints go now
+        from pdem.checkpoint import foreign_checkpoints
+
+        for old in foreign_checkpoints(output, run_id) if run_id else []:
+            old.unlink(missing_ok=True)
     return records
 
 

@@ -16,6 +16,7 @@ from pdem.floes import FloeSet
 from pdem.kernels.bonds import drop_bonded
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
+    DTC,
     NFCOL,
     VPN,
     accumulate,
@@ -47,6 +48,7 @@ class ContactStats:
     n_ridges: int = 0
     n_yielding: int = 0
     dt_critical: float = np.inf
+    dt_contacts: float = np.inf  # the same, of the contacts present only (no approach bound)
     counted: int = 0  # contacts of the table counted here (floe A owned)
 
 
@@ -130,6 +132,7 @@ class ContactMechanics:
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
+        stats.dt_contacts = stats.dt_critical
         k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell = self.params
         dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
                                     f.u, f.v, f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell,
@@ -164,6 +167,21 @@ class ContactMechanics:
         (stats.n_ridges, stats.n_yielding, stats.counted,
          stats.dt_critical) = summarize(out, n, ia, owned)
         return out
+
+    def stiffest(self, gid: np.ndarray) -> tuple[int, int, float]:
+        """(gid A, gid B or -1 - wall index, critical step s) of the contact of the last
+        step with the smallest critical step ((-1, -1, inf) without contacts); gid: the
+        global ids of the floes the step was computed on."""
+        best = (-1, -1, np.inf)
+        if self.n:
+            k = int(np.argmin(self.force[: self.n, DTC]))
+            best = (int(gid[self.ia[k]]), int(gid[self.ib[k]]), float(self.force[k, DTC]))
+        if self.nw:
+            k = int(np.argmin(self.wforce[: self.nw, DTC]))
+            if self.wforce[k, DTC] < best[2]:
+                best = (int(gid[self.wia[k]]), -1 - int(self.wgb[k]),
+                        float(self.wforce[k, DTC]))
+        return best
 
     #: The sums of partials(), in row order (units N, N, N, W, m).
     SUMS = ("normal_force", "viscoelastic_force", "ridging_force", "contact_power",

@@ -15,9 +15,7 @@ from __future__ import annotations
 import copy
 import math
 import os
-import signal
 import sys
-import threading
 import time as wallclock
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -26,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pdem import diagnostics
+from pdem import stop as pdem_stop
 from pdem.bonds import BondMechanics, BondNetwork, BondStats, BondTable, freeze
 from pdem.config import Config
 from pdem.diagnostics import RIDGE_UNITS, failed_bonds
@@ -39,6 +38,13 @@ from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
 from pdem.walls import Walls
 from pdem.walls import none as no_walls
+
+
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):
+        return False
 
 
 def _mpi_lor():
@@ -55,6 +61,10 @@ class NumericalFaultError(RuntimeError):
 
 class NonFiniteStateError(NumericalFaultError):
     """The state became NaN or infinite; the message names the step, floes and likely cause."""
+
+
+class UnstableStepError(NumericalFaultError):
+    """A fixed time.dt exceeds the stability bound of the contacts or bonds present."""
 
 
 @dataclass(frozen=True)
@@ -80,13 +90,16 @@ class IterationInterval:
 
 
 class _Scheduled:
-    """A callback and the next time (s) or iteration at which it is due."""
+    """A callback and the next time (s) or iteration at which it is due; at_end: also
+    called at the end of the run when it did not fire at that moment."""
 
-    def __init__(self, fn: Callable[[Simulation], None], schedule) -> None:
+    def __init__(self, fn: Callable[[Simulation], None], schedule, at_end: bool = True) -> None:
         self.fn = fn
         self.schedule = schedule
         self.by_time = isinstance(schedule, TimeInterval)
         self.next = 0.0
+        self.at_end = at_end
+        self.last = -1  # the iteration at which it last fired
 
     def _now(self, sim: Simulation) -> float:
         # A relative tolerance so that a time reached by summing steps counts as on time.
@@ -96,8 +109,16 @@ class _Scheduled:
         now = self._now(sim)
         if now >= self.next:
             self.fn(sim)
+            self.last = sim.iteration
             while self.next <= now:
                 self.next += self.schedule.interval
+
+    def fire_at_end(self, sim: Simulation) -> None:
+        """Fire now unless it already did at this step (its schedule is kept: a run
+        extended from here carries on with the same due times)."""
+        if self.at_end and self.last != sim.iteration:
+            self.fn(sim)
+            self.last = sim.iteration
 
 
 class Simulation:
@@ -142,8 +163,9 @@ class Simulation:
         self.rebalance_log: list[dict] = []
         self._ckpt: dict | None = None
         self._outputs: list = []  # attached output files, flushed before a checkpoint
-        self._stop_signal = 0
-        self._agreed = (False, False)
+        self._agreed = (0, False)
+        self._unstable = (0.0, 0)  # (largest dt / critical step seen, steps above it)
+        self._warned_unstable = False
         self._move = (-1, 0.0)
         self._overlap = (-1, -1, 0.0)
         self.dt = self._first_dt()
@@ -196,6 +218,10 @@ class Simulation:
                                       path=ckpt.path)
             cb.next = nxt
         self.time, self.iteration, self.dt = ckpt.time, ckpt.iteration, ckpt.dt
+        self._unstable = (0.0, int(getattr(ckpt, "n_unstable_steps", 0)))
+        for cb in self._callbacks:
+            cb.last = self.iteration  # they fired at this moment in the run that wrote it
+        self._anchor_checkpoints()
         own = self.floes.gid
         for name, table, wall in (("contact", self.mechanics.pairs, False),
                                   ("wall_contact", self.mechanics.wall_pairs, True)):
@@ -218,9 +244,12 @@ class Simulation:
             self.bonds.failed_ids = [int(i) for i in fb["bond"]] if rank0 else []
             self.bonds.failed_times = [float(x) for x in fb["time_broken"]] if rank0 else []
 
-    def add_callback(self, fn: Callable[[Simulation], None], schedule) -> None:
-        """Call fn(sim) at the start and then on the schedule."""
-        self._callbacks.append(_Scheduled(fn, schedule))
+    def add_callback(self, fn: Callable[[Simulation], None], schedule, *,
+                     at_end: bool = True) -> None:
+        """Call fn(sim) at the start, then on the schedule, and (at_end) at the end of
+        run() when the end is not one of the schedule's times, so that the state at
+        t_end is always recorded."""
+        self._callbacks.append(_Scheduled(fn, schedule, at_end))
 
     def add_output(self, out, *, snapshots=None, diagnostics=None, keep: list | None = None,
                    static: bool = True) -> None:
@@ -302,8 +331,8 @@ class Simulation:
         pdem.kernels.forces), at most dt_max and at most twice the last step. The
         minimum over ranks rides on the step's one flag reduction (_check)."""
         t = self.config.time
-        if t.dt:
-            return float(t.dt)
+        if t.dt:  # a fixed step: report the stability bound of the contacts and bonds present
+            return min(self.contact_stats.dt_contacts, self.bond_stats.dt_critical)
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
         return min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
 
@@ -393,6 +422,9 @@ class Simulation:
         elif bad < 0 and ratio > t.fault_move_fraction:
             bad = -2  # a floe moved too far
         dt_next = self._check(bad, fx, mz, self._next_dt())
+        if t.dt:  # the global bound of this step's contacts and bonds; the step stays fixed
+            self._check_fixed_step(dt, dt_next)
+            dt_next = float(t.dt)
         self.time += dt
         self.iteration += 1
         if self.exchange is not None:
@@ -443,12 +475,12 @@ class Simulation:
         # fault kinds, the most severe wins: 3 non-finite, 2 overlap, 1 moved too far
         kind = 3 if bad >= 0 else {-3: 2, -2: 1}.get(bad, 0)
         # all small integers or a negated step: exact in float64, and MAX of -dt is -min dt
-        flags = np.array([kind, self._stop_signal != 0, wall_due, -dt_next], dtype=np.float64)
+        flags = np.array([kind, pdem_stop.pending(), wall_due, -dt_next], dtype=np.float64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
 
             self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
-        self._agreed = (bool(flags[1]), bool(flags[2]))
+        self._agreed = (int(flags[1]), bool(flags[2]))
         if flags[0] == 1:
             self._fail_move(bad)
         if flags[0] == 2:
@@ -457,22 +489,87 @@ class Simulation:
             self._fail(bad, fx, mz)
         return float(-flags[3])
 
+    def _check_fixed_step(self, dt: float, bound: float) -> None:
+        """A fixed time.dt above the stability bound (the smallest critical step 2/omega
+        of the contacts and bonds present, over all ranks): stop the run naming the
+        step, the bound and the pair it comes from, or with time.allow_unstable_dt warn
+        once and count the step (diagnostics n_unstable_steps)."""
+        if not dt > bound:
+            return
+        ratio, count = self._unstable
+        self._unstable = (max(ratio, dt / bound), count + 1)
+        if self.config.time.allow_unstable_dt:
+            rank0 = self.comm is None or self.comm.Get_rank() == 0
+            if not self._warned_unstable and rank0:
+                import warnings
+
+                warnings.warn(f"step {self.iteration + 1} (t = {self.time:g} s): the fixed step "
+                              f"time.dt = {dt:g} s exceeds the stability bound {bound:.3g} s of "
+                              f"{self._stiffest_words(bound)}; running on because "
+                              f"time.allow_unstable_dt = true (the results are not those of a "
+                              f"stable step; steps above the bound are counted in "
+                              f"n_unstable_steps)", RuntimeWarning, stacklevel=2)
+            self._warned_unstable = True
+            return
+        where = self._stiffest_words(bound)
+        raise UnstableStepError(
+            f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): unstable time "
+            f"step: the fixed step time.dt = {dt:g} s exceeds the stability bound "
+            f"{bound:.3g} s (2/omega of the stiffest spring, leapfrog) of {where}: unset "
+            f"time.dt for the adaptive step (time.dt_safety x the bound), or set time.dt "
+            f"below {bound:.3g} s; time.allow_unstable_dt = true runs on regardless"
+            f"{self._faulty_checkpoint()}")
+
+    def _stiffest_words(self, bound: float) -> str:
+        """Which contact or bond sets the bound (collective: every rank calls it)."""
+        a, b, dtc = self.mechanics.stiffest(self._local_gid)
+        kind = "contact"
+        if self.bonds is not None:
+            ba, bb, bdtc = self.bonds.stiffest()
+            if bdtc < dtc:
+                a, b, dtc, kind = ba, bb, bdtc, "bond"
+        mine = (dtc, kind, a, b)
+        if self.comm is not None and self.comm.Get_size() > 1:
+            mine = min(self.comm.allgather(mine))
+        dtc, kind, a, b = mine
+        if not np.isfinite(dtc):
+            return "the contacts and bonds"
+        if kind == "contact" and b < 0:
+            return f"the contact of floe {a} with wall {-1 - b}"
+        return f"the {kind} between floes {a} and {b}"
+
     # ------------------------------------------------------------ checkpoints
 
     def enable_checkpoints(self, output: str | os.PathLike, *, interval: float | None = None,
                            wall_interval: float | None = None, keep: int = 3,
-                           signals: bool = True, steps: int = 0) -> None:
+                           signals: bool = True, steps: int = 0, run_id: str = "",
+                           resumed_from: str | os.PathLike | None = None) -> None:
         """Write checkpoints (pdem.checkpoint) beside `output`: every `interval` s of
         model time, every `steps` steps and/or every `wall_interval` s of wall time
         (agreed by all ranks), keeping the last `keep`; on a numerical fault (marked
         faulty); and, with signals, when SIGTERM or SIGINT arrives: every rank
         finishes its step, writes a checkpoint and run() raises RunInterrupted (a
-        second signal exits at once, status 128 + signal)."""
+        second signal exits at once, status 128 + signal; pdem.stop). A signal that
+        arrived before the first step stops the run there: a fresh run writes the
+        checkpoint of step 0, a restarted one (resumed_from: its checkpoint) has
+        nothing new to save. run_id (pdem.runfiles): the run's id, in every
+        checkpoint; retention deletes only this run's older checkpoints."""
         self._ckpt = {"output": Path(output), "interval": interval, "wall": wall_interval,
                       "steps": int(steps),
-                      "keep": int(keep), "signals": bool(signals),
-                      "next": self.time + interval if interval else math.inf,
-                      "last_wall": wallclock.perf_counter(), "written": []}
+                      "keep": int(keep), "signals": bool(signals), "run_id": str(run_id),
+                      "resumed_from": None if resumed_from is None else Path(resumed_from),
+                      "next": math.inf, "last_wall": wallclock.perf_counter(), "written": []}
+        self._anchor_checkpoints()
+
+    def _anchor_checkpoints(self) -> None:
+        """The next interval checkpoint: the first multiple of the interval after now
+        (a restarted run does not checkpoint again the moment it restarts from)."""
+        ck = self._ckpt
+        if ck is None or not ck["interval"]:
+            return
+        iv = ck["interval"]
+        k = math.floor(self.time * (1 + 1e-12) / iv) + 1
+        ck["next"] = k * iv
 
     def write_checkpoint(self, *, faulty: bool = False) -> Path:
         """Write a checkpoint now (collective); returns its path."""
@@ -487,7 +584,7 @@ class Simulation:
         if faulty:
             path = path.with_name(path.stem + ".faulty.h5")
         write_checkpoint(self, path, keep=0 if faulty else ck["keep"], faulty=faulty,
-                         output=ck["output"])
+                         output=ck["output"], run_id=ck["run_id"])
         ck["last_wall"] = wallclock.perf_counter()
         ck["written"].append(path)
         return path
@@ -504,39 +601,84 @@ class Simulation:
             if stop:
                 from pdem.checkpoint import RunInterrupted
 
-                raise RunInterrupted(path, self._stop_signal or 0)
-
-    def _on_signal(self, signum, _frame) -> None:
-        if self._stop_signal:
-            os._exit(128 + signum)  # a second signal: at once (files stay as they were)
-        self._stop_signal = signum
+                pdem_stop.clear()
+                raise RunInterrupted(path, stop)
 
     def _fail(self, first: int, fx: np.ndarray, mz: np.ndarray) -> None:
         f = self.floes
         ok = (np.isfinite(f.x) & np.isfinite(f.y) & np.isfinite(f.u) & np.isfinite(f.v)
               & np.isfinite(f.omega) & np.isfinite(f.theta))
         gids = f.gid[~ok][:10].tolist()
-        st = self.contact_stats
-        crit = st.dt_critical
-        if self.config.time.dt and crit < self.config.time.dt:
-            cause = (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
-                     f"{crit:.3g} s of the contacts: use an adaptive step (unset time.dt) "
-                     f"or a smaller one")
-        elif first >= 0 and (not np.isfinite(fx[first]) or not np.isfinite(mz[first])):
+        if first >= 0 and (not np.isfinite(fx[first]) or not np.isfinite(mz[first])) and \
+                self._drag_step(first) >= self.dt:
             cause = ("a contact or drag force became non-finite: check contact.k_ne, "
-                     "contact.m and contact.eta, and that no floes start deeply overlapped")
+                     "contact.m and contact.eta, the forcing values, and that no floes "
+                     "start deeply overlapped")
         else:
-            cause = (f"the step dt = {self.dt:g} s is too large for the forces on these floes "
-                     f"(critical step {crit:.3g} s): lower time.dt_safety or time.dt_max")
+            cause = self._likely_cause(first)
         where = self._faulty_checkpoint()
         raise NonFiniteStateError(
             f"non-finite floe state at step {self.iteration + 1} (t = {self.time:g} s), "
             f"floe gid(s) {gids}: {cause}{where}")
 
+    def _critical_words(self) -> str:
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        if not crit < 1e299:
+            return "no contact or bond limits the step"
+        return f"the contacts and bonds allow {crit:.3g} s"
+
+    def _drag_step(self, i: int) -> float:
+        """The explicit drag's stability bound (s) for owned floe i: m / (A (c_air |u_a -
+        u| + c_water |u_w - u|)), the step beyond which the drag overshoots (inf without
+        drag, or when i is not a floe of this rank)."""
+        f = self.floes
+        if not (0 <= i < f.n) or not (self.c_air or self.c_water) or "ua" not in self._work:
+            return math.inf
+        ua, va, uw, vw = (self._work[k] for k in ("ua", "va", "uw", "vw"))
+        u = float(f.u[i]) if np.isfinite(f.u[i]) else 0.0
+        v = float(f.v[i]) if np.isfinite(f.v[i]) else 0.0
+        rate = f.area[i] * (self.c_air * math.hypot(ua[i] - u, va[i] - v)
+                            + self.c_water * math.hypot(uw[i] - u, vw[i] - v))
+        return float(f.mass[i] / rate) if rate > 0 else math.inf
+
+    def _likely_cause(self, i: int) -> str:
+        """The likely cause of a fault at owned floe i (-1: unknown here), in words with
+        the keys to change: explicit drag on thin ice, a fixed step above the critical
+        one, or an adaptive step too large for the forces."""
+        t = self.config.time
+        f = self.floes
+        drag = self._drag_step(i)
+        if drag < self.dt:
+            wa = math.hypot(self._work["ua"][i], self._work["va"][i])
+            ww = math.hypot(self._work["uw"][i], self._work["vw"][i])
+            fix = "set time.dt below it" if t.dt else "lower time.dt_max below it"
+            return (f"the air and water drag on floe {int(f.gid[i])} ({f.h[i]:.3g} m thick, "
+                    f"{f.mass[i] / f.area[i]:.3g} kg/m2 of ice; wind {wa:.3g} m/s, current "
+                    f"{ww:.3g} m/s) relaxes its velocity in {drag:.3g} s, less than the step "
+                    f"dt = {self.dt:g} s of the explicit drag: {fix}, or check the ice "
+                    f"thickness and the forcing speeds")
+        words = self._critical_words()
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        if t.dt:
+            if crit < t.dt:
+                return (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
+                        f"{crit:.3g} s of the contacts and bonds: unset time.dt for the "
+                        f"adaptive step, or set it below {crit:.3g} s")
+            return (f"the fixed step time.dt = {self.dt:g} s is too large for the forces on "
+                    f"this floe ({words}): lower time.dt, or unset it for the adaptive step")
+        return (f"the adaptive step dt = {self.dt:g} s (time.dt_safety = {t.dt_safety:g} of "
+                f"the critical step, at most time.dt_max = {t.dt_max:g} s; {words}) is too "
+                f"large for the forces on this floe: lower time.dt_safety or time.dt_max")
+
     def _faulty_checkpoint(self) -> str:
         if self._ckpt is None:
             return ""
         return f"; the state of this step is in {self.write_checkpoint(faulty=True)}"
+
+    def _local_index(self, gid: int) -> int:
+        f = self.floes
+        k = int(np.searchsorted(f.gid[: f.n], gid))
+        return k if k < f.n and f.gid[k] == gid else -1
 
     def _fail_overlap(self) -> None:
         """Two floes overlap by more than time.fault_overlap_fraction of their size."""
@@ -548,13 +690,12 @@ class Simulation:
             who = f"floe {a} overlaps wall {-1 - b} over {ratio:.3g} of its area"
         else:
             who = f"floes {a} and {b} overlap over {ratio:.3g} of the smaller floe's area"
-        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        cause = self._likely_cause(self._local_index(a) if ratio > frac else -1)
         raise NumericalFaultError(
             f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "
             f"(time.fault_overlap_fraction = {frac:g}) with dt = {self.dt:g} s; likely cause: "
-            f"the step is too large for the stiffness (critical step {crit:.3g} s), or a "
-            f"contact law too soft for the loads (contact.k_ne, energy_length)"
-            f"{self._faulty_checkpoint()}")
+            f"{cause}; or a contact law too soft for the loads (contact.k_ne, "
+            f"contact.energy_length){self._faulty_checkpoint()}")
 
     def _fail_move(self, code: int) -> None:
         """A floe moved more than time.fault_move_fraction of its size in one step."""
@@ -565,12 +706,11 @@ class Simulation:
         who = (f"floe gid {gid} moved {ratio:.3g} of its bounding radius "
                f"({f.radius[i]:.4g} m) at {np.hypot(f.u[i], f.v[i]):.3g} m/s, "
                f"{abs(f.omega[i]):.3g} rad/s" if gid is not None else "a floe on another rank")
-        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        cause = self._likely_cause(i if gid is not None else -1)
         raise NumericalFaultError(
             f"numerical fault at step {self.iteration + 1} (t = {self.time:g} s): {who} "
             f"in one step of dt = {self.dt:g} s (time.fault_move_fraction = {frac:g}); likely "
-            f"cause: the step is too large for the stiffness (critical step {crit:.3g} s; "
-            f"unset time.dt or lower time.dt_safety / time.dt_max){self._faulty_checkpoint()}")
+            f"cause: {cause}{self._faulty_checkpoint()}")
 
     # ------------------------------------------------------------------- run
 
@@ -579,14 +719,15 @@ class Simulation:
             cb.fire_if_due(self)
 
     def run(self, t_end: float | None = None, *, progress: bool | None = None) -> None:
-        """Step until time t_end (s; default config.time.t_end), firing the schedules.
+        """Step until time t_end (s; default config.time.t_end), firing the schedules;
+        the callbacks (snapshots, diagnostics) fire at t_end too, on schedule or not.
 
         progress: a tqdm bar on rank 0 (default: when stderr is a terminal).
         """
         t_end = self.config.time.t_end if t_end is None else float(t_end)
         rank0 = self.comm is None or self.comm.Get_rank() == 0
         if progress is None:
-            progress = sys.stderr.isatty()
+            progress = _is_terminal(sys.stderr)
         bar = None
         if progress and rank0:
             from tqdm import tqdm
@@ -597,25 +738,36 @@ class Simulation:
             f = self.floes
             self.wind.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
             self.current.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
-        self._fire()
-        t0 = wallclock.perf_counter()
-        steps0 = self.iteration
         handlers = self._install_signals()
         try:
-            self._loop(t_end, bar, t0, steps0)
+            self._fire()
+            self._stop_before_first_step()
+            t0 = wallclock.perf_counter()
+            self._loop(t_end, bar, t0, self.iteration)
         finally:
-            for sig, old in handlers.items():
-                signal.signal(sig, old)
+            pdem_stop.restore(handlers)
         if bar is not None:
             bar.close()
 
-    def _install_signals(self) -> dict:
+    def _stop_before_first_step(self) -> None:
+        """A stop signal received while the run was set up (pdem.stop; collective): a
+        fresh run saves step 0 and stops, a restarted one stops with nothing new."""
         ck = self._ckpt
-        if not ck or not ck["signals"] or threading.current_thread() is not \
-                threading.main_thread():
+        if ck is None or not pdem_stop.agree(self.comm):
+            return
+        if ck["resumed_from"] is not None and not ck["written"]:
+            pdem_stop.raise_if_pending(self.comm, "before the first step",
+                                       path=ck["resumed_from"])
+        path = self.write_checkpoint()
+        pdem_stop.raise_if_pending(self.comm, "before the first step", path=path)
+
+    def _install_signals(self) -> dict:
+        """Catch SIGTERM and SIGINT during the run (pdem.stop) when checkpoints can be
+        written; returns the handlers to put back after it."""
+        ck = self._ckpt
+        if not ck or not ck["signals"]:
             return {}
-        return {sig: signal.signal(sig, self._on_signal) for sig in (signal.SIGTERM,
-                                                                      signal.SIGINT)}
+        return pdem_stop.install()
 
     def _loop(self, t_end, bar, t0, steps0) -> None:
         while self.time < t_end * (1 - 1e-12):
@@ -624,8 +776,14 @@ class Simulation:
             before = self.time
             self.step()
             self._fire()
+            if self.time >= t_end * (1 - 1e-12):
+                for cb in self._callbacks:  # the state at t_end is always recorded
+                    cb.fire_at_end(self)
             if self._ckpt is not None:
                 self._checkpoint_if_due()
+            elif self._agreed[0]:  # a signal caught elsewhere (pdem.stop.install)
+                pdem_stop.raise_if_pending(self.comm, "at a step boundary (no checkpoints "
+                                           "in a run without an output file)")
             if bar is not None:
                 bar.update(self.time - before)
                 rate = (self.iteration - steps0) / max(wallclock.perf_counter() - t0, 1e-9)

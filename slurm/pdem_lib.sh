@@ -215,12 +215,16 @@ pdem_run() {
         pdem_say "srun exited with status $status, but the driver reported its checkpoint:" \
             "taking it as checkpointed"
     fi
-    if ! latest=$(pdem_latest_checkpoint "$output" "$sweep"); then
-        pdem_err "the run stopped for a checkpoint (status $status) but none matches $pattern"
-        return "$status"
+    if latest=$(pdem_latest_checkpoint "$output" "$sweep"); then
+        pdem_say "stopped by SIGTERM (the time limit is near, or scancel --signal=TERM);" \
+            "latest checkpoint $latest"
+    else
+        # the signal came before the run had anything to save (imports, compilation,
+        # set-up): the next job starts the same run again
+        latest="none (the next job starts afresh)"
+        pdem_say "stopped by SIGTERM before the run's first checkpoint: nothing to save;" \
+            "the next job starts it again"
     fi
-    pdem_say "stopped by SIGTERM (the time limit is near, or scancel --signal=TERM);" \
-        "latest checkpoint $latest"
     if ((resubmit >= max)); then
         pdem_err "MAX_RESUBMITS=$max resubmissions done: not resubmitting; continue with" \
             "the same command line and PDEM_RESUBMIT=0 (it restarts from $latest)"

@@ -236,11 +236,20 @@ class _Stdout(io.StringIO):
 def test_progress_enabled(monkeypatch):
     loud, _ = run([])
     quiet, _ = run(["--quiet"])
-    monkeypatch.setattr("sys.stdout", _Stdout(True))
+    monkeypatch.setattr("sys.stderr", _Stdout(True))
     assert cli.progress_enabled(loud)
     assert not cli.progress_enabled(quiet)
     assert not cli.progress_enabled(loud, comm=_Rank(1))
-    monkeypatch.setattr("sys.stdout", _Stdout(False))
+    monkeypatch.setattr("sys.stderr", _Stdout(False))
+    assert not cli.progress_enabled(loud)
+
+
+def test_no_bar_when_stderr_is_redirected_even_if_stdout_is_a_terminal(monkeypatch):
+    """Under mpirun a rank's stdout is a pty even with the job's output in a file; the
+    bar (drawn on stderr) must then stay off, or it floods the log (issue 14, item 9)."""
+    loud, _ = run([])
+    monkeypatch.setattr("sys.stdout", _Stdout(True))
+    monkeypatch.setattr("sys.stderr", _Stdout(False))
     assert not cli.progress_enabled(loud)
 
 

@@ -6,9 +6,13 @@ from mpi4py import MPI
 
 from pdem.parallel import (
     Decomposition,
+    DecompositionError,
     allgather_centroids,
+    choose_decomposition,
     choose_dims,
+    factorizations,
     format_rebalance,
+    max_ranks,
     rebalance,
     validate,
 )
@@ -70,14 +74,137 @@ def test_choose_dims_values():
 
 
 def test_choose_dims_mismatch():
-    with pytest.raises(ValueError, match=r"\(2, 2\).*4 subdomains.*6 ranks"):
+    with pytest.raises(DecompositionError, match=r"parallel\.dims = \(2, 2\) makes 4 "
+                       r"subdomains but there are 6 ranks.*product is 6"):
         choose_dims(6, (2, 2))
-    with pytest.raises(ValueError, match="3 ranks"):
+    with pytest.raises(DecompositionError, match=r"parallel\.dims = \(2, 0\).*3 ranks"):
         choose_dims(3, (2, 0))
-    with pytest.raises(ValueError):
-        choose_dims(0)
-    with pytest.raises(ValueError):
-        choose_dims(4, (2, 2, 1))
+    # argument errors are plain ValueErrors, not configuration problems
+    for args in ((0,), (4, (2, 2, 1)), (4, (-1, 0))):
+        with pytest.raises(ValueError) as excinfo:
+            choose_dims(*args)
+        assert not isinstance(excinfo.value, DecompositionError)
+
+
+def test_dims_mismatch_names_the_setting():
+    """Issue 14 (a): parallel.dims = [3, 1] on 2 ranks is a one-line DecompositionError."""
+    x, y = uniform_points(500, seed=2)
+    with pytest.raises(DecompositionError) as excinfo:
+        choose_decomposition(BOUNDS, 2, x, y, halo=100.0, dims=(3, 1))
+    msg = str(excinfo.value)
+    assert isinstance(excinfo.value, ValueError)  # old callers catching ValueError still do
+    assert "\n" not in msg
+    assert msg.startswith("parallel.dims = (3, 1) makes 3 subdomains but there are 2 ranks")
+    assert "(0, 0)" in msg and "(2, 1)" in msg  # what to set instead
+    with pytest.raises(DecompositionError, match=r"parallel\.dims = \(0, 4\).*6 ranks"):
+        factorizations(6, (0, 4))
+
+
+# ---- choosing a grid that fits the halo ----------------------------------------------
+def test_factorizations_order():
+    for n in (1, 2, 3, 4, 6, 8, 12, 16, 30):
+        grids = factorizations(n)
+        assert grids[0] == choose_dims(n)  # MPI_Dims_create's choice first
+        assert sorted(grids) == sorted((p, n // p) for p in range(1, n + 1) if n % p == 0)
+        spread = [abs(px - py) for px, py in grids]
+        assert spread == sorted(spread)  # then ever less square
+    assert factorizations(4) == [(2, 2), (4, 1), (1, 4)]
+    assert factorizations(6) == [(3, 2), (2, 3), (6, 1), (1, 6)]
+    assert factorizations(12) == [(4, 3), (3, 4), (6, 2), (2, 6), (12, 1), (1, 12)]
+    assert factorizations(6, (0, 3)) == [(2, 3)]
+    assert factorizations(8, (2, 0)) == [(2, 4)]
+    assert factorizations(6, (3, 2)) == [(3, 2)]
+
+
+def test_mpi_choice_kept_where_it_fits():
+    x, y = clustered_points(3000, seed=4)
+    for n in (1, 2, 4, 6, 8):
+        d = choose_decomposition(BOUNDS, n, x, y, halo=900.0)
+        assert d == Decomposition.balanced(BOUNDS, choose_dims(n), x, y, min_width=900.0)
+
+
+@pytest.mark.parametrize(
+    ("bounds", "expected"),
+    [((0.0, 0.0, 10_000.0, 3_000.0), (4, 1)),  # long basin: MPI's (2, 2) is too thin in y
+     ((0.0, 0.0, 3_000.0, 10_000.0), (1, 4))],  # tall basin
+)
+def test_thin_basin_gets_a_working_factorization(bounds, expected):
+    halo = 2_200.0  # 2 x 2200 m > 3000 m: the short side cannot be cut
+    x, y = uniform_points(2000, seed=6, bounds=bounds)
+    assert choose_dims(4) == (2, 2)
+    with pytest.raises(DecompositionError):  # what MPI_Dims_create's grid gives
+        Decomposition.balanced(bounds, (2, 2), x, y, min_width=halo)
+    d = choose_decomposition(bounds, 4, x, y, halo)
+    assert d.dims == expected
+    assert d == Decomposition.balanced(bounds, expected, x, y, min_width=halo)
+    validate(d, halo, n_floes=x.size)
+    assert d.counts(x, y).sum() == x.size
+    assert d.imbalance(d.counts(x, y)) < 0.05
+    # the same on every rank: independent of the order the floes were gathered in
+    perm = np.random.default_rng(1).permutation(x.size)
+    assert choose_decomposition(bounds, 4, x[perm], y[perm], halo) == d
+    # a fixed entry that only allows the thin grid: the error says what would fit
+    with pytest.raises(DecompositionError) as excinfo:
+        choose_decomposition(bounds, 4, x, y, halo, dims=(2, 0))
+    msg = str(excinfo.value)
+    assert "parallel.dims = (2, 0)" in msg and "4 ranks" in msg and "2.2 km" in msg
+    assert f"set parallel.dims = (0, 0) (pdem then picks {expected}" in msg
+    assert "\n" not in msg
+
+
+def test_field_that_cannot_be_split_states_the_largest_rank_count():
+    x, y = uniform_points(3000, seed=8)
+    halo = 3_400.0  # 3 x 3.4 km > 10 km: at most 2 slabs per axis, so 4 ranks
+    note = "2 x 1.45 km, the largest floe bounding radius, + parallel.halo_skin = 0.5 km"
+    with pytest.raises(DecompositionError) as excinfo:
+        choose_decomposition(BOUNDS, 9, x, y, halo, halo_note=note, remedy="smaller floes")
+    msg = str(excinfo.value)
+    assert "\n" not in msg
+    assert msg.startswith("the 10 km x 10 km basin cannot be split over 9 ranks with "
+                          "parallel.dims = (0, 0)")
+    assert f"the halo is 3.4 km ({note})" in msg
+    assert "(3, 3), (9, 1), (1, 9)" in msg  # the grids tried
+    assert "at most 4 ranks can work for this field, so run on at most 4 ranks" in msg
+    assert msg.endswith("or use smaller floes")
+    assert max_ranks(BOUNDS, x, y, halo, below=9) == 4
+    # the number is right: 4 ranks work, and no count between 4 and 9 does
+    assert choose_decomposition(BOUNDS, 4, x, y, halo).dims == (2, 2)
+    for n in range(5, 9):
+        with pytest.raises(DecompositionError, match="at most 4 ranks"):
+            choose_decomposition(BOUNDS, n, x, y, halo)
+    # explicit dims that do not fit (and no grid for 9 does): the same explanation
+    with pytest.raises(DecompositionError, match=r"parallel\.dims = \(9, 1\).*halo is "
+                       r"3\.4 km.*at most 4 ranks"):
+        choose_decomposition(BOUNDS, 9, x, y, halo, dims=(9, 1))
+    # a halo wider than half the basin: one rank only
+    with pytest.raises(DecompositionError, match="only 1 rank can work for this field, so "
+                       "run on 1 rank"):
+        choose_decomposition(BOUNDS, 2, x, y, 6_000.0)
+    assert max_ranks(BOUNDS, x, y, 6_000.0) == 1
+    assert choose_decomposition(BOUNDS, 1, x, y, 6_000.0).dims == (1, 1)
+
+
+def test_max_ranks_skips_counts_without_a_fitting_grid():
+    # 7 x 1 slabs fit along x, 1 along y: 7 ranks work; below 7, 6 does ((6, 1))
+    bounds = (0.0, 0.0, 7_000.0, 1_500.0)
+    x, y = uniform_points(700, seed=3, bounds=bounds)
+    assert max_ranks(bounds, x, y, 1_000.0) == 7
+    assert max_ranks(bounds, x, y, 1_000.0, below=7) == 6
+    # at most 2 slabs per axis: 4 ranks work; below 4, not 3 ((3, 1) needs 3 km > 2.5 km)
+    sq = (0.0, 0.0, 2_500.0, 2_500.0)
+    xs, ys = uniform_points(400, seed=4, bounds=sq)
+    assert max_ranks(sq, xs, ys, 1_000.0) == 4
+    assert max_ranks(sq, xs, ys, 1_000.0, below=4) == 2
+    with pytest.raises(DecompositionError, match="at most 2 ranks"):
+        choose_decomposition(sq, 3, xs, ys, 1_000.0)
+
+
+def test_more_ranks_than_floes():
+    x, y = uniform_points(5, seed=9)
+    with pytest.raises(DecompositionError, match=r"8 ranks but only 5 floes \(parallel\.dims "
+                       r"= \(0, 0\)\).*at most 5 ranks"):
+        choose_decomposition(BOUNDS, 8, x, y, halo=100.0)
+    assert choose_decomposition(BOUNDS, 5, x, y, halo=100.0).n_ranks == 5
 
 
 # ---- grid ----------------------------------------------------------------------------
@@ -280,7 +407,7 @@ def test_balanced_min_width():
     # an exact fit
     e = Decomposition.balanced(BOUNDS, (4, 1), x, y, min_width=L / 4)
     assert np.diff(e.x_cuts).min() >= L / 4
-    with pytest.raises(ValueError, match="halo is wider than a subdomain"):
+    with pytest.raises(DecompositionError, match="halo is wider than a subdomain"):
         Decomposition.balanced(BOUNDS, (4, 1), x, y, min_width=0.3 * L)
     # an uncut axis needs no minimum width
     Decomposition.balanced(
@@ -340,7 +467,8 @@ def test_ghost_mask_outside_basin_and_single_rank():
 def test_validate_halo_wider_than_subdomain():
     d = Decomposition.uniform((0.0, 0.0, 1000.0, 4000.0), (4, 1))
     validate(d, halo=250.0)
-    with pytest.raises(ValueError, match=r"rank 0.*250 m wide in x.*halo 300 m.*fewer ranks"):
+    with pytest.raises(DecompositionError, match=r"rank 0.*250 m wide in x.*halo 300 m.*fewer "
+                       r"ranks"):
         validate(d, halo=300.0)
     # a halo taller than the basin is fine when y is not cut: no neighbour across y
     validate(Decomposition.uniform((0.0, 0.0, 4000.0, 100.0), (4, 1)), halo=900.0)
@@ -354,8 +482,11 @@ def test_validate_halo_wider_than_subdomain():
 def test_validate_more_ranks_than_floes():
     d = Decomposition.uniform(BOUNDS, (4, 2))
     validate(d, halo=100.0, n_floes=8)
-    with pytest.raises(ValueError, match="8 ranks but only 5 floes"):
+    with pytest.raises(DecompositionError, match="8 ranks but only 5 floes"):
         validate(d, halo=100.0, n_floes=5)
+    with pytest.raises(ValueError) as excinfo:  # an argument error, not a configuration one
+        validate(d, halo=float("nan"))
+    assert not isinstance(excinfo.value, DecompositionError)
 
 
 # ---- rebalance -----------------------------------------------------------------------
@@ -420,3 +551,45 @@ def test_allgather_centroids_same_cuts_everywhere(comm):
     ref = comm.bcast(d, root=0)
     assert d == ref
     assert d.counts(gx, gy).sum() == gx.size
+
+
+@pytest.mark.mpi
+def test_decompose_small_shear_field(comm):
+    """Issue 14 (b): the 20-floe shear field on this many ranks either decomposes (every
+    floe owned once) or stops on every rank alike with the explanation."""
+    from pdem import config
+    from pdem.cases import initial_floes
+    from pdem.parallel.setup import decompose, halo_width
+
+    cfg = config.apply_overrides(config.preset("shear"), ["domain.n_floes=20"])
+    floes = initial_floes(cfg)
+    size = comm.Get_size()
+    lx, ly = cfg.domain.size
+    halo = halo_width(floes, cfg)
+    # independently of pdem's chooser: some px * py = size with every cut axis >= px halos
+    fits = any(
+        (px == 1 or px * halo <= lx) and (size // px == 1 or size // px * halo <= ly)
+        for px in range(1, size + 1)
+        if size % px == 0
+    )
+    if fits:
+        owned, exchange = decompose(floes, cfg, comm)
+        try:
+            gids = np.concatenate(comm.allgather(owned.gid))
+            assert np.array_equal(np.sort(gids), np.sort(floes.gid))  # every floe once
+        finally:
+            exchange.close()
+        return
+    with pytest.raises(DecompositionError) as excinfo:
+        decompose(floes, cfg, comm)
+    msg = str(excinfo.value)
+    assert comm.allgather(msg) == [msg] * size  # the same error on every rank
+    assert "\n" not in msg
+    assert f"over {size} ranks with parallel.dims = (0, 0)" in msg
+    assert f"the halo is {halo / 1e3:.4g} km (2 x {floes.radius.max() / 1e3:.4g} km" in msg
+    assert "parallel.halo_skin = 0.5 km" in msg and "domain.n_floes = 20" in msg
+    best = max_ranks((0.0, 0.0, lx, ly), floes.x, floes.y, halo, below=size)
+    most = "only 1 rank" if best == 1 else f"at most {best} ranks"
+    assert f"{most} can work for this field" in msg
+    d = choose_decomposition((0.0, 0.0, lx, ly), best, floes.x, floes.y, halo)
+    assert d.counts(floes.x, floes.y).sum() == floes.n

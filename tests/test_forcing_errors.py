@@ -326,6 +326,33 @@ def test_nan_under_a_floe_is_an_error_at_sample_time(tmp_path):
     assert np.isfinite(u[0]) and np.isfinite(v[0])
 
 
+@pytest.mark.parametrize(("value", "shown"), [(np.inf, "+inf"), (-np.inf, "-inf")])
+@pytest.mark.parametrize("component", ["u10", "v10"])
+def test_infinite_value_under_a_floe_is_reported_as_infinite(tmp_path, value, shown,
+                                                             component):
+    """An inf in the file is no NaN: the message says which value and component it is."""
+    ds = latlon_dataset()
+    a = ds[component].values.copy()
+    a[2, int(np.argmin(abs(LAT - 80.0))), int(np.argmin(abs(LON - 0.5)))] = value  # t = 2 h
+    ds[component] = (DIMS, a, ds[component].attrs)
+    path = write(ds, tmp_path / "inf.nc")
+    flow = flow_of(path, missing="error")
+    x, y = model_xy(np.array([0.1, 0.6]), np.array([79.95, 80.05]))  # 2nd: in the inf cell
+    u_ok, v_ok = sample(flow, x, y, 1800.0)  # slices 0 and 1 are finite: no error
+    with pytest.raises(ForcingError, match=rf"non-finite value \{shown} of {component} under "
+                       r"an ice floe at .*time 2000-01-01 02:00:00.*missing = 'zero'") as excinfo:
+        sample(flow, x, y, 5400.0)  # between 1 h and 2 h: the inf has weight
+    check_names(excinfo, path)
+    msg = str(excinfo.value)
+    assert "NaN" not in msg and "lon = 0.6 deg" in msg
+    assert excinfo.value.variable == component and excinfo.value.value == value
+    with pytest.warns(UserWarning, match=r"missing or infinite values \(1 \+-inf\) of u10/v10"):
+        sample(flow_of(path, missing="zero"), x, y, 5400.0)
+    # before the inf has weight the values are those of the clean file, bit for bit
+    ref_u, ref_v = sample(flow_of(write(latlon_dataset(), tmp_path / "ok.nc")), x, y, 1800.0)
+    assert u_ok.tobytes() == ref_u.tobytes() and v_ok.tobytes() == ref_v.tobytes()
+
+
 def test_nan_under_a_floe_reads_as_zero_with_a_warning(tmp_path):
     path = nan_file(tmp_path)
     flow = flow_of(path, missing="zero")

@@ -227,12 +227,16 @@ def test_a_step_too_large_for_the_stiffness_stops_with_a_faulty_checkpoint(tmp_p
     from pdem.simulation import NumericalFaultError
 
     out = tmp_path / "f.h5"
-    cfg = small_shear("time.t_end=2000", "time.dt=40", "output.checkpoint_interval=1000")
-    with pytest.raises(NumericalFaultError) as err:
+    # allow_unstable_dt: past the step-bound check, to the state's own fault checks
+    cfg = small_shear("time.t_end=2000", "time.dt=40", "output.checkpoint_interval=1000",
+                      "time.allow_unstable_dt=true")
+    with pytest.warns(RuntimeWarning, match="exceeds the stability bound"), \
+            pytest.raises(NumericalFaultError) as err:
         run(cfg, output=out)
     msg = str(err.value)
     assert msg.startswith("numerical fault at step ")
-    assert "floe gid" in msg and "too large for the stiffness" in msg
+    assert "floe gid" in msg and "exceeds the critical step" in msg
+    assert "unset time.dt" in msg
     faulty = list(tmp_path.glob("f.ckpt-*.faulty.h5"))
     assert len(faulty) == 1 and str(faulty[0]) in msg
     assert read_checkpoint(faulty[0]).faulty

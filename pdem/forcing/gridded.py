@@ -75,6 +75,8 @@ class GriddedFlow(Flow):
         self._inv = grid.inverse_spacing
         self._box = None  # (i0, i1, j0, j1): global ascending indices of the held nodes
         self._slices: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # slice -> (u, v) as read, before non-finite values became NaN (error mode only)
+        self._raw: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._rot = None
         self._a = np.empty(0)
         self._b = np.empty(0)
@@ -115,6 +117,7 @@ class GriddedFlow(Flow):
             u1, v1 = self._slice(k1)
             for j in [j for j in self._slices if j not in (k0, k1)]:
                 del self._slices[j]  # two slices at most
+                self._raw.pop(j, None)
             i0, _, j0, _ = self._box
             code = bilinear_in_time(self.grid.axis_a, self.grid.axis_b, *self._inv, i0, j0,
                                     u0, v0, u1, v1, w, a, b, n, uo, vo)
@@ -125,7 +128,7 @@ class GriddedFlow(Flow):
         if code == OUTSIDE_GRID:
             self._outside(a, b, n, x, y)
         if code >= 0:
-            self._missing_at(code, x, y, k0, k1)
+            self._missing_at(code, a, b, x, y, k0, k1, w)
         raise RuntimeError(f"{self.field.label}: interpolation failed with code {code}")
 
     def check(self, x, y, t_start: float, t_end: float) -> None:
@@ -201,6 +204,7 @@ class GriddedFlow(Flow):
         self._box = (max(i0 - m, 0), min(i1 + 1 + m, na - 1),
                      max(j0 - m, 0), min(j1 + 1 + m, nb - 1))
         self._slices.clear()
+        self._raw.clear()
         bi0, bi1, bj0, bj1 = self._box
         rotate = self.grid.rotate and not self.native
         self._rot = self.grid.rotation(bi0, bi1, bj0, bj1) if rotate else None
@@ -222,11 +226,16 @@ class GriddedFlow(Flow):
         v = np.ascontiguousarray(v[rows_raw - rlo])
         self.reads += 1
         bad = ~(np.isfinite(u) & np.isfinite(v))  # NaN (missing) or +-inf (no velocity)
+        self._raw.pop(k, None)
         if bad.any() and self.missing == "error":
+            self._raw[k] = (u.copy(), v.copy())  # what the file holds, for the message
             u[bad] = v[bad] = np.nan  # the kernel reports them under a floe (inf may not be)
         elif bad.any():
             if not self._warned:
-                warnings.warn(f"{f.label}: {int(bad.sum())} missing values of {f.u_name}/"
+                n_inf = int(np.isinf(u).sum() + np.isinf(v).sum())
+                what = (f"missing or infinite values ({n_inf} +-inf)" if n_inf
+                        else "missing values")
+                warnings.warn(f"{f.label}: {int(bad.sum())} {what} of {f.u_name}/"
                               f"{f.v_name} in the box read at slice {k} (land or grid edge) "
                               f"are taken as 0 m/s ({f.kind}.missing = 'zero')", stacklevel=3)
                 self._warned = True
@@ -267,11 +276,48 @@ class GriddedFlow(Flow):
             f"domain (check geo.origin_lonlat, geo.crs and domain.size)", path=f.label,
             variable=f.u_name)
 
-    def _missing_at(self, k, x, y, k0, k1):
+    def _bad_value(self, k, a, b, k0, k1, w) -> tuple[float, str, int] | None:
+        """The first non-finite value the file holds in the stencil of point k, as
+        (value, component name, time slice), searching slice k0 (then k1 when it has
+        weight), u then v, the four nodes in row order; None when all are finite (the
+        interpolation itself overflowed)."""
+        g, f = self.grid, self.field
+        i = int(np.searchsorted(g.axis_a, a[k], side="right")) - 1
+        j = int(np.searchsorted(g.axis_b, b[k], side="right")) - 1
+        i = min(max(i, 0), g.axis_a.size - 2) - self._box[0]
+        j = min(max(j, 0), g.axis_b.size - 2) - self._box[2]
+        for kk in (k0, k1) if w > 0.0 else (k0,):
+            raw = self._raw.get(kk)
+            if raw is None:
+                continue
+            for name, arr in zip((f.u_name, f.v_name), raw, strict=True):
+                cell = arr[max(j, 0):j + 2, max(i, 0):i + 2].ravel()
+                bad = cell[~np.isfinite(cell)]
+                if bad.size:
+                    return float(bad[0]), name, kk
+        return None
+
+    def _missing_at(self, k, a, b, x, y, k0, k1, w):
         f = self.field
-        when = f.dates[k0] if f.dates else "the steady field"
+        found = self._bad_value(k, a, b, k0, k1, w)
+        kk = k0 if found is None else found[2]
+        when = f.dates[kk] if f.dates else "the steady field"
+        zero = (f"set {f.kind}.missing = 'zero' to read missing and non-finite values as "
+                f"0 m/s")
+        if found is not None and np.isinf(found[0]):
+            value, name, _ = found
+            sign = "+inf" if value > 0 else "-inf"
+            raise ForcingError(
+                f"{f.label}: non-finite value {sign} of {name} under an ice floe at "
+                f"{self._where(x, y, k)}, time {when}: not a velocity (fix the file, or "
+                f"{zero})", path=f.label, variable=name, value=value)
+        if found is None:
+            raise ForcingError(
+                f"{f.label}: the interpolated {f.u_name}/{f.v_name} under an ice floe at "
+                f"{self._where(x, y, k)}, time {when} is not finite (the values there "
+                f"overflow float64)", path=f.label, variable=f.u_name)
         raise ForcingError(
             f"{f.label}: missing value (NaN) of {f.u_name}/{f.v_name} under an ice floe at "
             f"{self._where(x, y, k)}, time {when}: land or no data there (set "
             f"{f.kind}.missing = 'zero' to read missing values as 0 m/s)", path=f.label,
-            variable=f.u_name)
+            variable=found[1])

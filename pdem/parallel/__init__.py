@@ -7,18 +7,26 @@ owns, which it holds as ghosts, and when to re-cut the basin.
 
 from pdem.parallel.decomposition import (
     Decomposition,
+    DecompositionError,
     allgather_centroids,
+    choose_decomposition,
     choose_dims,
+    factorizations,
     format_rebalance,
+    max_ranks,
     rebalance,
     validate,
 )
 
 __all__ = [
     "Decomposition",
+    "DecompositionError",
     "allgather_centroids",
+    "choose_decomposition",
     "choose_dims",
+    "factorizations",
     "format_rebalance",
+    "max_ranks",
     "rebalance",
     "validate",
 ]

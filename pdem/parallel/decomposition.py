@@ -25,10 +25,21 @@ Conventions (every rank computes the same answers from the same inputs):
   ``halo = 2 R_max + skin`` every floe that can touch an owned floe is present.
 * Subdomains must be at least ``halo`` wide along every axis that is cut, so a
   ghost always comes from one of the 8 neighbours (:func:`validate`).
+* :func:`choose_decomposition` picks the grid: MPI_Dims_create's choice when
+  its balanced cuts are all at least one halo wide, else the most square other
+  factorization ``px * py = P`` (allowed by the fixed entries of
+  ``parallel.dims``) that fits; when none does, :class:`DecompositionError`
+  says why and the largest rank count that can work (:func:`max_ranks`).
 
 Everything here is plain numpy. Only :func:`choose_dims` (MPI_Dims_create) and
 :func:`allgather_centroids` (which takes a communicator) touch mpi4py, and both
 import it lazily; a decomposition can be built and tested without MPI.
+
+Problems that come from the configuration or the rank count (``parallel.dims``
+that does not match the ranks, a halo wider than a subdomain, more ranks than
+floes) raise :class:`DecompositionError`, a ``ValueError`` whose message is one
+line naming the setting and what to change; bad arguments raise plain
+``ValueError``.
 """
 
 from __future__ import annotations
@@ -41,12 +52,39 @@ import numpy as np
 
 __all__ = [
     "Decomposition",
+    "DecompositionError",
     "allgather_centroids",
+    "choose_decomposition",
     "choose_dims",
+    "factorizations",
     "format_rebalance",
+    "max_ranks",
     "rebalance",
     "validate",
 ]
+
+
+class DecompositionError(ValueError):
+    """The basin cannot be split as the configuration and the rank count ask.
+
+    Raised for ``parallel.dims`` that does not match the rank count, a halo wider
+    than a subdomain, or more ranks than floes; the message is one line that names
+    the setting, the rank count and what to change. A ``ValueError``, so callers
+    that catch that still do; every rank raises it alike (it depends only on the
+    global inputs).
+    """
+
+
+def _dims_str(dims: Sequence[int]) -> str:
+    return "(" + ", ".join(str(int(d)) for d in dims) + ")"
+
+
+def _ranks(n: int) -> str:
+    return f"{n} rank" if n == 1 else f"{n} ranks"
+
+
+def _km(metres: float) -> str:
+    return f"{metres / 1e3:.4g} km"
 
 
 def choose_dims(n_ranks: int, dims: Sequence[int] = (0, 0)) -> tuple[int, int]:
@@ -54,8 +92,9 @@ def choose_dims(n_ranks: int, dims: Sequence[int] = (0, 0)) -> tuple[int, int]:
 
     A zero entry of ``dims`` is free and chosen by MPI (as square as possible,
     non-increasing, so ``px >= py``: 2 ranks give ``(2, 1)``, 6 give ``(3, 2)``,
-    8 give ``(4, 2)``); a positive entry is kept. Raises ``ValueError`` when the
-    fixed entries cannot multiply to ``n_ranks``.
+    8 give ``(4, 2)``); a positive entry is kept. Raises
+    :class:`DecompositionError` when the fixed entries cannot multiply to
+    ``n_ranks`` (``ValueError`` for arguments of the wrong form).
     """
     n_ranks = int(n_ranks)
     dims = [int(d) for d in dims]
@@ -65,19 +104,54 @@ def choose_dims(n_ranks: int, dims: Sequence[int] = (0, 0)) -> tuple[int, int]:
         raise ValueError(f"dims must be two non-negative integers (0 = free), got {dims}")
     fixed = int(np.prod([d for d in dims if d > 0]))
     if 0 not in dims and fixed != n_ranks:
-        raise ValueError(
-            f"decomposition dims {tuple(dims)} make {fixed} subdomains but there are "
-            f"{n_ranks} ranks; set dims whose product is {n_ranks}, or 0 to let MPI choose"
+        raise DecompositionError(
+            f"parallel.dims = {_dims_str(dims)} makes {fixed} subdomains but there are "
+            f"{_ranks(n_ranks)}: set parallel.dims to two numbers whose product is "
+            f"{n_ranks} (e.g. {_dims_str(_free_dims(n_ranks))}), or to (0, 0) to let pdem "
+            f"choose, or run on {_ranks(fixed)}"
         )
     if n_ranks % fixed:
-        raise ValueError(
-            f"decomposition dims {tuple(dims)}: {n_ranks} ranks cannot be split with "
-            f"a fixed factor {fixed}"
+        axis = "x" if dims[0] else "y"
+        raise DecompositionError(
+            f"parallel.dims = {_dims_str(dims)} fixes {fixed} ranks along {axis}, which "
+            f"does not divide the {_ranks(n_ranks)}: set the fixed entry to a divisor of "
+            f"{n_ranks}, or parallel.dims to (0, 0) to let pdem choose, or run on a "
+            f"multiple of {fixed} ranks"
         )
     from mpi4py import MPI
 
     px, py = MPI.Compute_dims(n_ranks, dims)
     return int(px), int(py)
+
+
+def _free_dims(n_ranks: int) -> tuple[int, int]:
+    """The most square (px, py), px >= py, with px * py = n_ranks (pure Python)."""
+    py = max(d for d in range(1, int(n_ranks**0.5) + 1) if n_ranks % d == 0)
+    return n_ranks // py, py
+
+
+def factorizations(n_ranks: int, dims: Sequence[int] = (0, 0)) -> list[tuple[int, int]]:
+    """Every grid ``(px, py)`` with ``px * py = n_ranks`` that keeps the positive
+    entries of ``dims``, in the order :func:`choose_decomposition` tries them.
+
+    First MPI_Dims_create's choice (:func:`choose_dims`), then the others, most
+    square first (smallest ``|px - py|``), ``px > py`` before ``px < py``. The
+    order depends only on the arguments, so every rank tries the same grids.
+    Raises :class:`DecompositionError` like :func:`choose_dims`.
+    """
+    first = choose_dims(n_ranks, dims)
+    n_ranks = int(n_ranks)
+    fx, fy = (int(d) for d in dims)
+    rest = [
+        (px, n_ranks // px)
+        for px in range(1, n_ranks + 1)
+        if n_ranks % px == 0
+        and (fx == 0 or px == fx)
+        and (fy == 0 or n_ranks // px == fy)
+        and (px, n_ranks // px) != first
+    ]
+    rest.sort(key=lambda d: (abs(d[0] - d[1]), -d[0]))
+    return [first, *rest]
 
 
 def _check_bounds(bounds: Sequence[float]) -> tuple[float, float, float, float]:
@@ -154,7 +228,7 @@ def _spread(inner: np.ndarray, lo: float, hi: float, min_width: float, axis: str
     if min_width <= 0.0 or n == 1:  # an uncut axis has no neighbour across it
         return inner
     if n * min_width > hi - lo:
-        raise ValueError(
+        raise DecompositionError(
             f"{n} subdomains along {axis} of a {hi - lo:.6g} m basin cannot each be "
             f"{min_width:.6g} m wide: the halo is wider than a subdomain; use fewer "
             f"ranks along {axis} or a smaller skin"
@@ -169,7 +243,7 @@ def _spread(inner: np.ndarray, lo: float, hi: float, min_width: float, axis: str
         while c[j + 1] - c[j] < min_width:
             c[j] = np.nextafter(c[j], -np.inf)
     if (np.diff(c) < min_width).any():
-        raise ValueError(
+        raise DecompositionError(
             f"{n} subdomains along {axis} only just fit the basin ({hi - lo:.6g} m) at a "
             f"minimum width of {min_width:.6g} m; use fewer ranks along {axis} or a smaller skin"
         )
@@ -236,8 +310,8 @@ class Decomposition:
         ``x_cuts`` split the x marginal of ``weights`` (default 1 per floe, i.e.
         floe counts; pass a cost per floe to balance cost) into px equal-weight
         slabs, ``y_cuts`` the y marginal into py slabs; every slab is at least
-        ``min_width`` (m, e.g. the halo) wide, or ``ValueError`` says the halo is
-        wider than a subdomain. A cut lies midway between two distinct centroid
+        ``min_width`` (m, e.g. the halo) wide, or :class:`DecompositionError` says
+        the halo is wider than a subdomain. A cut lies midway between two distinct centroid
         coordinates, so no floe sits on it (unless ``min_width`` had to move it).
 
         Deterministic: the same global arrays give the same cuts bit for bit on
@@ -353,7 +427,8 @@ class Decomposition:
 
 
 def validate(decomposition: Decomposition, halo: float, n_floes: int | None = None) -> None:
-    """Raise ``ValueError`` where ``decomposition`` cannot run with this halo or floe count.
+    """Raise :class:`DecompositionError` where ``decomposition`` cannot run with this
+    halo or floe count (``ValueError`` for a halo that is not a finite number >= 0).
 
     Every subdomain must be at least ``halo`` (= 2 R_max + skin) wide along each
     axis that is cut (px > 1 for x, py > 1 for y; an uncut axis has no
@@ -369,16 +444,135 @@ def validate(decomposition: Decomposition, halo: float, n_floes: int | None = No
         x0, y0, x1, y1 = d.box(rank)
         for axis, cut, width in (("x", px > 1, x1 - x0), ("y", py > 1, y1 - y0)):
             if cut and width < halo:
-                raise ValueError(
+                raise DecompositionError(
                     f"rank {rank}: subdomain is {width:.6g} m wide in {axis}, narrower than "
                     f"the halo {halo:.6g} m (2 R_max + skin); use fewer ranks (or other "
                     f"dims) or a smaller skin"
                 )
     if n_floes is not None and d.n_ranks > int(n_floes):
-        raise ValueError(
+        raise DecompositionError(
             f"{d.n_ranks} ranks but only {int(n_floes)} floes: more ranks than the "
             f"decomposition can use; run on at most {int(n_floes)} ranks"
         )
+
+
+def _fits(bounds: tuple[float, float, float, float], dims: tuple[int, int], halo: float) -> bool:
+    """Whether ``dims`` slabs of at least ``halo`` fit along every cut axis (geometry only)."""
+    lx, ly = bounds[2] - bounds[0], bounds[3] - bounds[1]
+    return (dims[0] == 1 or dims[0] * halo <= lx) and (dims[1] == 1 or dims[1] * halo <= ly)
+
+
+def _try(bounds, dims, x, y, weights, halo) -> Decomposition | None:
+    """The balanced decomposition on ``dims`` when all its cut slabs are >= halo, else None."""
+    if not _fits(bounds, dims, halo):
+        return None
+    try:
+        return Decomposition.balanced(bounds, dims, x, y, weights, min_width=halo)
+    except DecompositionError:  # an exact fit lost to rounding
+        return None
+
+
+def max_ranks(
+    bounds: Sequence[float],
+    x: Any,
+    y: Any,
+    halo: float,
+    below: int | None = None,
+    weights: Any = None,
+) -> int:
+    """The largest rank count ``P' < below`` (any count when ``below`` is None) for
+    which some grid ``px * py = P'`` has balanced cuts all at least ``halo`` wide
+    and there are no more ranks than floes; 1 at least (one rank needs no halo).
+
+    Deterministic (plain arithmetic on the global field), so the same on every rank.
+    """
+    b = _check_bounds(bounds)
+    x, y = _points(x, y)
+    halo = float(halo)
+    if not (np.isfinite(halo) and halo >= 0.0):
+        raise ValueError(f"halo must be finite and >= 0, got {halo}")
+    w = _weights(weights, x.size)
+    lx, ly = b[2] - b[0], b[3] - b[1]
+    cap = []
+    for length in (lx, ly):
+        cap.append(int(length // halo) if halo > 0.0 else x.size)
+    top = max(cap[0], 1) * max(cap[1], 1)  # no grid beyond this fits
+    top = min(top, max(x.size, 1))
+    if below is not None:
+        top = min(top, int(below) - 1)
+    for p in range(top, 1, -1):
+        for dims in factorizations(p):
+            if _try(b, dims, x, y, w, halo) is not None:
+                return p
+    return 1
+
+
+def choose_decomposition(
+    bounds: Sequence[float],
+    n_ranks: int,
+    x: Any,
+    y: Any,
+    halo: float,
+    dims: Sequence[int] = (0, 0),
+    weights: Any = None,
+    *,
+    halo_note: str = "",
+    remedy: str = "a narrower halo (smaller floes or a smaller halo skin)",
+) -> Decomposition:
+    """The balanced decomposition of the global field over ``n_ranks`` ranks.
+
+    ``dims`` is ``parallel.dims`` (0 = free). The grids of :func:`factorizations`
+    are tried in order (MPI_Dims_create's choice first, then the most square other
+    one) and the first whose balanced cuts (:meth:`Decomposition.balanced` with
+    ``min_width = halo``) are all at least one halo wide is returned. Raises
+    :class:`DecompositionError` when ``dims`` does not match ``n_ranks``, when
+    there are more ranks than floes, or when no grid fits: the message gives the
+    halo (``halo_note``: how it is made, e.g. "2 R_max + skin"), the basin, the
+    grids tried, the largest rank count that can work (:func:`max_ranks`) and
+    what to change (``remedy``, besides fewer ranks). Deterministic: every rank
+    passing the same global arrays gets the same decomposition or the same error.
+    """
+    b = _check_bounds(bounds)
+    x, y = _points(x, y)
+    w = _weights(weights, x.size)
+    halo = float(halo)
+    if not (np.isfinite(halo) and halo >= 0.0):
+        raise ValueError(f"halo must be finite and >= 0, got {halo}")
+    n_ranks = int(n_ranks)
+    dims = tuple(int(d) for d in dims)
+    grids = factorizations(n_ranks, dims)  # DecompositionError on a dims mismatch
+    setting = f"parallel.dims = {_dims_str(dims)}"
+    if n_ranks > x.size:
+        best = max_ranks(b, x, y, halo, below=n_ranks, weights=w)
+        raise DecompositionError(
+            f"{_ranks(n_ranks)} but only {x.size} floes ({setting}): every rank must own "
+            f"at least one floe, and at most {_ranks(best)} can work for this field; run "
+            f"on at most {_ranks(best)}"
+        )
+    for grid in grids:
+        dec = _try(b, grid, x, y, w, halo)
+        if dec is not None:
+            return dec
+    lx, ly = b[2] - b[0], b[3] - b[1]
+    how = f" ({halo_note})" if halo_note else ""
+    tried = ", ".join(_dims_str(g) for g in grids)
+    other = None
+    if dims != (0, 0):
+        other = next((g for g in factorizations(n_ranks)
+                      if _try(b, g, x, y, w, halo) is not None), None)
+    if other is not None:
+        change = (f"set parallel.dims = (0, 0) (pdem then picks {_dims_str(other)}, which "
+                  f"fits) or other dims with a product of {n_ranks}")
+    else:
+        best = max_ranks(b, x, y, halo, below=n_ranks, weights=w)
+        most = "only 1 rank" if best == 1 else f"at most {best} ranks"
+        change = (f"{most} can work for this field, so run on {most.removeprefix('only ')}"
+                  + (f", or use {remedy}" if remedy else ""))
+    raise DecompositionError(
+        f"the {_km(lx)} x {_km(ly)} basin cannot be split over {_ranks(n_ranks)} with "
+        f"{setting}: every subdomain must be at least one halo wide along each cut "
+        f"axis, the halo is {_km(halo)}{how}, and no grid tried ({tried}) fits; {change}"
+    )
 
 
 def rebalance(

@@ -6,7 +6,7 @@ import numpy as np
 
 from pdem.config import Config
 from pdem.floes import FloeSet
-from pdem.parallel.decomposition import Decomposition, choose_dims
+from pdem.parallel.decomposition import choose_decomposition
 from pdem.parallel.exchange import FloeExchange
 
 
@@ -43,16 +43,28 @@ def decompose(floes: FloeSet, cfg: Config, comm) -> tuple[FloeSet, FloeExchange]
     """This rank's owned floes and the exchange that keeps its ghosts and migrations.
 
     Every rank passes the same global field (built from the same seed). The basin
-    [0, Lx] x [0, Ly] is cut into parallel.dims subdomains (0 = MPI chooses) at cuts
-    that balance the floe counts. Errors (more ranks than floes, a halo wider than a
-    subdomain) are raised on every rank alike, before any step.
+    [0, Lx] x [0, Ly] is cut into parallel.dims subdomains at cuts that balance the
+    floe counts; free entries (0) take MPI_Dims_create's grid, or where its cuts
+    would be narrower than the halo the most square other grid that fits
+    (pdem.parallel.decomposition.choose_decomposition). A DecompositionError (dims
+    that do not match the rank count, more ranks than floes, a halo wider than
+    every grid's subdomains: one line saying what to change) is raised on every
+    rank alike, before any step.
     """
     lx, ly = cfg.domain.size
     bounds = (0.0, 0.0, float(lx), float(ly))
-    dims = choose_dims(comm.Get_size(), cfg.parallel.dims)
-    dec = Decomposition.balanced(bounds, dims, floes.x, floes.y,
-                                 min_width=halo_width(floes, cfg))
-    exchange = FloeExchange(comm, dec, halo_width(floes, cfg), n_total=floes.n)
+    halo = halo_width(floes, cfg)
+    skin = cfg.parallel.halo_skin
+    note = (f"2 x {float(floes.radius.max()) / 1e3:.4g} km, the largest floe bounding "
+            f"radius, + parallel.halo_skin = {skin / 1e3:.4g} km")
+    if cfg.domain.layout == "voronoi":
+        remedy = (f"more, smaller floes (domain.n_floes = {cfg.domain.n_floes} now) or a "
+                  f"smaller parallel.halo_skin")
+    else:
+        remedy = "a smaller parallel.halo_skin"
+    dec = choose_decomposition(bounds, comm.Get_size(), floes.x, floes.y, halo,
+                               dims=cfg.parallel.dims, halo_note=note, remedy=remedy)
+    exchange = FloeExchange(comm, dec, halo, n_total=floes.n)
     owned = exchange.scatter_initial(floes)
     if owned.n and not np.all(np.diff(owned.gid) > 0):
         raise RuntimeError("decompose: owned floes are not sorted by global id")
