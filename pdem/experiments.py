@@ -64,11 +64,7 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     """
     from pdem import stop
     from pdem.forcing import flow_from_config
-    try:  # TEMP until pdem.memory lands
-        from pdem.memory import check as check_memory
-    except ImportError:
-        def check_memory(cfg, comm):
-            return None
+    from pdem.memory import check as check_memory
 
     check_memory(cfg, comm)
     stop.raise_if_pending(comm, "before the run was set up")

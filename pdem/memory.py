@@ -11,32 +11,37 @@ the set-up peak of all the ranks of a node with what the node can give
 :class:`MemoryLimitError` on every rank alike, before anything is allocated,
 when it does not fit (unless ``parallel.memory_check = false``).
 
-The coefficients were measured with ``benchmarks/memory.py`` (one rank, a fresh
-process per row, an empty Numba cache so the kernel compiler's memory counts;
-the shear preset with its frozen bonds, ~2.9 bonds per floe, the ridging preset
-without; the preset's 100 km basin with ``domain.n_floes`` = n; peak = VmHWM =
-ru_maxrss after the field, the bonds, the Simulation and 2 steps):
+The coefficients were measured with ``benchmarks/memory.py`` (a fresh process
+per row, an empty Numba cache so that the kernel compiler's memory counts; the
+preset's 100 km basin with ``domain.n_floes`` = n; shear with its frozen bonds,
+~3 per floe, ridging without; MiB from /proc/self/status):
 
-========  =======  ========  =========  =========  =========
-preset     floes   base MiB  set-up MiB  peak MiB  rss MiB
-========  =======  ========  =========  =========  =========
-shear        2000       233        285        383        383
-shear       16000       233        393        518        518
-shear       65536       233        759        949        949
-shear      262144       233       2207       2670       2670
-ridging      2000       233        268        367        367
-ridging     16000       233        313        416        416
-ridging     65536       233        476        596        596
-ridging    262144       233       1133       1350       1350
-========  =======  ========  =========  =========  =========
+=======  =======  ======  ======  ======  ======  =====  ============
+preset    floes    base   set-up   peak    live   ranks  estimate
+=======  =======  ======  ======  ======  ======  =====  ============
+shear       2000     232     284     381     380      1   486 (1.28x)
+shear      16000     232     340     435     434      1   563 (1.29x)
+shear      65536     232     559     622     621      1   834 (1.34x)
+shear     262144     232    1409    1429    1280      1  1912 (1.34x)
+ridging     2000     232     279     368     367      1   480 (1.31x)
+ridging    16000     232     310     391     391      1   517 (1.32x)
+ridging    65536     232     407     457     456      1   647 (1.42x)
+ridging   262144     233     813     813     696      1  1162 (1.43x)
+shear      65536       -       -     556     538      2   834 (1.50x)
+shear     262144       -       -    1405     993      2  1912 (1.36x)
+ridging    65536       -       -     422     420      2   647 (1.53x)
+ridging   262144       -       -     811     608      2  1162 (1.43x)
+=======  =======  ======  ======  ======  ======  =====  ============
 
-(base: VmRSS after importing pdem, numpy, numba, mpi4py, h5py and shapely;
-set-up: VmHWM after the field and the bonds; rss: VmRSS after the steps.)
-Least-squares lines of those: set-up = 268 MiB + 7.4 kB/floe (shear) and
-263 MiB + 3.4 kB/floe (ridging); peak = 372 MiB + 8.8 kB/floe (shear) and
-360 MiB + 3.8 kB/floe (ridging). :data:`OVERHEAD`, :data:`SETUP_PER_FLOE` and
-:data:`RUN_PER_FLOE` round those up, and :data:`MARGIN` (1.25) is applied to
-the sum; docs/parallel.md §Memory has the model and the two-rank check.
+base: VmRSS after importing pdem, numpy, numba, mpi4py, h5py, shapely; set-up:
+VmHWM after the whole field and its bonds; peak: VmHWM (= ru_maxrss) after the
+Simulation and 2 steps; live: VmRSS after the steps and malloc_trim; with 2 ranks
+(mpirun on one node) the largest rank's figures; estimate: peak_per_rank (MiB)
+and its ratio to the measured peak. Least-squares lines (1 rank): set-up = 274
+MiB + 4544 B/floe (shear), 275 MiB + 2151 B/floe (ridging); peak = 368 MiB +
+4236 B/floe, 358 MiB + 1806 B/floe; live = 382 MiB + 3608 B/floe, 369 MiB +
+1314 B/floe. The coefficients below round those up; MARGIN = 1.25 multiplies
+the sum. docs/parallel.md §Memory has the model.
 """
 
 from __future__ import annotations

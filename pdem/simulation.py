@@ -628,25 +628,31 @@ class Simulation:
         return f"the contacts and bonds allow {crit:.3g} s"
 
     def _drag_step(self, i: int) -> float:
-        """The explicit drag's stability bound (s) for owned floe i: m / (A (c_air |u_a -
-        u| + c_water |u_w - u|)), the step beyond which the drag overshoots (inf without
-        drag, or when i is not a floe of this rank)."""
+        """The explicit drag's stability bound (s) for owned floe i at the forcing's
+        speeds: m / (A (c_air |u_a| + c_water |u_w|)), the step beyond which the drag of
+        a floe starting from rest overshoots (inf without drag, or when i is not a floe
+        of this rank). The floe's own velocity is left out: after a fault it is the
+        symptom, not the cause."""
         f = self.floes
         if not (0 <= i < f.n) or not (self.c_air or self.c_water) or "ua" not in self._work:
             return math.inf
         ua, va, uw, vw = (self._work[k] for k in ("ua", "va", "uw", "vw"))
-        u = float(f.u[i]) if np.isfinite(f.u[i]) else 0.0
-        v = float(f.v[i]) if np.isfinite(f.v[i]) else 0.0
-        rate = f.area[i] * (self.c_air * math.hypot(ua[i] - u, va[i] - v)
-                            + self.c_water * math.hypot(uw[i] - u, vw[i] - v))
+        rate = f.area[i] * (self.c_air * math.hypot(ua[i], va[i])
+                            + self.c_water * math.hypot(uw[i], vw[i]))
         return float(f.mass[i] / rate) if rate > 0 else math.inf
 
     def _likely_cause(self, i: int) -> str:
         """The likely cause of a fault at owned floe i (-1: unknown here), in words with
-        the keys to change: explicit drag on thin ice, a fixed step above the critical
-        one, or an adaptive step too large for the forces."""
+        the keys to change: a fixed step above the critical one, explicit drag on thin
+        ice, or an adaptive step too large for the forces."""
         t = self.config.time
         f = self.floes
+        words = self._critical_words()
+        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
+        if t.dt and crit < t.dt:
+            return (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
+                    f"{crit:.3g} s of the contacts and bonds: unset time.dt for the "
+                    f"adaptive step, or set it below {crit:.3g} s")
         drag = self._drag_step(i)
         if drag < self.dt:
             wa = math.hypot(self._work["ua"][i], self._work["va"][i])
@@ -657,13 +663,7 @@ class Simulation:
                     f"{ww:.3g} m/s) relaxes its velocity in {drag:.3g} s, less than the step "
                     f"dt = {self.dt:g} s of the explicit drag: {fix}, or check the ice "
                     f"thickness and the forcing speeds")
-        words = self._critical_words()
-        crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
         if t.dt:
-            if crit < t.dt:
-                return (f"the fixed step time.dt = {self.dt:g} s exceeds the critical step "
-                        f"{crit:.3g} s of the contacts and bonds: unset time.dt for the "
-                        f"adaptive step, or set it below {crit:.3g} s")
             return (f"the fixed step time.dt = {self.dt:g} s is too large for the forces on "
                     f"this floe ({words}): lower time.dt, or unset it for the adaptive step")
         return (f"the adaptive step dt = {self.dt:g} s (time.dt_safety = {t.dt_safety:g} of "

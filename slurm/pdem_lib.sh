@@ -12,26 +12,37 @@
 #    With --sweep among the args, the checkpoints of every strength count
 #    (<stem>_<k>kPa.ckpt-*.h5; drivers/shear.py restarts each from its own).
 #    OVERWRITE=1 on the first job of a chain (PDEM_RESUBMIT=0) starts afresh
-#    instead: it deletes the old checkpoints of OUTPUT and passes --overwrite.
+#    instead: it deletes the old checkpoints of OUTPUT and passes --overwrite. A
+#    later job of such a chain that finds no checkpoint (the earlier jobs were
+#    stopped before they had anything to save) passes --overwrite again, since the
+#    old output the chain is to replace is still there.
 # 2. srun: $PDEM_PYTHON (default $PDEM_VENV/bin/python, PDEM_VENV=.venv; an empty
 #    PDEM_VENV means `python` on PATH, e.g. from a module) -m mpi4py DRIVER
 #    --output OUTPUT [--set output.checkpoint_wall_interval=$CHECKPOINT_WALL_INTERVAL]
 #    [--restart latest | --overwrite] ARGS... ; SRUN_MPI (srun --mpi=) and SRUN_ARGS
 #    (more srun options, split on blanks) as in slurm/scaling.sbatch.
-#    Checkpoints must be on for the driver to catch SIGTERM (pdem installs its
-#    handlers only then), so CHECKPOINT_WALL_INTERVAL defaults to 600 wall seconds;
-#    set it empty to leave the cadence to the config file or to ARGS (a later
-#    --set of the same key wins).
+#    pdem catches the stop signals (SIGTERM, SIGINT, SIGUSR1) in every run with an
+#    output file, from process start, checkpoint cadence or not; the wall interval
+#    (CHECKPOINT_WALL_INTERVAL, default 600 wall seconds) is passed so that a long
+#    job also checkpoints periodically (what a crash, a node failure or a plain
+#    scancel loses). Set it empty to leave the cadence to the config file or to
+#    ARGS (a later --set of the same key wins).
 # 3. The status of srun:
 #      0   the run is complete: return 0.
-#      75  (pdem.checkpoint.EXIT_CHECKPOINTED) stopped by the signal after writing
-#          a checkpoint: resubmit this job script (pdem_resubmit), return 0;
-#          with PDEM_RESUBMIT >= MAX_RESUBMITS (default 10) stop the chain, return 75.
+#      75  (pdem.checkpoint.EXIT_CHECKPOINTED) stopped by a stop signal: after
+#          writing a checkpoint, or before the ranks were stepping with nothing new
+#          to save (rank 0: "checkpoint none": the signal came during the imports,
+#          Numba compilation or set-up; a restarted run's checkpoint still holds
+#          it): resubmit this job script (pdem_resubmit), return 0. The next job
+#          restarts from the latest checkpoint, or, when there is none, starts the
+#          run again (no --restart). With PDEM_RESUBMIT >= MAX_RESUBMITS (default
+#          10) stop the chain, return 75.
 #      any other status is an error: print it, return it. One exception: if rank 0
 #      printed "stopped by signal N: checkpoint ..." (pdem.cli.stopped, printed only
-#      once the checkpoint is complete), the run counts as checkpointed whatever the
-#      status. Under `python -m mpi4py` a non-zero exit becomes MPI_Abort(75), and
-#      some MPI/PMI stacks turn an abort into another srun status (1, 137, ...).
+#      once the checkpoint is complete, or "checkpoint none" when there was nothing
+#      to save), the run counts as stopped with 75 whatever the status. Under
+#      `python -m mpi4py` a non-zero exit becomes MPI_Abort(75), and some MPI/PMI
+#      stacks turn an abort into another srun status (1, 137, ...).
 #
 # pdem_resubmit: sbatch the same script again after this job ends
 # (--dependency=afterany:$SLURM_JOB_ID), with the same nodes, tasks, cpus per task,
@@ -144,7 +155,7 @@ pdem_run() {
     shift 2
     local -a args=("$@") cmd srun_opts extra_srun
     local resubmit=${PDEM_RESUBMIT:-0} max=${MAX_RESUBMITS:-10} sweep=0 a py pattern
-    local status log latest stopped=0 errexit=0
+    local status log latest resume stopped=0 errexit=0
     if [[ ! $resubmit =~ ^[0-9]+$ || ! $max =~ ^[0-9]+$ ]]; then
         pdem_err "PDEM_RESUBMIT ($resubmit) and MAX_RESUBMITS ($max) must be whole numbers"
         return 2
@@ -185,6 +196,11 @@ pdem_run() {
     elif latest=$(pdem_latest_checkpoint "$output" "$sweep"); then
         pdem_say "restarting from the latest checkpoint ($latest)"
         cmd+=(--restart latest)
+    elif [[ ${OVERWRITE:-0} == 1 ]]; then
+        # the earlier jobs of this chain were stopped before they saved anything: the
+        # output they were to replace is still there
+        pdem_say "OVERWRITE=1 and no checkpoint yet: starting afresh again (--overwrite)"
+        cmd+=(--overwrite)
     fi
     cmd+=("${args[@]}")
 
@@ -212,27 +228,29 @@ pdem_run() {
             pdem_err "srun exited with status $status"
             return "$status"
         fi
-        pdem_say "srun exited with status $status, but the driver reported its checkpoint:" \
-            "taking it as checkpointed"
+        pdem_say "srun exited with status $status, but the driver reported its stop" \
+            "(stopped by signal ...): taking it as status $PDEM_EXIT_CHECKPOINTED"
     fi
     if latest=$(pdem_latest_checkpoint "$output" "$sweep"); then
-        pdem_say "stopped by SIGTERM (the time limit is near, or scancel --signal=TERM);" \
+        pdem_say "stopped by a stop signal (the time limit is near, or scancel --signal=TERM);" \
             "latest checkpoint $latest"
+        resume="it restarts from $latest"
     else
         # the signal came before the run had anything to save (imports, compilation,
         # set-up): the next job starts the same run again
-        latest="none (the next job starts afresh)"
-        pdem_say "stopped by SIGTERM before the run's first checkpoint: nothing to save;" \
+        pdem_say "stopped by a stop signal before the run's first checkpoint: nothing to save;" \
             "the next job starts it again"
+        resume="it starts the run from the beginning"
     fi
     if ((resubmit >= max)); then
         pdem_err "MAX_RESUBMITS=$max resubmissions done: not resubmitting; continue with" \
-            "the same command line and PDEM_RESUBMIT=0 (it restarts from $latest)"
+            "the same command line and PDEM_RESUBMIT=1 ($resume; not 0, with which" \
+            "OVERWRITE=1 would delete the checkpoints)"
         return "$PDEM_EXIT_CHECKPOINTED"
     fi
     if ! pdem_resubmit "$((resubmit + 1))"; then
         pdem_err "the resubmission failed; continue by hand with the same command line" \
-            "and PDEM_RESUBMIT=$((resubmit + 1)) (it restarts from $latest)"
+            "and PDEM_RESUBMIT=$((resubmit + 1)) ($resume)"
         return "$PDEM_EXIT_CHECKPOINTED"
     fi
 }

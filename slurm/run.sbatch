@@ -22,12 +22,17 @@
 #
 # The time-limit signal: --signal=TERM@300 (no "B:") makes Slurm send SIGTERM to every
 # task of the job's steps, i.e. to every pdem rank, about 300 s (Slurm's resolution is
-# up to 60 s more) before the limit. pdem handles SIGTERM in every rank: it finishes the
+# up to 60 s more) before the limit. pdem handles SIGTERM (and SIGINT, SIGUSR1:
+# --signal=USR1@300 works the same) in every rank from its start: it finishes the
 # step, writes the checkpoint <output stem>.ckpt-<step>.h5 collectively and exits with
-# status 75; a second signal exits at once. "B:TERM@300" would signal only this batch
-# shell, which would have to forward it to srun while srun runs in the foreground
-# (bash defers traps until it returns): more moving parts for the same effect. The
-# 300 s must exceed one step plus writing one checkpoint (slurm/README.md).
+# status 75 (a signal during the set-up: 75 too, with or without a checkpoint, and the
+# chain goes on); a second signal exits at once. A --signal on the sbatch command line
+# holds for the first job only: PDEM_SBATCH_ARGS=--signal=TERM@900 passes it on to
+# the resubmissions. "B:TERM@300" would signal only this batch shell, which would
+# have to forward it to srun while srun runs in the foreground (bash defers traps
+# until it returns): more moving parts for the same effect. The 300 s must exceed one
+# step plus writing one checkpoint, and --time the 300 s + 60 s + the set-up (5-75 s)
+# + some progress: 10 min at the least (slurm/README.md).
 #SBATCH --job-name=pdem-run
 #SBATCH --nodes=1
 #SBATCH --ntasks=8

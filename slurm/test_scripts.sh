@@ -17,7 +17,9 @@ touch "$repo/drivers/shear.py" "$repo/drivers/uniaxial.py"
 printf '#!/bin/sh\nexit 0\n' > "$repo/.venv/bin/python"
 
 # srun: log the command line; FAKE_SRUN_CKPT: a checkpoint file to create; FAKE_SRUN_STOPPED=1:
-# print rank 0's line after a signal; exit FAKE_SRUN_STATUS.
+# print rank 0's line after a signal, =none: its line for a signal before the run had
+# anything to save (no checkpoint); exit FAKE_SRUN_STATUS, or with FAKE_SRUN_STATUSES
+# ("75 0"), the n-th word for the n-th srun of the test (the last word from then on).
 cat > "$bin/srun" <<'EOF'
 #!/bin/bash
 echo "$*" >> "$FAKE_LOGS/srun.log"
@@ -26,6 +28,15 @@ if [[ -n ${FAKE_SRUN_CKPT:-} ]]; then
 fi
 if [[ ${FAKE_SRUN_STOPPED:-0} == 1 ]]; then
     echo "stopped by signal 15: checkpoint $FAKE_SRUN_CKPT; continue with --restart latest"
+elif [[ ${FAKE_SRUN_STOPPED:-0} == none ]]; then
+    echo "stopped by signal 15: checkpoint none (nothing new to save: before the run was" \
+        "set up); run the same command again"
+fi
+if [[ -n ${FAKE_SRUN_STATUSES:-} ]]; then
+    read -r -a statuses <<< "$FAKE_SRUN_STATUSES"
+    n=$(wc -l < "$FAKE_LOGS/srun.log")
+    ((n > ${#statuses[@]})) && n=${#statuses[@]}
+    exit "${statuses[n - 1]}"
 fi
 exit "${FAKE_SRUN_STATUS:-0}"
 EOF
@@ -155,6 +166,8 @@ job slurm/run.sbatch PDEM_RESUBMIT=10 FAKE_SRUN_STATUS=75 \
 check "exit 75" is "$rc" 75
 check "no sbatch at PDEM_RESUBMIT=10 (default MAX_RESUBMITS=10)" lacks "$logs/sbatch.log" .
 check "says how to continue" has "$logs/out" "MAX_RESUBMITS=10"
+check "continue with PDEM_RESUBMIT=1 (0 would let OVERWRITE=1 start afresh)" \
+    has "$logs/out" "PDEM_RESUBMIT=1 (it restarts from"
 fresh
 job slurm/run.sbatch PDEM_RESUBMIT=2 MAX_RESUBMITS=2 FAKE_SRUN_STATUS=75 \
     FAKE_SRUN_CKPT="$repo/output/shear.ckpt-0000005000.h5"
@@ -179,10 +192,61 @@ job slurm/run.sbatch FAKE_SRUN_STATUS=1
 check "exit 1" is "$rc" 1
 check "no sbatch" lacks "$logs/sbatch.log" .
 check "says the status" has "$logs/out" "srun exited with status 1"
+
+echo "== 75 without a checkpoint: stopped before the run had anything to save: resubmit"
+# (until pdem caught signals from process start, 75 without a checkpoint was an error
+# that ended the chain; now it is a signal during the imports, Numba compilation or
+# set-up, and the next job starts the run again)
+fresh
+job slurm/run.sbatch FAKE_SRUN_STATUS=75 FAKE_SRUN_STOPPED=none
+check "exit 0" is "$rc" 0
+check "no checkpoint was made" is "$(find "$repo/output" -name '*.ckpt-*' | wc -l)" 0
+check "one sbatch" lines "$logs/sbatch.log" 1
+check "PDEM_RESUBMIT=1 in sbatch's environment" has "$logs/sbatch.log" "^PDEM_RESUBMIT=1 "
+check "--export=ALL,PDEM_RESUBMIT=1" has "$logs/sbatch.log" "--export=ALL,PDEM_RESUBMIT=1"
+check "after this job, same shape" has "$logs/sbatch.log" \
+    "--dependency=afterany:1000 .*--nodes=1 --ntasks=8 --time=01:00:00"
+check "the log says nothing was saved" has "$logs/out" "nothing to save"
+check "not an error" lacks "$logs/out" "error"
 fresh
 job slurm/run.sbatch FAKE_SRUN_STATUS=75
-check "75 without a checkpoint: exit 75" is "$rc" 75
-check "75 without a checkpoint: no sbatch" lacks "$logs/sbatch.log" .
+check "without rank 0's line too (output not seen): resubmits" lines "$logs/sbatch.log" 1
+fresh
+job slurm/run.sbatch FAKE_SRUN_STATUS=137 FAKE_SRUN_STOPPED=none
+check "an abort that lost the 75, 'checkpoint none' line: exit 0" is "$rc" 0
+check "an abort that lost the 75, 'checkpoint none' line: resubmits" lines "$logs/sbatch.log" 1
+fresh
+job slurm/run.sbatch FAKE_SRUN_STATUS=137
+check "137 without the line: still an error" is "$rc" 137
+check "137 without the line: no sbatch" lacks "$logs/sbatch.log" .
+fresh
+job slurm/run.sbatch PDEM_RESUBMIT=10 FAKE_SRUN_STATUS=75 FAKE_SRUN_STOPPED=none
+check "MAX_RESUBMITS reached: exit 75" is "$rc" 75
+check "MAX_RESUBMITS reached: no sbatch" lacks "$logs/sbatch.log" .
+check "MAX_RESUBMITS reached: says the run starts again" has "$logs/out" \
+    "starts the run from the beginning"
+
+echo "== a chain: the first job stopped with nothing saved, the next starts afresh and completes"
+fresh
+job slurm/run.sbatch FAKE_SRUN_STATUSES="75 0" FAKE_SRUN_STOPPED=none FAKE_SBATCH_RUN=1
+check "exit 0" is "$rc" 0
+check "2 sruns" lines "$logs/srun.log" 2
+check "one resubmission, PDEM_RESUBMIT=1" \
+    is "$(grep -o '^PDEM_RESUBMIT=[0-9]*' "$logs/sbatch.log" | tr '\n' ' ')" "PDEM_RESUBMIT=1 "
+check "the next job starts without --restart latest" lacks "$logs/srun.log" "--restart"
+check "the next job runs the same command line" \
+    is "$(sed -n 2p "$logs/srun.log")" "$(sed -n 1p "$logs/srun.log")"
+check "the next job completes the run" has "$logs/job-1.out" "run complete: output/shear.h5"
+check "the next job is not resubmitted" has "$logs/sbatch.log" "job exit 0"
+fresh
+ckpt shear.ckpt-0000001000.h5
+touch "$repo/output/shear.h5"
+job slurm/run.sbatch OVERWRITE=1 FAKE_SRUN_STATUSES="75 0" FAKE_SRUN_STOPPED=none \
+    FAKE_SBATCH_RUN=1
+check "OVERWRITE=1: the old checkpoint deleted" is "$(find "$repo/output" -name '*.ckpt-*' | wc -l)" 0
+check "OVERWRITE=1: the next job, still without a checkpoint, overwrites again" \
+    is "$(grep -c -e '--overwrite$' "$logs/srun.log")" 2
+check "OVERWRITE=1: no --restart" lacks "$logs/srun.log" "--restart"
 
 echo "== an MPI abort that lost the 75: rank 0's 'stopped by signal' line counts"
 fresh

@@ -298,8 +298,8 @@ def _ringing_pair(zeta, dt=None, steps=None, t_end=None):
     floes.u[0], floes.u[1] = -2e-3, 2e-3
     sets = ["bond.sigma_n=1e12", f"bond.damping_ratio={zeta}", "drag.enabled=false",
             "domain.walls=[]"]
-    if dt is not None:
-        sets.append(f"time.dt={float(dt)!r}")
+    if dt is not None:  # coarse on purpose: beyond pdem's bound, which counts rotation
+        sets += [f"time.dt={float(dt)!r}", "time.allow_unstable_dt=true"]
     cfg = bond_config(*sets)
     sim = Simulation(floes, cfg, bonds=net)
     e_n, _ = moduli(cfg)

@@ -489,8 +489,9 @@ def test_a_non_finite_node_is_missing_not_an_infinite_wind(fuzz_dir, missing, ba
     field = open_field(path, "wind", start_date=START)
     flow = GriddedFlow(field, Grid.from_field(field, crs="auto", origin_lonlat=ORIGIN),
                        missing=missing)
-    if missing == "error":
-        with pytest.raises(ForcingError, match="missing value"):
+    if missing == "error":  # named as what it is: NaN is missing, inf is not a velocity
+        what = "missing value" if np.isnan(bad) else re.escape(f"non-finite value {bad:+}")
+        with pytest.raises(ForcingError, match=what):
             flow.evaluate([x - _X0], [y - _Y0], 0.0)
     else:
         with pytest.warns(UserWarning, match="taken as 0 m/s"):
