@@ -500,12 +500,14 @@ class Simulation:
         self._unstable = (max(ratio, dt / bound), count + 1)
         if self.config.time.allow_unstable_dt:
             rank0 = self.comm is None or self.comm.Get_rank() == 0
+            if not self._warned_unstable:
+                where = self._stiffest_words(bound)  # collective: on every rank
             if not self._warned_unstable and rank0:
                 import warnings
 
                 warnings.warn(f"step {self.iteration + 1} (t = {self.time:g} s): the fixed step "
                               f"time.dt = {dt:g} s exceeds the stability bound {bound:.3g} s of "
-                              f"{self._stiffest_words(bound)}; running on because "
+                              f"{where}; running on because "
                               f"time.allow_unstable_dt = true (the results are not those of a "
                               f"stable step; steps above the bound are counted in "
                               f"n_unstable_steps)", RuntimeWarning, stacklevel=2)

@@ -264,6 +264,22 @@ def test_a_fixed_step_above_the_bound_stops_every_rank_alike(comm):
     messages = comm.allgather(str(err.value))
     assert all(m == messages[0] for m in messages)
     assert "the bond between floes" in messages[0]
+    allowed = config.apply_overrides(cfg, ["time.allow_unstable_dt=true"])
+    with pytest.warns(RuntimeWarning) if comm.Get_rank() == 0 else _no_warning():
+        rec = run(allowed, comm=comm)  # warned once by rank 0, no rank left waiting
+    assert rec[-1]["n_unstable_steps"] == rec[-1]["step"] == 20
+
+
+class _no_warning:
+    def __enter__(self):
+        import warnings
+
+        self._c = warnings.catch_warnings()
+        self._c.__enter__()
+        warnings.simplefilter("ignore")
+
+    def __exit__(self, *exc):
+        self._c.__exit__(*exc)
 
 
 # =============================================================== 4. exit status 75
