@@ -206,7 +206,7 @@ def test_the_lock_of_a_killed_holder_is_free_and_a_live_one_is_named(tmp_path):
     try:
         assert p.stdout.readline().strip() == "locked"
         status, _, err = _run_driver("shear", ["--t-end", "10", "--output", str(out),
-                                               *SMALL_ARGS])
+                                               *SMALL_ARGS], ranks=2 if MPIRUN else 1)
         assert status == 2, err
         lines = err.strip().splitlines()
         assert lines[0].startswith(f"shear: error: {out} is being written by another run "
