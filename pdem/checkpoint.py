@@ -192,6 +192,7 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
         "time": float(sim.time),
         "iteration": int(sim.iteration),
         "dt": float(sim.dt),
+        "dt_prev": float(sim.dt_prev),
         "schedules": json.dumps([[bool(c.by_time), float(c.next)] for c in sim._callbacks]),
         "faulty": bool(faulty),
         "run_id": str(run_id),
@@ -248,6 +249,7 @@ class Checkpoint:
     run_id: str = ""  # "" for a checkpoint written before run ids existed
     output: str = ""  # the output file of the run that wrote it
     n_unstable_steps: int = 0  # steps above the stability bound so far (allow_unstable_dt)
+    dt_prev: float | None = None  # the last step (None: written before it was stored)
 
     def network(self):
         """The frozen BondNetwork, or None for a run without bonds."""
@@ -310,7 +312,9 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                           config_text=cfg, faulty=bool(h.attrs["faulty"]), floes=floes,
                           tables=tables, run_id=_text(h.attrs.get("run_id", "")),
                           output=_text(h.attrs.get("output", "")),
-                          n_unstable_steps=int(h.attrs.get("n_unstable_steps", 0)))
+                          n_unstable_steps=int(h.attrs.get("n_unstable_steps", 0)),
+                          dt_prev=(float(h.attrs["dt_prev"]) if "dt_prev" in h.attrs
+                                   else None))
 
 
 def _text(v) -> str:

@@ -70,7 +70,8 @@ class ContactMechanics:
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
                mz: np.ndarray, owned: np.ndarray | None = None,
                bonded: tuple[np.ndarray, np.ndarray, int] | None = None,
-               reach_dt: float = 0.0) -> ContactStats:
+               reach_dt: float = 0.0, kick: float | None = None,
+               dt_prev: float | None = None) -> ContactStats:
         """Add this step's contact forces (N) and moments (N m) to fx, fy, mz.
 
         owned (int8 per floe, None: all): the floes this rank owns; the others are
@@ -79,10 +80,14 @@ class ContactMechanics:
         bonded: sorted keys (gid_a, gid_b, count) of intact bonds; those pairs feel
         no contact force and are skipped. reach_dt (s): the longest next step; a
         contact that could form within it bounds dt_critical (0: the energy bound
-        alone, pdem.kernels.forces._approach_step).
+        alone, pdem.kernels.forces._approach_step). kick, dt_prev (s; default dt): the
+        velocity update the forces act over and the last step (pdem.kernels.forces.
+        contact_forces).
         """
         f = floes
         nf = f.n
+        self._steps = (float(dt), float(dt if kick is None else kick),
+                       float(dt if dt_prev is None else dt_prev))
         if owned is None:
             owned = self.buf.get("owned", nf, dtype=np.int8)
             owned[:nf] = 1
@@ -108,7 +113,7 @@ class ContactMechanics:
         self.n, self.geom, self.ia, self.ib, _ = self._table(
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
         stats = ContactStats()
-        self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f, dt,
+        self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f,
                                  fx, fy, mz, stats, owned)
         stats.n_contacts = stats.counted
 
@@ -127,7 +132,7 @@ class ContactMechanics:
                 "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
-                                      self.wib, f, dt, fx, fy, mz, wstats, owned)
+                                      self.wib, f, fx, fy, mz, wstats, owned)
             stats.n_wall_contacts = wstats.counted
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
@@ -152,13 +157,13 @@ class ContactMechanics:
         table.update(ga, gb, n)
         return n, cgeom, ia, ib, gb
 
-    def _apply(self, tag, table, n, geom, ia, ib, f, dt, fx, fy, mz, stats, owned):
+    def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned):
         out = self.buf.get(tag + "force", n, cols=NFCOL)
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
-                       k_s, ridging, ell, dt, out)
+                       k_s, ridging, ell, *self._steps, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)

@@ -169,6 +169,10 @@ class Simulation:
         self._move = (-1, 0.0)
         self._overlap = (-1, -1, 0.0)
         self.dt = self._first_dt()
+        # The last step taken (s). A step's kick is ½ (dt_prev + dt) (pdem.kernels.
+        # integrate); the initial velocities count as those of a drift of the first
+        # step's length, as for a fixed step.
+        self.dt_prev = self.dt
 
     # ----------------------------------------------------------------- set-up
 
@@ -218,6 +222,8 @@ class Simulation:
                                       path=ckpt.path)
             cb.next = nxt
         self.time, self.iteration, self.dt = ckpt.time, ckpt.iteration, ckpt.dt
+        # A checkpoint written before dt_prev was stored: take the next step's length.
+        self.dt_prev = ckpt.dt if ckpt.dt_prev is None else ckpt.dt_prev
         self._unstable = (0.0, int(getattr(ckpt, "n_unstable_steps", 0)))
         for cb in self._callbacks:
             cb.last = self.iteration  # they fired at this moment in the run that wrote it
@@ -321,7 +327,7 @@ class Simulation:
         if bonds is not None:  # a throw-away copy: the probe must not change bond state
             table = copy.deepcopy(bonds.table)
             bonds = BondMechanics(self.config, bonds.network, table)
-        *_, stats, bstats = self._forces(1e-300, probe, bonds)
+        *_, stats, bstats = self._forces(1e-300, None, probe, bonds)
         crit = min(stats.dt_critical, bstats.dt_critical)
         return self._reduce_min(min(t.dt_max, t.dt_safety * crit))
 
@@ -346,12 +352,15 @@ class Simulation:
             self._work[name] = a
         return a[:n]
 
-    def _forces(self, dt: float, mechanics: ContactMechanics | None = None,
-                bonds: BondMechanics | None = None):
+    def _forces(self, dt: float, kick: float | None = None,
+                mechanics: ContactMechanics | None = None, bonds: BondMechanics | None = None):
         """Bond and contact forces on the owned floes: (fx, fy, mz) of length floes.n,
         the contact stats and the bond stats. Bonds act first (a bond that fails this
         step lets its pair interact by contact at once); intact bonded pairs feel no
-        contact force."""
+        contact force. dt: the step about to be taken (s); kick: the velocity update
+        the forces act over (s; default dt), for the dashpots."""
+        kick = dt if kick is None else kick
+        dt_prev = self.dt_prev if mechanics is None else dt
         mech = self.mechanics if mechanics is None else mechanics
         bonds = self.bonds if mechanics is None else bonds
         f = self.floes
@@ -368,7 +377,7 @@ class Simulation:
         bstats = BondStats()
         bonded = None
         if bonds is not None:
-            bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned, dt)
+            bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned, kick)
             bonded = bonds.pair_keys()
         t = self.config.time
         if t.dt:
@@ -377,7 +386,7 @@ class Simulation:
             reach = float(t.dt_max)
         else:  # the next step is at most twice this one
             reach = min(float(t.dt_max), 2.0 * dt)
-        stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach)
+        stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach, kick, dt_prev)
         if mechanics is None:
             self._overlap = self._largest_overlap(mech, local)
         if owned is None:
@@ -405,14 +414,17 @@ class Simulation:
     def step(self) -> None:
         """Advance the state by one time step of length self.dt."""
         dt = self.dt
-        fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt)
+        # The kick spans the middle of the last drift to the middle of this one
+        # (pdem.kernels.integrate): ½ (dt_prev + dt), exactly dt for a fixed step.
+        kick = 0.5 * (self.dt_prev + dt)
+        fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
         f = self.floes
         if self.c_air or self.c_water:
             ua, va, uw, vw = (self._array(k, f.n) for k in ("ua", "va", "uw", "vw"))
             sample_pair(self.wind, self.current, f.x, f.y, self.time, ua, va, uw, vw)
             add_drag(f.n, f.area, f.u, f.v, f.omega, ua, va, uw, vw, self.c_air, self.c_water,
                      fx, fy, mz)
-        bad = leapfrog(f.n, dt, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
+        bad = leapfrog(f.n, dt, kick, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
         fast, ratio = largest_move(f.n, dt, f.u, f.v, f.omega, f.radius)
         self._move = (fast, ratio)
@@ -427,6 +439,7 @@ class Simulation:
             dt_next = float(t.dt)
         self.time += dt
         self.iteration += 1
+        self.dt_prev = dt
         if self.exchange is not None:
             recut = self._rebalance_if_due()
             m = self.mechanics

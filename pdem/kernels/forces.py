@@ -85,13 +85,19 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
-                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, out):
+                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, kick, dt_prev,
+                   out):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
     contact, updated in place: vp ridged volume (m^3), (dsx, dsy) tangential
     displacement (m). Parameters in the units of docs/model.md; ridging: use
-    the ridging branch; dt: the step (s). out[p, :]: force on B (FX, FY, N;
+    the ridging branch; dt: the step about to be taken (s; the critical step looks
+    that far ahead); kick: the length of the velocity update the forces act over
+    (s; ½ (dt_prev + dt), pdem.kernels.integrate), for the implicit dashpot and the
+    ridging law; dt_prev: the last step (s), over which the half-step velocities
+    moved the floes (the tangential slip). All three are dt for a fixed step.
+    out[p, :]: force on B (FX, FY, N;
     A gets the opposite, both at the contact point), FN applied normal force,
     FVE viscoelastic branch, FRG ridging branch, FT tangential force
     magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
@@ -134,8 +140,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             rbx = 0.0
             rby = 0.0
         # The dashpot η dV/dt, taken implicitly in the pair's normal velocity
-        # (docs/model.md §5): η_dt = η / (1 + dt η S inv_m) -> η as dt -> 0.
-        eta_dt = eta / (1.0 + dt * eta * s * inv_m)
+        # over the kick (docs/model.md §5): η_dt = η / (1 + kick η S inv_m) -> η as dt -> 0.
+        eta_dt = eta / (1.0 + kick * eta * s * inv_m)
         f_ve = _elastic(vol, c, m, s) + eta_dt * dvdt
         f_n = f_ve
         ve = vol
@@ -144,7 +150,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             f_tr = _elastic(ve, c, m, s) + eta_dt * dvdt if ve > 0.0 else 0.0
             f_y0 = k_r * h * s
             if f_tr > f_y0 + k_np * vp[p]:
-                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_dt, dt, k_np, f_y0)
+                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_dt, kick, k_np, f_y0)
                 vp[p] = vpn
                 out[p, VPN] = vpn
                 f_rg = f_y0 + k_np * vpn
@@ -174,7 +180,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         vty = vry - vn * ny
 
         # Tangential spring: turn the stored displacement into the current
-        # tangent plane (keeping its length), add this step's slip, cap (eq 16).
+        # tangent plane (keeping its length), add the slip of the last drift (the
+        # half-step velocities moved the floes for dt_prev), cap (eq 16).
         ddx = dsx[p]
         ddy = dsy[p]
         dn = ddx * nx + ddy * ny
@@ -186,8 +193,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             scale = mag / pm if pm > 0.0 else 0.0
             ddx *= scale
             ddy *= scale
-        ddx += vtx * dt
-        ddy += vty * dt
+        ddx += vtx * dt_prev
+        ddy += vty * dt_prev
         length = s / h
         width = area / length
         k_t = k_s * length * width ** (kappa - 1.0)
