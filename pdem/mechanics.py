@@ -33,7 +33,7 @@ from pdem.kernels.pairtable import (
     wall_candidates,
 )
 from pdem.kernels.polygon import csr_to_world
-from pdem.pairs import DSX, DSY, VP, ContactTable
+from pdem.pairs import DSX, DSY, ONSET, VP, ContactTable
 from pdem.walls import Walls
 from pdem.workspace import Workspace
 
@@ -120,12 +120,12 @@ class ContactMechanics:
         wl = self.walls
         nwc = 0
         wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
+        wcnt = self.buf.get("wcnt", max(nf * wl.n, 1), dtype=np.int64)
         if wl.n:
             ww = self.buf.get("ww", nf * wl.n, dtype=np.int64)
             nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
                                   wf, ww)
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
-            wcnt = self.buf.get("wcnt", nwc, dtype=np.int64)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
                           wl.nx, wl.ny, wf, ww, nwc, wgeom, wcnt)
             self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._table(
@@ -139,9 +139,13 @@ class ContactMechanics:
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
         stats.dt_contacts = stats.dt_critical
         k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell = self.params
-        dt_app = approach_time_step(pi, pj, npair, wf, nwc, f.h, f.mass, f.inertia, f.radius,
-                                    f.u, f.v, f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell,
-                                    float(reach_dt))
+        # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
+        # contact rows and table rows are the touching candidates in candidate order.
+        wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
+        dt_app = approach_time_step(pi, pj, npair, wf, nwc, cnt, wcnt, self.force, wforce,
+                                    self.pairs.state[:, ONSET], wtable.state[:, ONSET], f.h,
+                                    f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
+                                    m, kappa, k_s, ridging, ell, float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
         return stats
 

@@ -235,8 +235,10 @@ class Simulation:
             mine = np.isin(t["key_a"], own)
             if not wall:
                 mine |= np.isin(t["key_b"], own)
+            # A column missing from an older checkpoint (onset_speed) restarts at zero.
+            cols = [t[c][mine] if c in t else np.zeros(int(mine.sum())) for c in STATE]
             table.load(t["key_a"][mine], t["key_b"][mine],
-                       np.stack([t[c][mine] for c in STATE], axis=1).reshape(-1, len(STATE)))
+                       np.stack(cols, axis=1).reshape(-1, len(STATE)))
         if self.bonds is not None:
             from pdem.bonds import BondTable
 

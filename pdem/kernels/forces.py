@@ -26,8 +26,8 @@ from pdem.kernels.contact import AREA, CPX, CPY, DVDT, SX, SY, VOL
 from pdem.kernels.exactsum import grow
 
 #: Columns of a contact-force row.
-NFCOL = 10
-FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK, VPN = range(NFCOL)
+NFCOL = 11
+FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK, VPN, EV2 = range(NFCOL)
 
 
 @njit(cache=True)
@@ -102,7 +102,9 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     FVE viscoelastic branch, FRG ridging branch, FT tangential force
     magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
     contact (s), WORK the power of the contact force on the pair (W), VPN the
-    ridged volume V_p after this step (m^3; the table row may move later).
+    ridged volume V_p after this step (m^3; the table row may move later), EV2
+    2 ω(V_e) / m_eff, the squared closing speed the contact's elastic energy is
+    worth (m^2/s^2; for approach_time_step).
     ell: the length scale of the energy function (m; 0: the contact thickness h).
     """
     for p in range(n):
@@ -228,6 +230,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         # at the yield volume while ridging), with the pair's effective mass
         # including rotation about both centroids; the dashpot is implicit.
         v_eval = max(ve, 0.0) + abs(dvdt) * dt
+        if ve > 0.0:
+            out[p, EV2] = 2.0 * inv_m * (c / m) * ve ** m
         if ridging and m > 1.0:
             f_cap = k_r * h * s + k_np * vp[p]
             v_y = (f_cap / (c * s)) ** (1.0 / (m - 1.0))
@@ -295,22 +299,47 @@ def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
 
 
 @njit(cache=True)
-def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, omega,
-                       k_ne, k_r, m, kappa, k_s, ridging, ell, reach_dt):
+def _held_speed(speed, ev2, onset, k):
+    """The closing speed of the approach bound for a pair in contact (contact row k):
+    sqrt(speed² + ev2), the speed with the contact's elastic energy counted as kinetic
+    (constant over an elastic collision), but no more than the larger of the speed
+    now and that value at the contact's first step (onset[k], set here), so that a
+    contact loaded slowly, by the wind or a pack, keeps the bound of its speed."""
+    total = (speed * speed + ev2) ** 0.5
+    if onset[k] == 0.0:
+        onset[k] = total
+    return min(total, max(speed, onset[k]))
+
+
+@njit(cache=True)
+def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wforce, onset,
+                       wonset, h, mass, inertia, r, u, v, omega, k_ne, k_r, m, kappa, k_s,
+                       ridging, ell, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h. The
-    per-thickness constants are recomputed only when the thickness changes."""
+    per-thickness constants are recomputed only when the thickness changes.
+
+    touching, wtouching: nonzero for the candidates in contact this step (their
+    overlap counts); their contacts are the rows of force, wforce (and of the
+    state columns onset, wonset: the held speed, _held_speed) in candidate order. A
+    pair in contact takes its held speed, so that the bound does not relax while
+    its contact stores the kinetic energy and tighten again as it gives it back
+    (docs/model.md §5)."""
     best = 1e300
     h_last = -1.0
     kh = 0.0
     v_yield = 0.0
+    k_row = 0
     for p in range(npairs):
         i = pi[p]
         j = pj[p]
         du = u[i] - u[j]
         dv = v[i] - v[j]
         speed = (du * du + dv * dv) ** 0.5 + abs(omega[i]) * r[i] + abs(omega[j]) * r[j]
+        if touching[p] != 0:
+            speed = _held_speed(speed, force[k_row, EV2], onset, k_row)
+            k_row += 1
         hc = min(h[i], h[j])
         if hc != h_last:
             kh, v_yield = _approach_constants(hc, k_ne, k_r, m, ridging, ell)
@@ -320,9 +349,13 @@ def approach_time_step(pi, pj, npairs, wf, nwall, h, mass, inertia, r, u, v, ome
                  + r[j] * r[j] / inertia[j])
         best = min(best, _approach_step(hc, s, inv_m, speed, kh, v_yield, m, kappa, k_s,
                                         reach_dt))
+    w_row = 0
     for k in range(nwall):
         f = wf[k]
         speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
+        if wtouching[k] != 0:
+            speed = _held_speed(speed, wforce[w_row, EV2], wonset, w_row)
+            w_row += 1
         if h[f] != h_last:
             kh, v_yield = _approach_constants(h[f], k_ne, k_r, m, ridging, ell)
             h_last = h[f]
