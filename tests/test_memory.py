@@ -76,7 +76,7 @@ def test_the_estimate_scales_as_the_set_up_does():
 
 
 _CHILD = """
-import json, resource
+import json
 from pdem import cases
 from pdem.bonds import freeze
 from pdem.config import apply_overrides, preset
@@ -88,7 +88,10 @@ bonds = freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
 sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg), bonds=bonds)
 sim.step()
 sim.step()
-print(json.dumps(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024))
+# VmHWM, not ru_maxrss: Linux carries the parent's peak RSS into a forked child's
+# ru_maxrss at exec, so under a large pytest process ru_maxrss reports the parent's
+hwm = next(line for line in open("/proc/self/status") if line.startswith("VmHWM:"))
+print(json.dumps(int(hwm.split()[1]) * 1024))
 """
 
 
