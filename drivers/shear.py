@@ -49,11 +49,19 @@ def first_time(rec: list[dict], name: str) -> float:
     return t[0] if t else float("nan")
 
 
-def summary(sigma: float, rec: list[dict], wall: float, n_floes: int) -> str:
+def effective(sigma: float, scale: float) -> str:
+    """The strength the bonds meet, σ̄_n / s (bond.stress_scale multiplies the stresses,
+    which is the same as dividing the strengths; docs/model.md §8)."""
+    return f"{sigma / scale / 1e3:.3g} kPa"
+
+
+def summary(sigma: float, rec: list[dict], wall: float, n_floes: int,
+            scale: float = 1.0) -> str:
     last = rec[-1]
     steps = last["step"]
     t_fracture = first_time(rec, "n_broken_bonds")
-    return (f"  sigma_n = {sigma / 1e3:5.0f} kPa: first fracture {t_fracture:7.0f} s,"
+    eff = f" (effective {effective(sigma, scale)})" if scale != 1.0 else ""
+    return (f"  sigma_n = {sigma / 1e3:5.0f} kPa{eff}: first fracture {t_fracture:7.0f} s,"
             f" first ridge {first_time(rec, 'n_ridges'):7.0f} s; at {last['time']:.0f} s:"
             f" {last['n_leads']} leads in {last['n_lead_segments']} segments"
             f" ({last['n_broken_bonds']} broken bonds,"
@@ -62,8 +70,9 @@ def summary(sigma: float, rec: list[dict], wall: float, n_floes: int) -> str:
             f" {steps * n_floes / max(wall, 1e-9):.3g} floe-steps/s")
 
 
-def figures(paths: dict[float, Path], output: Path) -> list[Path]:
-    """Figs 12-14 from the output files (rank 0)."""
+def figures(paths: dict[float, Path], output: Path, scale: float = 1.0) -> list[Path]:
+    """Figs 12-14 from the output files (rank 0); scale: bond.stress_scale, whose
+    effective strengths σ̄_n / s the labels show beside the nominal ones."""
     from matplotlib.figure import Figure
 
     from pdem import open_diagnostics
@@ -75,13 +84,15 @@ def figures(paths: dict[float, Path], output: Path) -> list[Path]:
     axes = np.atleast_1d(fig.subplots(1, n))
     for ax, (sigma, path) in zip(axes, paths.items(), strict=True):
         seg = plot_cover(ax, path, -1, title="")
-        ax.set_title(f"σn = {sigma / 1e3:g} kPa, t = {seg['time']:.0f} s\n"
+        eff = f" (σn/s = {effective(sigma, scale)})" if scale != 1.0 else ""
+        ax.set_title(f"σn = {sigma / 1e3:g} kPa{eff}, t = {seg['time']:.0f} s\n"
                      f"blue: leads, red: ridges", fontsize=9)
     fig.suptitle("Fig. 12: leads and ridges under a shear wind", fontsize=10)
     p = figure_path(output, "cover")
     fig.savefig(p, dpi=130)
     written.append(p)
-    diags = {f"{s / 1e3:g} kPa": open_diagnostics(path) for s, path in paths.items()}
+    diags = {f"{s / 1e3:g} kPa" + (f" ({effective(s, scale)})" if scale != 1.0 else ""):
+             open_diagnostics(path) for s, path in paths.items()}
     panels = {"leads": (13, [("n_leads", "leads (connected components)"),
                              ("n_lead_segments", "lead segments (split at junctions)")]),
               "ridges": (14, [("n_ridges", "ridges")])}
@@ -128,6 +139,10 @@ def main(argv: list[str] | None = None) -> int:
         label = f"{sigma / 1e3:g} kPa"
         quiet = args.quiet or comm.Get_rank() != 0
         if comm.Get_rank() == 0 and not args.quiet:
+            if case.bond.stress_scale != 1.0:
+                print(f"[{label}] bond.stress_scale = {case.bond.stress_scale:g}: the bonds "
+                      f"meet an effective strength sigma_n / s = "
+                      f"{effective(sigma, case.bond.stress_scale)}", flush=True)
             print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
                   f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
         # with --sweep each strength continues, reruns nothing (complete) or starts
@@ -156,10 +171,11 @@ def main(argv: list[str] | None = None) -> int:
             walls.setdefault(s, wl[s])
     print("frozen cover under a shear wind (paper §3.3):")
     for sigma in strengths:
-        print(summary(sigma, results[sigma], walls[sigma], cfg.domain.n_floes))
+        print(summary(sigma, results[sigma], walls[sigma], cfg.domain.n_floes,
+                      cfg.bond.stress_scale))
     for p in paths.values():
         cli.announce_output(p)
-    for p in figures(paths, args.output):
+    for p in figures(paths, args.output, cfg.bond.stress_scale):
         cli.announce_output(p)
     return 0
 

@@ -5,7 +5,7 @@ fill it (the Voronoi cut of the square, as Table 2's 1,000 x 10 km^2), no curren
 a uniform 5 m/s wind toward the lower wall (direction 270 deg), 14,000 s, with
 §3.2's floe-scale contact calibration of the ``ridging`` preset (docs/model.md §7:
 contact.energy_length = 30 m, contact.k_r = 1e3 N/m^3, a ridging pressure of 1 kPa
-below the wind's 3.2 kN/m load over the basin, and contact.k_np = k_r/16 as in
+below the wind's 1.6 kN/m load over the basin, and contact.k_np = k_r/16 as in
 Table 2). A ridge is a contact (floe-floe or floe-wall) with a ridged volume
 V_p > 0.
 

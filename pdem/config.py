@@ -252,7 +252,7 @@ FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4)
 
 #: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the
 #: start under a 5 m/s wind, so the ridging pressure k_r h (1 kPa for 1 m ice) must lie
-#: below the wind's load over the basin (3.2 kN/m); k_np keeps Table 2's k_np/k_r = 1/16.
+#: below the wind's load over the basin (1.6 kN/m); k_np keeps Table 2's k_np/k_r = 1/16.
 RIDGING_CONTACT = FIELD_CONTACT | dict(k_r=1e3, k_np=62.5)
 
 

@@ -1,20 +1,26 @@
 """The drivers run end to end from their command line and say where their output went."""
 
 import importlib.util
+import signal
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import pdem
+from pdem import stop
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def load_driver(name):
+    """The driver as a module; the stop-signal handlers its first import installs
+    (pdem.catch_signals) are taken back, so that pytest keeps its own."""
+    before = {sig: signal.getsignal(sig) for sig in stop.SIGNALS}
     spec = importlib.util.spec_from_file_location(name, ROOT / "drivers" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
+    stop.restore(before)
     return module
 
 
@@ -58,6 +64,9 @@ def test_shear_driver_runs_a_small_cover_with_fracture_and_draws_figs_12_to_14(t
         assert (tmp_path / name).stat().st_size > 0
         assert f"output written to {tmp_path / name}" in printed
     assert "sigma_n =     3 kPa" in printed and "[3 kPa] t =" in printed
+    # the stress scale s = 40 of the preset divides the strength the bonds meet
+    assert "sigma_n =     3 kPa (effective 0.075 kPa)" in printed
+    assert "sigma_n / s = 0.075 kPa" in printed
     diag = pdem.open_diagnostics(out)
     assert diag["n_broken_bonds"].values[-1] > 0
     broken = pdem.open_table(out, "broken_bond")
