@@ -31,6 +31,7 @@ from pdem.geometry import field_from_polygons
 from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
+INTEGRATOR = ["verlet"]  # time.integrator of the runs (--integrator)
 ELASTIC = ["contact.energy_length=30", "contact.eta=0", "contact.mu=0",
            "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false"]
 T_END = {"headon": 8.0, "offset": 12.0, "three": 30.0}  # s: every contact over by then
@@ -63,7 +64,7 @@ def kinetic(f):
 
 def collide(kind, gap, dt_safety=None, dt=None):
     """(relative KE change, steps with a contact, their mean, smallest and largest step)."""
-    items = list(ELASTIC)
+    items = [*ELASTIC, f"time.integrator={INTEGRATOR[0]}"]
     if dt_safety is not None:
         items.append(f"time.dt_safety={dt_safety}")
     if dt is not None:
@@ -97,7 +98,10 @@ def main():
     ap.add_argument("--safety", nargs="+", type=float, default=[0.2, 0.1, 0.05, 0.025])
     ap.add_argument("--dt", nargs="+", type=float, default=None, help="fixed steps instead")
     ap.add_argument("--gaps", nargs="+", type=float, default=[0.5], help="m")
+    ap.add_argument("--integrator", default="verlet", choices=("verlet", "leapfrog"),
+                    help="time.integrator (leapfrog: the bits of pdem <= 0.1)")
     a = ap.parse_args()
+    INTEGRATOR[0] = a.integrator
     label = "dt" if a.dt else "dt_safety"
     for kind in a.cases:
         rows = []

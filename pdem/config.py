@@ -173,6 +173,10 @@ class Time:
     fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
                                          "this fraction of the smaller floe's area (a floe "
                                          "in a wall: of its own area)")
+    integrator: str = _f("leapfrog", "-", "leapfrog: kick dt(n) (the bits of pdem <= 0.1); "
+                         "verlet: kick (dt(n-1) + dt(n))/2 and the approach bound held "
+                         "through a contact, second order for a varying step "
+                         "(docs/model.md §5)", choices=("leapfrog", "verlet"))
     allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
                                  "n_unstable_steps) when a fixed time.dt exceeds the "
                                  "stability bound of the contacts or bonds; false: stop")

@@ -57,6 +57,9 @@ class ContactMechanics:
 
     def __init__(self, config: Config, walls: Walls) -> None:
         c = config.contact
+        # time.integrator = verlet: pairs in contact hold their closing speed in the
+        # approach bound (pdem.kernels.forces._held_speed); leapfrog: today's bound
+        self.hold = config.time.integrator == "verlet"
         self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
                        bool(c.ridging), float(c.energy_length or 0.0))
         self.walls = walls
@@ -143,7 +146,8 @@ class ContactMechanics:
         # contact rows and table rows are the touching candidates in candidate order.
         wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
         dt_app = approach_time_step(pi, pj, npair, wf, nwc, cnt, wcnt, self.force, wforce,
-                                    self.pairs.state[:, ONSET], wtable.state[:, ONSET], f.h,
+                                    self.pairs.state[:, ONSET], wtable.state[:, ONSET],
+                                    self.hold, f.h,
                                     f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
                                     m, kappa, k_s, ridging, ell, float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)

@@ -168,6 +168,7 @@ class Simulation:
         self._warned_unstable = False
         self._move = (-1, 0.0)
         self._overlap = (-1, -1, 0.0)
+        self._verlet = config.time.integrator == "verlet"
         self.dt = self._first_dt()
         # The last step taken (s). A step's kick is ½ (dt_prev + dt) (pdem.kernels.
         # integrate); the initial velocities count as those of a drift of the first
@@ -362,7 +363,7 @@ class Simulation:
         contact force. dt: the step about to be taken (s); kick: the velocity update
         the forces act over (s; default dt), for the dashpots."""
         kick = dt if kick is None else kick
-        dt_prev = self.dt_prev if mechanics is None else dt
+        dt_prev = self.dt_prev if mechanics is None and self._verlet else dt
         mech = self.mechanics if mechanics is None else mechanics
         bonds = self.bonds if mechanics is None else bonds
         f = self.floes
@@ -418,7 +419,7 @@ class Simulation:
         dt = self.dt
         # The kick spans the middle of the last drift to the middle of this one
         # (pdem.kernels.integrate): ½ (dt_prev + dt), exactly dt for a fixed step.
-        kick = 0.5 * (self.dt_prev + dt)
+        kick = 0.5 * (self.dt_prev + dt) if self._verlet else dt
         fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
         f = self.floes
         if self.c_air or self.c_water:

@@ -22,7 +22,8 @@ from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
 ELASTIC = ["contact.energy_length=30", "contact.eta=0", "contact.mu=0",
-           "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false"]
+           "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false",
+           "time.integrator=verlet"]  # the second-order varying step (docs/model.md §5)
 T_END = {"headon": 8.0, "offset": 12.0, "three": 30.0}  # s: every contact over by then
 GAPS = (0.3, 0.5, 0.7, 0.9)  # m between the faces at t = 0: four onset phases
 SAFETY = (0.2, 0.1, 0.05)
@@ -142,3 +143,27 @@ def test_a_restart_within_a_contact_has_the_same_bits(tmp_path):
     assert sim.iteration == ref.iteration
     for k in ("x", "y", "theta", "u", "v", "omega"):
         np.testing.assert_array_equal(getattr(sim.floes, k), getattr(ref.floes, k), err_msg=k)
+
+
+def test_with_a_fixed_step_the_two_integrators_are_the_same_bits():
+    """time.integrator only changes what a varying step does: with time.dt fixed the
+    kick is dt in both, and the approach bound does not set the step."""
+    runs = []
+    for kind in ("leapfrog", "verlet"):
+        cfg = config.apply_overrides(config.Config(), [*ELASTIC, f"time.integrator={kind}",
+                                                       "time.dt=0.05"])
+        sim = Simulation(floes("offset", 0.5), cfg)
+        sim.run(T_END["offset"], progress=False)
+        f = sim.floes
+        runs.append(np.concatenate([f.x, f.y, f.theta, f.u, f.v, f.omega]))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_the_default_leapfrog_loses_energy_at_a_varying_step():
+    """Why verlet exists: with today's kick of dt(n) the head-on contact loses far more
+    than 0.1 % at the default step (the issue measured 4.8 %)."""
+    cfg = config.apply_overrides(config.Config(), [*ELASTIC[:-1]])
+    sim = Simulation(floes("headon", 0.5), cfg)
+    e0 = kinetic(sim.floes)
+    sim.run(T_END["headon"], progress=False)
+    assert abs(kinetic(sim.floes) / e0 - 1) > 0.01

@@ -313,8 +313,8 @@ def _held_speed(speed, ev2, onset, k):
 
 @njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wforce, onset,
-                       wonset, h, mass, inertia, r, u, v, omega, k_ne, k_r, m, kappa, k_s,
-                       ridging, ell, reach_dt):
+                       wonset, hold, h, mass, inertia, r, u, v, omega, k_ne, k_r, m, kappa,
+                       k_s, ridging, ell, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h. The
@@ -325,7 +325,8 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
     state columns onset, wonset: the held speed, _held_speed) in candidate order. A
     pair in contact takes its held speed, so that the bound does not relax while
     its contact stores the kinetic energy and tighten again as it gives it back
-    (docs/model.md §5)."""
+    (docs/model.md §5); only with hold (time.integrator = verlet), else every pair
+    takes its current speed (the bound of pdem <= 0.1)."""
     best = 1e300
     h_last = -1.0
     kh = 0.0
@@ -338,7 +339,8 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
         dv = v[i] - v[j]
         speed = (du * du + dv * dv) ** 0.5 + abs(omega[i]) * r[i] + abs(omega[j]) * r[j]
         if touching[p] != 0:
-            speed = _held_speed(speed, force[k_row, EV2], onset, k_row)
+            if hold:
+                speed = _held_speed(speed, force[k_row, EV2], onset, k_row)
             k_row += 1
         hc = min(h[i], h[j])
         if hc != h_last:
@@ -354,7 +356,8 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
         f = wf[k]
         speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
         if wtouching[k] != 0:
-            speed = _held_speed(speed, wforce[w_row, EV2], wonset, w_row)
+            if hold:
+                speed = _held_speed(speed, wforce[w_row, EV2], wonset, w_row)
             w_row += 1
         if h[f] != h_last:
             kh, v_yield = _approach_constants(h[f], k_ne, k_r, m, ridging, ell)
