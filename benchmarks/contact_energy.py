@@ -26,8 +26,7 @@ import argparse
 import numpy as np
 
 from pdem import config
-from pdem.floes import FloeSet
-from pdem.geometry import field_from_polygons
+from pdem.cases import energy_collision
 from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
@@ -37,25 +36,9 @@ ELASTIC = ["contact.energy_length=30", "contact.eta=0", "contact.mu=0",
 T_END = {"headon": 8.0, "offset": 12.0, "three": 30.0}  # s: every contact over by then
 
 
-def square(x0, y0, a=SIDE):
-    return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]])
-
-
 def floes(kind, gap):
-    a = SIDE
-    if kind == "headon":
-        polys, u = [square(0, 0), square(a + gap, 0)], [0.15, -0.10]
-    elif kind == "offset":
-        polys, u = [square(0, 0), square(a + gap, 0.6 * a)], [0.15, -0.10]
-    elif kind == "three":
-        polys = [square(0, 0), square(a + gap, 0.1 * a), square(2 * (a + gap), 0.2 * a)]
-        u = [0.15, 0.0, -0.10]
-    else:
-        raise ValueError(kind)
-    f = FloeSet.from_field(field_from_polygons(polys, thickness=0.25), density=920.0)
-    f.u[:] = u
-    f.v[:] = 0.02
-    return f
+    """The case's floes (pdem.cases.energy_collision)."""
+    return energy_collision(kind, gap, SIDE)
 
 
 def kinetic(f):

@@ -38,3 +38,35 @@ def basin_walls(cfg: Config) -> Walls:
     """The walls named by domain.walls around the basin [0, Lx] x [0, Ly]."""
     lx, ly = cfg.domain.size
     return box((0.0, 0.0, lx, ly), sides=cfg.domain.walls)
+
+
+#: The elastic-contact energy cases of docs/model.md §5 (issue 15): 30 km squares,
+#: 0.25 m thick.
+ENERGY_CASES = ("headon", "offset", "three")
+
+
+def energy_collision(kind: str, gap: float, side: float = 30e3) -> FloeSet:
+    """The floes of an elastic-contact energy case (docs/model.md §5, tests/test_energy.py,
+    benchmarks/contact_energy.py), `gap` m between the faces at t = 0. headon: two
+    squares closing at u = 0.15 and -0.10 m/s (v = 0.02 m/s for both); offset: the
+    same with B raised by 0.6 of a side (a contact off the line of centres: both floes
+    spin); three: B at rest between A (0.15 m/s) and C (-0.10 m/s), raised by 0.1 and
+    0.2 of a side (B is struck, squeezed and struck again)."""
+    a = side
+
+    def square(x0: float, y0: float) -> np.ndarray:
+        return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]])
+
+    if kind == "headon":
+        polys, u = [square(0, 0), square(a + gap, 0)], [0.15, -0.10]
+    elif kind == "offset":
+        polys, u = [square(0, 0), square(a + gap, 0.6 * a)], [0.15, -0.10]
+    elif kind == "three":
+        polys = [square(0, 0), square(a + gap, 0.1 * a), square(2 * (a + gap), 0.2 * a)]
+        u = [0.15, 0.0, -0.10]
+    else:
+        raise ValueError(f"energy_collision: unknown case {kind!r}; one of {ENERGY_CASES}")
+    f = FloeSet.from_field(field_from_polygons(polys, thickness=0.25), density=920.0)
+    f.u[:] = u
+    f.v[:] = 0.02
+    return f

@@ -15,9 +15,8 @@ import numpy as np
 import pytest
 
 from pdem import config
+from pdem.cases import energy_collision
 from pdem.checkpoint import read_checkpoint
-from pdem.floes import FloeSet
-from pdem.geometry import field_from_polygons
 from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
@@ -30,27 +29,9 @@ SAFETY = (0.2, 0.1, 0.05)
 CASES = ("headon", "offset", "three")
 
 
-def square(x0, y0, a=SIDE):
-    return np.array([[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a]])
-
-
 def floes(kind, gap):
-    """headon: the issue's case (u = 0.15 and -0.10 m/s, v = 0.02 m/s); offset: the
-    same with B raised by 0.6 of a side (a 12 km contact off the line of centres:
-    both floes spin); three: B at rest between A (0.15 m/s) and C (-0.10 m/s), raised
-    by 0.1 and 0.2 of a side: B is struck, squeezed and struck again."""
-    a = SIDE
-    if kind == "headon":
-        polys, u = [square(0, 0), square(a + gap, 0)], [0.15, -0.10]
-    elif kind == "offset":
-        polys, u = [square(0, 0), square(a + gap, 0.6 * a)], [0.15, -0.10]
-    else:
-        polys = [square(0, 0), square(a + gap, 0.1 * a), square(2 * (a + gap), 0.2 * a)]
-        u = [0.15, 0.0, -0.10]
-    f = FloeSet.from_field(field_from_polygons(polys, thickness=0.25), density=920.0)
-    f.u[:] = u
-    f.v[:] = 0.02
-    return f
+    """The case's floes (pdem.cases.energy_collision)."""
+    return energy_collision(kind, gap, SIDE)
 
 
 def kinetic(f):
