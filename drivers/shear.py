@@ -11,9 +11,14 @@ the strengths side by side (an ensemble on sub-communicators).
 Writes ``<output>.h5`` (or ``<output>_<k>kPa.h5`` per strength with ``--sweep``)
 and the figures ``<output>_cover.png`` (Fig. 12: the cover with its leads and
 ridges at the end), ``<output>_leads.png`` (Fig. 13: lead count against time)
-and ``<output>_ridges.png`` (Fig. 14: ridge count against time).
+and ``<output>_ridges.png`` (Fig. 14: ridge count against time). ``--seeds N``
+runs N floe fields (domain.seed, +1, ...) of each strength, side by side on
+sub-communicators (``<output>[_<k>kPa]_seed<s>.h5``): the summary gives the
+ensemble means with their spread, how often "the weaker, the more" holds on the
+means, and Figs 13-14 draw the means with bands (pdem.ensemble).
 
-    mpirun -n 2 python drivers/shear.py [--sweep] [--t-end 10000] [--set bond.sigma_n=70e3]
+    mpirun -n 2 python drivers/shear.py [--sweep] [--seeds 5] [--t-end 10000]
+        [--set bond.sigma_n=70e3]
 """
 
 import sys
@@ -28,10 +33,14 @@ from pdem import cli, config
 PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
 
 
-def case_path(output: Path, sigma_n: float, sweep: bool) -> Path:
-    if not sweep:
+def case_path(output: Path, sigma_n: float, sweep: bool, seed: int | None = None) -> Path:
+    """The output of one member: ``<output>``, ``_<k>kPa`` with --sweep, ``_seed<s>``
+    in an ensemble (seed given)."""
+    tags = (f"_{sigma_n / 1e3:g}kPa" if sweep else "") + (f"_seed{seed}" if seed is not None
+                                                          else "")
+    if not tags:
         return output
-    return output.with_name(f"{output.stem}_{sigma_n / 1e3:g}kPa{output.suffix or '.h5'}")
+    return output.with_name(f"{output.stem}{tags}{output.suffix or '.h5'}")
 
 
 def figure_path(output: Path, fig: str) -> Path:
@@ -70,9 +79,54 @@ def summary(sigma: float, rec: list[dict], wall: float, n_floes: int,
             f" {steps * n_floes / max(wall, 1e-9):.3g} floe-steps/s")
 
 
-def figures(paths: dict[float, Path], output: Path, scale: float = 1.0) -> list[Path]:
-    """Figs 12-14 from the output files (rank 0); scale: bond.stress_scale, whose
-    effective strengths σ̄_n / s the labels show beside the nominal ones."""
+def ensemble_summary(strengths, seeds, results) -> list[str]:
+    """Ensemble lines: per strength the mean ± standard deviation over the seeds at
+    the end, then how often "the weaker, the more" holds on the means."""
+    from pdem.ensemble import fraction_decreasing, series
+
+    lines = [f"ensemble of {len(seeds)} seeds ({seeds[0]}-{seeds[-1]}), mean ± std at the end:"]
+    names = ("n_broken_bonds", "n_lead_segments", "n_ridges")
+    ens = {name: {} for name in names}
+    for sigma in strengths:
+        runs = [results[(sigma, s)] for s in seeds]
+        words = []
+        for name in names:
+            e = series(runs, name)
+            ens[name][sigma] = e
+            words.append(f"{name[2:].replace('_', ' ')} {e.mean[-1]:.1f} ± {e.std[-1]:.1f}")
+        lines.append(f"  sigma_n = {sigma / 1e3:5.0f} kPa: " + ", ".join(words))
+    if len(strengths) > 1:
+        shares = [f"{name[2:].replace('_', ' ')} {100 * fraction_decreasing(ens[name]):.1f} %"
+                  for name in names]
+        lines.append("  the weaker the cover, the more (ensemble means, share of the records "
+                     "with any): " + ", ".join(shares))
+    return lines
+
+
+def figures(paths: dict, output: Path, scale: float = 1.0,
+            results: dict | None = None) -> list[Path]:
+    """Figs 12-14 from the output files (rank 0); paths: {(sigma_n, seed): file}.
+    scale: bond.stress_scale, whose effective strengths σ̄_n / s the labels show beside
+    the nominal ones. With several seeds (results: their records), Fig. 12 shows the
+    first seed of each strength and Figs 13-14 the ensemble means with bands."""
+    from pdem.ensemble import series
+    from pdem.plotting import plot_ensemble
+
+    strengths = sorted({k[0] for k in paths})
+    seeds = sorted({k[1] for k in paths})
+    first = {sigma: paths[(sigma, seeds[0])] for sigma in strengths}
+    if len(seeds) > 1 and results is not None:
+        return _figures(first, output, scale, lambda ax, name, what: plot_ensemble(
+            ax, {_label(s, scale): series([results[(s, k)] for k in seeds], name)
+                 for s in strengths}, ylabel=f"number of {what}"))
+    return _figures(first, output, scale, None)
+
+
+def _label(sigma: float, scale: float) -> str:
+    return f"{sigma / 1e3:g} kPa" + (f" ({effective(sigma, scale)})" if scale != 1.0 else "")
+
+
+def _figures(paths: dict[float, Path], output: Path, scale: float, draw) -> list[Path]:
     from matplotlib.figure import Figure
 
     from pdem import open_diagnostics
@@ -91,8 +145,7 @@ def figures(paths: dict[float, Path], output: Path, scale: float = 1.0) -> list[
     p = figure_path(output, "cover")
     fig.savefig(p, dpi=130)
     written.append(p)
-    diags = {f"{s / 1e3:g} kPa" + (f" ({effective(s, scale)})" if scale != 1.0 else ""):
-             open_diagnostics(path) for s, path in paths.items()}
+    diags = {_label(s, scale): open_diagnostics(path) for s, path in paths.items()}
     panels = {"leads": (13, [("n_leads", "leads (connected components)"),
                              ("n_lead_segments", "lead segments (split at junctions)")]),
               "ridges": (14, [("n_ridges", "ridges")])}
@@ -100,7 +153,10 @@ def figures(paths: dict[float, Path], output: Path, scale: float = 1.0) -> list[
         fig = Figure(figsize=(6.0 * len(series) + 0.5, 4.2), layout="constrained")
         axes = np.atleast_1d(fig.subplots(1, len(series)))
         for ax, (name, what) in zip(axes, series, strict=True):
-            plot_series(ax, diags, name, ylabel=f"number of {what}")
+            if draw is None:
+                plot_series(ax, diags, name, ylabel=f"number of {what}")
+            else:
+                draw(ax, name, what)
         fig.suptitle(f"Fig. {fig_no}: number of {label} against time", fontsize=10)
         p = figure_path(output, label)
         fig.savefig(p, dpi=130)
@@ -112,16 +168,31 @@ def main(argv: list[str] | None = None) -> int:
     def extra(p):
         p.add_argument("--sweep", action="store_true",
                        help="run the paper's five bond strengths 30-110 kPa")
+        p.add_argument("--seeds", type=int, default=1, metavar="N",
+                       help="an ensemble: N floe fields (domain.seed, +1, ...) per strength, "
+                            "side by side; means and spread in the summary and figures")
 
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="shear", argv=argv,
                           add_arguments=extra)
     world = MPI.COMM_WORLD
-    strengths = list(PAPER_STRENGTHS) if args.sweep else [cfg.bond.sigma_n]
-    paths = {s: case_path(args.output, s, args.sweep) for s in strengths}
-    if args.restart and args.sweep and args.restart != "latest":
+    if args.seeds < 1:
         if world.Get_rank() == 0:
-            sys.stderr.write("shear: error: with --sweep, --restart takes 'latest' (each "
-                             "strength continues from its own newest checkpoint)\n")
+            sys.stderr.write(f"shear: error: --seeds {args.seeds}: an ensemble needs at least "
+                             "one member\n")
+        return 2
+    from pdem.ensemble import seeds_of
+
+    strengths = list(PAPER_STRENGTHS) if args.sweep else [cfg.bond.sigma_n]
+    seeds = seeds_of(cfg.domain.seed, args.seeds)
+    ensemble = len(seeds) > 1
+    members = [(sigma, seed) for sigma in strengths for seed in seeds]
+    paths = {m: case_path(args.output, m[0], args.sweep, m[1] if ensemble else None)
+             for m in members}
+    several = len(members) > 1
+    if args.restart and several and args.restart != "latest":
+        if world.Get_rank() == 0:
+            sys.stderr.write("shear: error: with --sweep or --seeds, --restart takes 'latest' "
+                             "(each member continues from its own newest checkpoint)\n")
         return 2
     existing = [str(p) for p in paths.values() if p.exists()]
     if existing and not args.overwrite and not args.restart:
@@ -129,14 +200,15 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"shear: error: {', '.join(existing)} exist(s); pass --overwrite "
                              "to replace\n")
         return 2
-    groups = max(1, min(len(strengths), world.Get_size()))
+    groups = max(1, min(len(members), world.Get_size()))
     color = world.Get_rank() * groups // world.Get_size()
     comm = world.Split(color, world.Get_rank())
-    mine = strengths[color::groups]
     results, walls = {}, {}
-    for sigma in mine:
-        case = config.apply_overrides(cfg, [f"bond.sigma_n={sigma!r}"], source="shear")
-        label = f"{sigma / 1e3:g} kPa"
+    for member in members[color::groups]:
+        sigma, seed = member
+        sets = [f"bond.sigma_n={sigma!r}", f"domain.seed={seed}"]
+        case = config.apply_overrides(cfg, sets, source="shear")
+        label = f"{sigma / 1e3:g} kPa" + (f", seed {seed}" if ensemble else "")
         quiet = args.quiet or comm.Get_rank() != 0
         if comm.Get_rank() == 0 and not args.quiet:
             if case.bond.stress_scale != 1.0:
@@ -144,18 +216,18 @@ def main(argv: list[str] | None = None) -> int:
                       f"meet an effective strength sigma_n / s = "
                       f"{effective(sigma, case.bond.stress_scale)}", flush=True)
             print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
-                  f"t_end {case.time.t_end:g} s -> {paths[sigma]}", flush=True)
-        # with --sweep each strength continues, reruns nothing (complete) or starts
-        restart = cli.case_restart(paths[sigma], case, args.restart, comm) if args.sweep \
+                  f"t_end {case.time.t_end:g} s -> {paths[member]}", flush=True)
+        # several members: each continues, reruns nothing (complete) or starts
+        restart = cli.case_restart(paths[member], case, args.restart, comm) if several \
             else args.restart
-        rec, walls[sigma], status = cli.run_case(
-            case, output=paths[sigma], args=args, driver="shear", comm=comm, label=label,
+        rec, walls[member], status = cli.run_case(
+            case, output=paths[member], args=args, driver="shear", comm=comm, label=label,
             fields=progress_fields, quiet=quiet, restart=restart)
         if status:
             return status
-        results[sigma] = rec
+        results[member] = rec
     comm.Free()
-    if args.sweep and groups > 1:
+    if several and groups > 1:
         # this group is done: a time-limit signal must not kill it while the other
         # groups checkpoint and stop (they exit with 75 and end the job)
         import signal
@@ -166,16 +238,20 @@ def main(argv: list[str] | None = None) -> int:
     if world.Get_rank() != 0:
         return 0
     for res, wl in gathered:
-        for s in res:
-            results.setdefault(s, res[s])
-            walls.setdefault(s, wl[s])
+        for m in res:
+            results.setdefault(m, res[m])
+            walls.setdefault(m, wl[m])
     print("frozen cover under a shear wind (paper §3.3):")
-    for sigma in strengths:
-        print(summary(sigma, results[sigma], walls[sigma], cfg.domain.n_floes,
-                      cfg.bond.stress_scale))
+    for member in members:
+        line = summary(member[0], results[member], walls[member], cfg.domain.n_floes,
+                       cfg.bond.stress_scale)
+        print(line + (f" [seed {member[1]}]" if ensemble else ""))
+    if ensemble:
+        for line in ensemble_summary(strengths, seeds, results):
+            print(line)
     for p in paths.values():
         cli.announce_output(p)
-    for p in figures(paths, args.output, cfg.bond.stress_scale):
+    for p in figures(paths, args.output, cfg.bond.stress_scale, results):
         cli.announce_output(p)
     return 0
 

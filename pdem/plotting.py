@@ -109,3 +109,19 @@ def plot_series(ax, runs: dict[str, Any], name: str, *, ylabel: str | None = Non
     ax.grid(True, alpha=0.3)
     if len(runs) > 1:
         ax.legend()
+
+
+def plot_ensemble(ax, ensembles: dict[str, Any], *, ylabel: str = "") -> None:
+    """Plot ensemble means against time with their spread {label: pdem.ensemble.
+    EnsembleSeries}: the mean as a line, ± one standard deviation as a band, and the
+    smallest and largest member as thin lines."""
+    for label, e in ensembles.items():
+        (line,) = ax.plot(e.time, e.mean, label=f"{label} (mean of {e.members})")
+        ax.fill_between(e.time, e.mean - e.std, e.mean + e.std, color=line.get_color(),
+                        alpha=0.25, linewidth=0)
+        ax.plot(e.time, e.low, color=line.get_color(), linewidth=0.5, alpha=0.6)
+        ax.plot(e.time, e.high, color=line.get_color(), linewidth=0.5, alpha=0.6)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
