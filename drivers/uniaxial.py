@@ -13,8 +13,11 @@ Writes ``<output>.h5`` and the figures ``<output>_fig9.png`` (Fig. 9: the cover
 with its ridges at 1,000, 5,000, 10,000 and 14,000 s, or the snapshots nearest
 those times; red line width proportional to the ridge width W_r) and
 ``<output>_fig10.png`` (Fig. 10: ridge count against time), and prints a summary.
+``--seeds N`` runs N fields (domain.seed, +1, ...) side by side on sub-communicators
+(``<output>_seed<s>.h5``); the summary adds the ensemble means with their spread and
+Fig. 10 draws the mean with a band (Fig. 9 shows the first seed).
 
-    mpirun -n 2 python drivers/uniaxial.py [--t-end 14000] [--set ...]
+    mpirun -n 2 python drivers/uniaxial.py [--t-end 14000] [--seeds 5] [--set ...]
 """
 
 import sys
@@ -24,7 +27,7 @@ import numpy as np
 from mpi4py import MPI
 
 import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
-from pdem import cli
+from pdem import cli, config
 
 PAPER_TIMES = (1000.0, 5000.0, 10000.0, 14000.0)  # s, the panels of Fig. 9
 
@@ -83,15 +86,16 @@ def ridge_statistics(path: Path, size: tuple[float, float]) -> dict:
     }
 
 
-def figures(path: Path, output: Path, times: list[float], size: tuple[float, float]
-            ) -> list[Path]:
-    """Figs 9 and 10 from the output file (rank 0)."""
+def figures(path: Path, output: Path, times: list[float], size: tuple[float, float],
+            ensemble=None) -> list[Path]:
+    """Figs 9 and 10 from the output file (rank 0); ensemble: a pdem.ensemble.
+    EnsembleSeries of n_ridges to draw in Fig. 10 instead (mean and spread)."""
     from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter
 
     from pdem import open_diagnostics
     from pdem.output import open_table
-    from pdem.plotting import plot_cover, plot_series
+    from pdem.plotting import plot_cover, plot_ensemble, plot_series
 
     snaps = nearest_snapshots(open_table(path, "ridge")["time"].values, times)
     n = len(snaps)
@@ -118,7 +122,11 @@ def figures(path: Path, output: Path, times: list[float], size: tuple[float, flo
 
     fig = Figure(figsize=(6.5, 4.2), layout="constrained")
     ax = fig.subplots()
-    plot_series(ax, {"ridging": open_diagnostics(path)}, "n_ridges", ylabel="number of ridges")
+    if ensemble is None:
+        plot_series(ax, {"ridging": open_diagnostics(path)}, "n_ridges",
+                    ylabel="number of ridges")
+    else:
+        plot_ensemble(ax, {"ridging": ensemble}, ylabel="number of ridges")
     ax.set_title("Fig. 10: number of ridges against time")
     p10 = figure_path(output, "fig10")
     fig.savefig(p10, dpi=130)
@@ -148,27 +156,98 @@ def summary(rec: list[dict], stats: dict, times: list[float], wall: float, n_flo
     return "\n".join(lines)
 
 
+def ensemble_summary(seeds: list[int], records: dict, stats: dict) -> str:
+    """Means ± standard deviations over the seeds: the final ridge count, the share in
+    the lowest quarter, the growth over the first and last thirds."""
+    from pdem.ensemble import series
+
+    e = series([records[s] for s in seeds], "n_ridges")
+    lower = np.array([stats[s]["lower"] for s in seeds])
+    t_end = records[seeds[0]][-1]["time"]
+    first = np.array([growth_rate(records[s], 0.0, t_end / 3) for s in seeds])
+    last = np.array([growth_rate(records[s], 2 * t_end / 3, t_end) for s in seeds])
+
+    def ms(a, scale=1.0, fmt=".1f"):
+        return f"{scale * np.mean(a):{fmt}} ± {scale * np.std(a, ddof=1):{fmt}}"
+
+    return "\n".join([
+        f"ensemble of {len(seeds)} seeds ({seeds[0]}-{seeds[-1]}), mean ± std:",
+        f"  ridges at {t_end:.0f} s: {e.mean[-1]:.1f} ± {e.std[-1]:.1f}; in the lower quarter "
+        f"{ms(lower, 100)} %",
+        f"  ridge growth per 1000 s: first third {ms(first)}, last third {ms(last)}"])
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the §3.2 case, write the output file and Figs 9-10, print the summary."""
-    args, cfg = cli.parse(__doc__.splitlines()[0], preset="ridging", argv=argv)
+    def extra(p):
+        p.add_argument("--seeds", type=int, default=1, metavar="N",
+                       help="an ensemble: N fields (domain.seed, +1, ...) side by side; "
+                            "means and spread in the summary and Fig. 10")
+
+    args, cfg = cli.parse(__doc__.splitlines()[0], preset="ridging", argv=argv,
+                          add_arguments=extra)
     world = MPI.COMM_WORLD
     rank0 = world.Get_rank() == 0
-    if rank0 and not args.quiet:
-        print(f"[ridging] {cfg.domain.n_floes} floes on {world.Get_size()} rank(s), "
-              f"t_end {cfg.time.t_end:g} s, snapshots every {cfg.output.snapshot_interval:g} s"
-              f" -> {args.output}", flush=True)
-    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="uniaxial",
-                                     comm=world, label="ridging", fields=progress_fields,
-                                     quiet=args.quiet or not rank0)
-    if status:
-        return status
+    if args.seeds < 1:
+        if rank0:
+            sys.stderr.write(f"uniaxial: error: --seeds {args.seeds}: an ensemble needs at "
+                             "least one member\n")
+        return 2
+    from pdem.ensemble import seeds_of, series
+
+    seeds = seeds_of(cfg.domain.seed, args.seeds)
+    several = len(seeds) > 1
+    paths = {s: (args.output.with_name(f"{args.output.stem}_seed{s}{args.output.suffix}")
+                 if several else args.output) for s in seeds}
+    if several and args.restart and args.restart != "latest":
+        if rank0:
+            sys.stderr.write("uniaxial: error: with --seeds, --restart takes 'latest' (each "
+                             "seed continues from its own newest checkpoint)\n")
+        return 2
+    existing = [str(p) for p in paths.values() if p.exists()]
+    if several and existing and not args.overwrite and not args.restart:
+        if rank0:
+            sys.stderr.write(f"uniaxial: error: {', '.join(existing)} exist(s); pass "
+                             "--overwrite to replace\n")
+        return 2
+    groups = max(1, min(len(seeds), world.Get_size()))
+    color = world.Get_rank() * groups // world.Get_size()
+    comm = world.Split(color, world.Get_rank())
+    records, walls = {}, {}
+    for seed in seeds[color::groups]:
+        case = config.apply_overrides(cfg, [f"domain.seed={seed}"], source="uniaxial")
+        label = f"ridging, seed {seed}" if several else "ridging"
+        if comm.Get_rank() == 0 and not args.quiet:
+            print(f"[{label}] {case.domain.n_floes} floes on {comm.Get_size()} rank(s), "
+                  f"t_end {case.time.t_end:g} s, snapshots every "
+                  f"{case.output.snapshot_interval:g} s -> {paths[seed]}", flush=True)
+        restart = cli.case_restart(paths[seed], case, args.restart, comm) if several \
+            else args.restart
+        rec, walls[seed], status = cli.run_case(
+            case, output=paths[seed], args=args, driver="uniaxial", comm=comm, label=label,
+            fields=progress_fields, quiet=args.quiet or comm.Get_rank() != 0, restart=restart)
+        if status:
+            return status
+        records[seed] = rec
+    comm.Free()
+    gathered = world.gather((records, walls), root=0)
     if not rank0:
         return 0
+    for rec_part, wall_part in gathered:
+        records.update(rec_part)
+        walls.update(wall_part)
     times = wanted_times(cfg.time.t_end)
-    stats = ridge_statistics(args.output, cfg.domain.size)
-    written = figures(args.output, args.output, times, cfg.domain.size)
-    print(summary(rec, stats, times, wall, cfg.domain.n_floes, world.Get_size()))
-    cli.announce_output(args.output)
+    stats = {s: ridge_statistics(paths[s], cfg.domain.size) for s in seeds}
+    ens = series([records[s] for s in seeds], "n_ridges") if several else None
+    written = figures(paths[seeds[0]], args.output, times, cfg.domain.size, ens)
+    for s in seeds:
+        text = summary(records[s], stats[s], times, walls[s], cfg.domain.n_floes,
+                       world.Get_size() // groups)
+        print(text.replace("(paper §3.2):", f"(paper §3.2), seed {s}:") if several else text)
+    if several:
+        print(ensemble_summary(seeds, records, stats))
+    for p in paths.values():
+        cli.announce_output(p)
     for p in written:
         cli.announce_output(p)
     return 0

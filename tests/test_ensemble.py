@@ -69,3 +69,18 @@ def test_the_shear_driver_runs_an_ensemble_and_reports_its_spread(tmp_path, caps
     assert "[seed 2]" in printed
     assert shear.main([*argv[:2], "--restart", "x.h5", *argv[2:]]) == 2
     assert shear.main(["--seeds", "0", *argv[2:]]) == 2
+
+
+def test_the_uniaxial_driver_runs_an_ensemble_and_reports_its_spread(tmp_path, capsys):
+    from test_drivers import load_driver
+
+    uniaxial = load_driver("uniaxial")
+    out = tmp_path / "u.h5"
+    argv = ["--seeds", "2", "--t-end", "200", "--quiet", "--output", str(out),
+            "--set", "domain.n_floes=150", "--set", "domain.size=[40e3,40e3]"]
+    assert uniaxial.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("u_seed1.h5", "u_seed2.h5", "u_fig9.png", "u_fig10.png"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    assert "ensemble of 2 seeds (1-2), mean ± std:" in printed
+    assert "(paper §3.2), seed 2:" in printed
