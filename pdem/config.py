@@ -70,6 +70,10 @@ class Contact:
     mindlin_kappa: float = _f(1.5, "1", "Mindlin exponent kappa", 1.0)
     k_s: float = _nonneg(1e7, "N/m^kappa", "tangential (Mindlin) stiffness")
     ridging: bool = _f(True, "-", "use the plastic ridging branch (15)")
+    yield_dashpot: str = _f("implicit", "-", "the dashpot in the yield test and the ridged "
+                            "volume: implicit (backward Euler, the bits of pdem <= 0.1; the "
+                            "ridged volume depends on dt) or midpoint (trapezoidal: converges "
+                            "in dt; docs/model.md §5)", choices=("implicit", "midpoint"))
     verlet_skin: float = _nonneg(0.05, "1", "broad-phase skin as a fraction of the largest "
                                  "bounding radius: candidate pairs are reused until a floe "
                                  "moves half of it (0: a fresh cell list every step); any "

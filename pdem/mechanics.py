@@ -60,6 +60,8 @@ class ContactMechanics:
         # time.integrator = verlet: pairs in contact hold their closing speed in the
         # approach bound (pdem.kernels.forces._held_speed); leapfrog: today's bound
         self.hold = config.time.integrator == "verlet"
+        # contact.yield_dashpot: the dashpot's weight in the yield test (forces.py)
+        self.yield_weight = 0.5 if c.yield_dashpot == "midpoint" else 1.0
         self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
                        bool(c.ridging), float(c.energy_length or 0.0))
         self.walls = walls
@@ -171,7 +173,7 @@ class ContactMechanics:
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
-                       k_s, ridging, ell, *self._steps, out)
+                       k_s, ridging, ell, *self._steps, self.yield_weight, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)

@@ -86,7 +86,7 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
                    k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, kick, dt_prev,
-                   out):
+                   yield_weight, out):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
@@ -106,6 +106,10 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     2 ω(V_e) / m_eff, the squared closing speed the contact's elastic energy is
     worth (m^2/s^2; for approach_time_step).
     ell: the length scale of the energy function (m; 0: the contact thickness h).
+    yield_weight: how the dashpot enters the yield test and the ridged volume, η/(1 +
+    w kick η S/m_eff): 1 backward Euler (the applied force's own, first order in the
+    ridged volume), 0.5 the implicit midpoint (trapezoidal) dashpot, second order
+    (contact.yield_dashpot, docs/model.md §5).
     """
     for p in range(n):
         for c_ in range(NFCOL):
@@ -149,10 +153,13 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         ve = vol
         if ridging:
             ve = vol - vp[p]
-            f_tr = _elastic(ve, c, m, s) + eta_dt * dvdt if ve > 0.0 else 0.0
+            # the yield test's dashpot: backward Euler (w = 1, eta_dt itself) or the
+            # implicit midpoint (w = 1/2), whose ridged volume hardly depends on dt
+            eta_y = eta / (1.0 + yield_weight * kick * eta * s * inv_m)
+            f_tr = _elastic(ve, c, m, s) + eta_y * dvdt if ve > 0.0 else 0.0
             f_y0 = k_r * h * s
             if f_tr > f_y0 + k_np * vp[p]:
-                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_dt, kick, k_np, f_y0)
+                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_y, kick, k_np, f_y0)
                 vp[p] = vpn
                 out[p, VPN] = vpn
                 f_rg = f_y0 + k_np * vpn
