@@ -106,17 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="collision", argv=argv)
     chosen = any(item.split("=", 1)[0].strip() == "contact.k_np" for item in args.set)
     cases = [cfg.contact.k_np] if chosen else list(PAPER_KNP)
-    if args.restart and len(cases) > 1 and args.restart != "latest":
-        if MPI.COMM_WORLD.Get_rank() == 0:
-            sys.stderr.write("collision: error: with both k_np cases, --restart takes 'latest' "
-                             "(each case continues from its own newest checkpoint)\n")
-        return 2
-    existing = [str(case_path(args.output, k)) for k in cases
-                if case_path(args.output, k).exists()]
-    if existing and not args.overwrite and not args.restart:
-        sys.stderr.write(f"collision: error: {', '.join(existing)} exist(s); pass --overwrite "
-                         "to replace\n")
-        return 2
+    status = cli.check_members([case_path(args.output, k) for k in cases], args,
+                               prog="collision", what="both k_np cases", member="case",
+                               comm=MPI.COMM_WORLD)
+    if status:
+        return status
     results = {}
     for k_np in cases:
         case = config.apply_overrides(cfg, [f"contact.k_np={k_np!r}"], source="collision")

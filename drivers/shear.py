@@ -189,22 +189,13 @@ def main(argv: list[str] | None = None) -> int:
     paths = {m: case_path(args.output, m[0], args.sweep, m[1] if ensemble else None)
              for m in members}
     several = len(members) > 1
-    if args.restart and several and args.restart != "latest":
-        if world.Get_rank() == 0:
-            sys.stderr.write("shear: error: with --sweep or --seeds, --restart takes 'latest' "
-                             "(each member continues from its own newest checkpoint)\n")
-        return 2
-    existing = [str(p) for p in paths.values() if p.exists()]
-    if existing and not args.overwrite and not args.restart:
-        if world.Get_rank() == 0:
-            sys.stderr.write(f"shear: error: {', '.join(existing)} exist(s); pass --overwrite "
-                             "to replace\n")
-        return 2
-    groups = max(1, min(len(members), world.Get_size()))
-    color = world.Get_rank() * groups // world.Get_size()
-    comm = world.Split(color, world.Get_rank())
+    status = cli.check_members(paths.values(), args, prog="shear", what="--sweep or --seeds",
+                               comm=world)
+    if status:
+        return status
+    comm, mine, groups = cli.split_members(members, world)
     results, walls = {}, {}
-    for member in members[color::groups]:
+    for member in mine:
         sigma, seed = member
         sets = [f"bond.sigma_n={sigma!r}", f"domain.seed={seed}"]
         case = config.apply_overrides(cfg, sets, source="shear")

@@ -199,22 +199,13 @@ def main(argv: list[str] | None = None) -> int:
     several = len(seeds) > 1
     paths = {s: (args.output.with_name(f"{args.output.stem}_seed{s}{args.output.suffix}")
                  if several else args.output) for s in seeds}
-    if several and args.restart and args.restart != "latest":
-        if rank0:
-            sys.stderr.write("uniaxial: error: with --seeds, --restart takes 'latest' (each "
-                             "seed continues from its own newest checkpoint)\n")
-        return 2
-    existing = [str(p) for p in paths.values() if p.exists()]
-    if several and existing and not args.overwrite and not args.restart:
-        if rank0:
-            sys.stderr.write(f"uniaxial: error: {', '.join(existing)} exist(s); pass "
-                             "--overwrite to replace\n")
-        return 2
-    groups = max(1, min(len(seeds), world.Get_size()))
-    color = world.Get_rank() * groups // world.Get_size()
-    comm = world.Split(color, world.Get_rank())
+    status = cli.check_members(paths.values(), args, prog="uniaxial", what="--seeds",
+                               member="seed", comm=world)
+    if status:
+        return status
+    comm, mine, groups = cli.split_members(seeds, world)
     records, walls = {}, {}
-    for seed in seeds[color::groups]:
+    for seed in mine:
         case = config.apply_overrides(cfg, [f"domain.seed={seed}"], source="uniaxial")
         label = f"ridging, seed {seed}" if several else "ridging"
         if comm.Get_rank() == 0 and not args.quiet:

@@ -239,12 +239,40 @@ def records_of(output) -> list[dict]:
     returns them)."""
     import h5py
 
+    from pdem.output import diagnostics_records
+
     with h5py.File(output, "r", locking=False) as h:
-        g = h["diagnostics"]
-        cols = {k: g[k][...] for k in g}
-    n = len(cols.get("time", []))
-    return [{k: (int(v[i]) if v.dtype.kind == "i" else float(v[i])) for k, v in cols.items()}
-            for i in range(n)]
+        return diagnostics_records(h["diagnostics"])
+
+
+def check_members(paths, args, *, prog: str, what: str, member: str = "member",
+                  comm=None) -> int:
+    """The checks of a driver that runs several members (strengths, seeds, cases) to
+    the outputs `paths`: 0, or 2 after one error line from rank 0. Several members
+    take ``--restart latest`` only; an existing output needs --overwrite or --restart."""
+    paths = list(paths)
+    error = None
+    if args.restart and len(paths) > 1 and args.restart != "latest":
+        error = (f"with {what}, --restart takes 'latest' (each {member} continues from its "
+                 f"own newest checkpoint)")
+    else:
+        existing = [str(p) for p in paths if Path(p).exists()]
+        if existing and not args.overwrite and not args.restart:
+            error = f"{', '.join(existing)} exist(s); pass --overwrite to replace"
+    if error is None:
+        return 0
+    if _rank(comm) == 0:
+        sys.stderr.write(f"{prog}: error: {error}\n")
+    return EXIT_BAD_INPUT
+
+
+def split_members(members: list, world) -> tuple:
+    """Members side by side: the ranks of `world` split into as many groups as there
+    are members (at most one per rank); returns (this group's communicator, its
+    members in order, the number of groups)."""
+    groups = max(1, min(len(members), world.Get_size()))
+    color = world.Get_rank() * groups // world.Get_size()
+    return world.Split(color, world.Get_rank()), members[color::groups], groups
 
 
 def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet: bool,

@@ -14,7 +14,7 @@ import numpy as np
 from pdem import __version__, cases
 from pdem.bonds import freeze
 from pdem.config import Config, dump
-from pdem.output import OutputFile
+from pdem.output import OutputFile, diagnostics_records
 from pdem.simulation import Simulation, TimeInterval
 
 
@@ -236,7 +236,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
     with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs,
                     resume_at=None if ckpt is None else ckpt.time) as out:
         if ckpt is not None:
-            records.extend(_records(out))
+            records.extend(diagnostics_records(out._h5["diagnostics"]))
         sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),
                        diagnostics=every, keep=records, static=ckpt is None)
         sim.add_callback(report, every)
@@ -249,14 +249,3 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         for old in foreign_checkpoints(output, run_id) if run_id else []:
             old.unlink(missing_ok=True)
     return records
-
-
-def _records(out: OutputFile) -> list[dict]:
-    """The diagnostics rows already in a resumed output file, as records."""
-    g = out._h5["diagnostics"]
-    if "time" not in g:
-        return []
-    cols = {k: g[k][...] for k in g}
-    n = len(cols["time"])
-    return [{k: (int(v[i]) if v.dtype.kind == "i" else float(v[i])) for k, v in cols.items()}
-            for i in range(n)]

@@ -580,6 +580,17 @@ def _open(path: str | os.PathLike, need: tuple[str, ...]) -> h5py.File:
     return f
 
 
+def diagnostics_records(group: h5py.Group) -> list[dict]:
+    """The rows of a file's ``/diagnostics`` group as records (dicts of int and float,
+    as pdem.diagnostics.record makes them); [] before the first row."""
+    if "time" not in group:
+        return []
+    cols = {k: group[k][...] for k in group}
+    n = len(cols["time"])
+    return [{k: (int(v[i]) if v.dtype.kind == "i" else float(v[i])) for k, v in cols.items()}
+            for i in range(n)]
+
+
 def _attrs(obj: Any) -> dict[str, Any]:
     return {k: v.decode() if isinstance(v, bytes) else v for k, v in obj.attrs.items()}
 
