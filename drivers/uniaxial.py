@@ -12,7 +12,10 @@ V_p > 0.
 Writes ``<output>.h5`` and the figures ``<output>_fig9.png`` (Fig. 9: the cover
 with its ridges at 1,000, 5,000, 10,000 and 14,000 s, or the snapshots nearest
 those times; red line width proportional to the ridge width W_r) and
-``<output>_fig10.png`` (Fig. 10: ridge count against time), and prints a summary.
+``<output>_fig10.png`` (Fig. 10: ridge count against time), with
+``--set contact.ridged_ice=thickness`` also ``<output>_thickness.png`` (the floes'
+thickness at the end and the distribution of ice area over thickness), and prints a
+summary.
 ``--seeds N`` runs N fields (domain.seed, +1, ...) side by side on sub-communicators
 (``<output>_seed<s>.h5``); the summary adds the ensemble means with their spread and
 Fig. 10 draws the mean with a band (Fig. 9 shows the first seed).
@@ -90,6 +93,7 @@ def figures(path: Path, output: Path, times: list[float], size: tuple[float, flo
             ensemble=None) -> list[Path]:
     """Figs 9 and 10 from the output file (rank 0); ensemble: a pdem.ensemble.
     EnsembleSeries of n_ridges to draw in Fig. 10 instead (mean and spread)."""
+    import h5py
     from matplotlib.figure import Figure
     from matplotlib.ticker import FuncFormatter
 
@@ -130,7 +134,25 @@ def figures(path: Path, output: Path, times: list[float], size: tuple[float, flo
     ax.set_title("Fig. 10: number of ridges against time")
     p10 = figure_path(output, "fig10")
     fig.savefig(p10, dpi=130)
-    return [p9, p10]
+    made = [p9, p10]
+    with h5py.File(path, "r") as h5:
+        thickened = "ice_thickness" in h5["snapshot"]  # contact.ridged_ice = thickness
+    if thickened:
+        from pdem.plotting import plot_thickness
+
+        fig = Figure(figsize=(11, 4.4), layout="constrained")
+        axes = fig.subplots(1, 2)
+        th = plot_thickness(axes, path)
+        axes[0].xaxis.set_major_formatter(km)
+        axes[0].yaxis.set_major_formatter(km)
+        axes[0].set_xlabel("x (km)")
+        axes[0].set_ylabel("y (km)")
+        fig.suptitle(f"t = {th['time']:.0f} s: ridged ice moved into thickness, "
+                     f"{th['h_min']:.3f}–{th['h_max']:.3f} m (lee wall at y = 0)")
+        pt = figure_path(output, "thickness")
+        fig.savefig(pt, dpi=130)
+        made.append(pt)
+    return made
 
 
 def summary(rec: list[dict], stats: dict, times: list[float], wall: float, n_floes: int,

@@ -338,10 +338,10 @@ class BondMechanics:
         res = self._get("res", n, cols=kb.NBOUT)
         cos_t, sin_t = self._get("cos", f.n), self._get("sin", f.n)
         kb.headings(f.theta, f.n, cos_t, sin_t)
-        kb.bond_forces(t.state, n, ia, ib, f.x, f.y, cos_t, sin_t, f.u, f.v, f.omega, f.mass,
-                       f.inertia, self.e_n, self.e_s, self.sigma_n, self.cohesion,
-                       self.tan_theta, self.stress_mode, self.scale, self.damping, dt, fout,
-                       pout, res)
+        kb.bond_forces(t.state, n, ia, ib, f.x, f.y, cos_t, sin_t, f.shift_x, f.shift_y,
+                       f.u, f.v, f.omega, f.mass, f.inertia, self.e_n, self.e_s, self.sigma_n,
+                       self.cohesion, self.tan_theta, self.stress_mode, self.scale,
+                       self.damping, dt, fout, pout, res)
         ia2 = self._get("ia2", 2 * n, np.int64)
         ib2 = self._get("ib2", 2 * n, np.int64)
         ia2[0 : 2 * n : 2] = ia[:n]

@@ -203,6 +203,9 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
                          f.floe_id)
         out.write_floe_values("floe_radius", f.gid, f.radius, "m", "bounding radius")
+        for name in ("shift_x", "shift_y"):  # moved centroids (pdem.ridging)
+            out.write_floe_values(f"floe_{name}", f.gid, getattr(f, name), "m",
+                                  "centroid in the build-time body frame")
         out.write_snapshot(sim.time, f.gid, f.x, f.y, f.theta, f.u, f.v, f.omega)
         m = sim.mechanics
         for name, table in (("contact", m.pairs), ("wall_contact", m.wall_pairs)):
@@ -298,7 +301,10 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                         u=s["u"][0], v=s["v"][0], omega=s["omega"][0], h=g["thickness"][...],
                         area=g["area"][...], mass=g["mass"][...], inertia=g["inertia"][...],
                         radius=h["floe_radius"]["value"][...], floe_id=g["floe_id"][...],
-                        offsets=voff, body_verts=g["vertex_xy"][...], density=rho)
+                        offsets=voff, body_verts=g["vertex_xy"][...], density=rho,
+                        # absent from checkpoints written before ridged ice moved floes
+                        shift_x=h["floe_shift_x"]["value"][...] if "floe_shift_x" in h else None,
+                        shift_y=h["floe_shift_y"]["value"][...] if "floe_shift_y" in h else None)
         tables = {}
         for name in ("contact", "wall_contact", "bond_state", "bond_network", "bond_vertex",
                      "failed_bond"):

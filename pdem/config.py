@@ -74,6 +74,11 @@ class Contact:
                             "volume: implicit (backward Euler, the bits of pdem <= 0.1; the "
                             "ridged volume depends on dt) or midpoint (trapezoidal: converges "
                             "in dt; docs/model.md §5)", choices=("implicit", "midpoint"))
+    ridged_ice: str = _f("overlap", "-", "where ridged ice goes: overlap (it stays a "
+                         "permanent overlap of the two floes, counted in both; the bits of "
+                         "pdem <= 0.1) or thickness (each step it moves into the thickness "
+                         "of the floes, whose footprints shrink: ice volume and mass "
+                         "conserved; docs/model.md §2)", choices=("overlap", "thickness"))
     verlet_skin: float = _nonneg(0.05, "1", "broad-phase skin as a fraction of the largest "
                                  "bounding radius: candidate pairs are reused until a floe "
                                  "moves half of it (0: a fresh cell list every step); any "

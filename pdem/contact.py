@@ -91,8 +91,15 @@ class VerletList:
         self.list_j = np.empty(0, dtype=np.int64)
         self.out_i = np.empty(0, dtype=np.int64)
         self.out_j = np.empty(0, dtype=np.int64)
+        # radii may grow between builds (ridged ice into thickness re-centres floes):
+        # then the list is rebuilt when any radius exceeds its value at the build
+        self.watch_radius = False
+        self.r0 = np.empty(0)
 
-    def _valid(self, x: np.ndarray, y: np.ndarray, gid: np.ndarray, n: int) -> bool:
+    def _valid(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
+               n: int) -> bool:
+        if self.watch_radius and n == self.n and np.any(r[:n] > self.r0[:n]):
+            return False
         return n == self.n and list_still_valid(x, y, gid, self.x0, self.y0, self.gid0, n,
                                                 0.5 * self.skin * (1 - 1e-9))
 
@@ -107,6 +114,8 @@ class VerletList:
         self.x0[:n] = x[:n]
         self.y0[:n] = y[:n]
         np.add(r[:n], 0.5 * self.skin, out=self.r_skin[:n])
+        if self.watch_radius:
+            self.r0 = r[:n].copy()
         li, lj = self.cells.pairs(self.x0[:n], self.y0[:n], self.r_skin[:n], n)
         m = len(li)
         if self.list_i.shape[0] < m:
@@ -126,7 +135,7 @@ class VerletList:
         n = len(x)
         if self.skin_fraction == 0.0 or n < 2:
             return self.cells.pairs(x, y, r, n)
-        if not self._valid(x, y, gid, n):
+        if not self._valid(x, y, r, gid, n):
             self._build(x, y, r, gid, n)
         k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
         return self.out_i[:k], self.out_j[:k]

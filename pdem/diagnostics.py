@@ -17,6 +17,7 @@ import numpy as np
 
 from pdem.kernels.exactsum import new_partials, weighted_square, weighted_squares
 from pdem.mechanics import ContactMechanics
+from pdem.ridging import volume_sums
 
 if TYPE_CHECKING:
     from pdem.simulation import Simulation
@@ -46,6 +47,8 @@ UNITS = {
     "bond_energy": "J",
     "bond_stress_ratio": "1",
     "n_unstable_steps": "1",
+    "ice_volume": "m3",
+    "ridged_overlap_volume": "m3",
 }
 
 
@@ -56,7 +59,7 @@ RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": 
 
 #: The float sums of the record, in the row order of exact_sums.
 SUMS = ("kinetic_energy_translational", "kinetic_energy_rotational", *ContactMechanics.SUMS,
-        "bond_energy")
+        "bond_energy", "ice_volume", "ridged_overlap_volume")
 
 _NO_MASK = np.zeros(0, dtype=np.int8)
 
@@ -84,7 +87,8 @@ def exact_sums(sim: Simulation) -> dict[str, float]:
     _kinetic_partials(sim.owned_floes, p, cnt)
     sim.mechanics.partials(p, cnt, 2)
     if sim.bonds is not None:
-        sim.bonds.partials(p, cnt, len(SUMS) - 1)
+        sim.bonds.partials(p, cnt, SUMS.index("bond_energy"))
+    volume_sums(sim, p, cnt, SUMS.index("ice_volume"))
     return dict(zip(SUMS, sum_over_ranks(p, cnt, sim.comm), strict=True))
 
 
@@ -178,4 +182,9 @@ def record(sim: Simulation) -> dict[str, float | int]:
         # steps so far whose fixed time.dt exceeded the stability bound (only with
         # time.allow_unstable_dt; otherwise such a step stops the run)
         "n_unstable_steps": int(sim._unstable[1]),
+        # Σ h A of the floes, and the ridged volume still held as overlap (counted in
+        # both floes): with contact.ridged_ice = thickness the second is 0 and the
+        # first the floes' mass over rho_i at every step (pdem.ridging)
+        "ice_volume": sums["ice_volume"],
+        "ridged_overlap_volume": sums["ridged_overlap_volume"],
     }

@@ -32,6 +32,8 @@ PER_FLOE = (
     "inertia",
     "radius",
     "floe_id",
+    "shift_x",
+    "shift_y",
 )
 _INT = ("gid", "floe_id")
 
@@ -44,7 +46,10 @@ class FloeSet:
     velocity (m/s); omega: angular velocity (rad/s); h: thickness (m); area
     (m^2); mass (kg) = density*area*h; inertia (kg m^2) = density*h*J about
     the centroid; radius: bounding radius about the centroid (m); floe_id:
-    parent floe (int64; pieces of one concave floe share it); offsets (n+1,)
+    parent floe (int64; pieces of one concave floe share it); shift_x, shift_y:
+    the centroid in the floe's build-time body frame (m; zero until ridged ice
+    moves into its thickness, pdem.ridging, and the footprint shrinks: the bonds
+    keep their anchors in the build-time frame); offsets (n+1,)
     int64 and body_verts (V, 2) (m): polygons relative to the centroid;
     density (kg/m^3).
     """
@@ -65,9 +70,14 @@ class FloeSet:
     offsets: np.ndarray
     body_verts: np.ndarray
     density: float = 920.0
+    shift_x: np.ndarray | None = None
+    shift_y: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = len(self.offsets) - 1
+        for name in ("shift_x", "shift_y"):
+            if getattr(self, name) is None:
+                setattr(self, name, np.zeros(n))
         for name in PER_FLOE:
             dt = np.int64 if name in _INT else np.float64
             a = np.ascontiguousarray(getattr(self, name), dtype=dt)

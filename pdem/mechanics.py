@@ -33,7 +33,7 @@ from pdem.kernels.pairtable import (
     wall_candidates,
 )
 from pdem.kernels.polygon import csr_to_world
-from pdem.pairs import DSX, DSY, ONSET, VP, ContactTable
+from pdem.pairs import DSX, DSY, ONSET, VP, VRC, ContactTable
 from pdem.walls import Walls
 from pdem.workspace import Workspace
 
@@ -66,6 +66,7 @@ class ContactMechanics:
                        bool(c.ridging), float(c.energy_length or 0.0))
         self.walls = walls
         self.cells = VerletList(c.verlet_skin)
+        self.cells.watch_radius = c.ridged_ice == "thickness"
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
@@ -172,8 +173,8 @@ class ContactMechanics:
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
-                       st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
-                       k_s, ridging, ell, *self._steps, self.yield_weight, out)
+                       st[:, VP], st[:, DSX], st[:, DSY], st[:, VRC], k_ne, k_np, k_r, eta, m,
+                       mu, kappa, k_s, ridging, ell, *self._steps, self.yield_weight, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)

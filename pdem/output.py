@@ -216,7 +216,7 @@ class OutputFile:
                                  f"{FORMAT!r}")
             keep = {}  # dataset path -> rows kept along its first axis
             snap_k = int(np.searchsorted(src["snapshot/time"][...], limit, side="right"))
-            for name in ("time", *_STATE):
+            for name in src["snapshot"]:  # the state and any extra series (ice_thickness)
                 keep[f"snapshot/{name}"] = snap_k
             if "time" in src["diagnostics"]:
                 kd = int(np.searchsorted(src["diagnostics/time"][...], limit, side="right"))
@@ -401,23 +401,35 @@ class OutputFile:
         self.flush()
 
     def write_snapshot(
-        self, time: float, gid: Any, x: Any, y: Any, theta: Any, u: Any, v: Any, omega: Any
+        self, time: float, gid: Any, x: Any, y: Any, theta: Any, u: Any, v: Any, omega: Any,
+        extra: dict[str, tuple[Any, str, str]] | None = None,
     ) -> None:
         """Append one snapshot of the owned floes (collective), then flush.
 
         time: model time (s; rank 0's value is written); gid: this rank's global
-        ids, increasing; x, y (m); theta (rad); u, v (m s-1); omega (rad s-1).
-        Floes no rank writes read back as NaN.
+        ids, increasing; x, y (m); theta (rad); u, v (m s-1); omega (rad s-1);
+        extra: more per-floe series, name -> (values, units, long_name) (the same
+        names on every rank and at every snapshot; e.g. ice_thickness when ridged ice
+        changes it). Floes no rank writes read back as NaN.
         """
         gid = self._check_gid(gid)
-        a = self._per_floe(gid, x=x, y=y, theta=theta, u=u, v=v, omega=omega)
+        extra = extra or {}
+        a = self._per_floe(gid, x=x, y=y, theta=theta, u=u, v=v, omega=omega,
+                           **{k: e[0] for k, e in extra.items()})
         snap = self._h5["snapshot"]
         k = snap["time"].shape[0]
         snap["time"].resize((k + 1,))
         self._put_root(snap["time"], k, float(time))
         start, count = _runs(gid)
-        for name in _STATE:
-            snap[name].resize((k + 1, self.n_floes))
+        n = self.n_floes
+        for name, (_, unit, long_name) in extra.items():
+            if name not in snap:
+                d = snap.create_dataset(name, shape=(k, n), maxshape=(None, n),
+                                        chunks=(1, min(n, 1 << 20)), dtype="f8",
+                                        fillvalue=np.nan, dcpl=_early())
+                _label(d, unit, long_name)
+        for name in (*_STATE, *extra):
+            snap[name].resize((k + 1, n))
             self._put(snap[name], start, count, a[name], row=(k,))
         self.flush()
 
@@ -613,7 +625,7 @@ def open_output(path: str | os.PathLike) -> xr.Dataset:
         s, g = f["snapshot"], f["floe"]
         xy = g["vertex_xy"][()]
         unit = g["vertex_xy"].attrs["units"]
-        data = {n: _var(("time", "floe"), s[n]) for n in _STATE}
+        data = {n: _var(("time", "floe"), s[n]) for n in s if n != "time"}
         data |= {n: _var("floe", g[n]) for n in _STATIC}
         data["vertex_x"] = xr.Variable("vertex", xy[:, 0], {"units": unit,
                                        "long_name": "polygon vertex x relative to the centroid"})

@@ -1,9 +1,12 @@
 """ContactTable: persistent per-contact state keyed by sorted global-id pairs.
 
-State columns (``STATE``): the ridged volume V_p (m^3) of the ridging branch,
-the accumulated tangential displacement (δ_x, δ_y) (m) of the Mindlin
-spring, and the closing speed at the contact's first step (m/s) that the
-approach bound holds while the contact lasts (pdem.kernels.forces._held_speed).
+State columns (``STATE``): the ridged volume V_p (m^3) of the ridging branch
+that the floes still hold as overlap, the accumulated tangential displacement
+(δ_x, δ_y) (m) of the Mindlin spring, the closing speed at the contact's first
+step (m/s) that the approach bound holds while the contact lasts
+(pdem.kernels.forces._held_speed), and the ridged volume already moved into the
+floes' thickness (m^3; contact.ridged_ice = thickness, pdem.ridging), which still
+hardens the contact.
 A contact exists while its floes overlap; its state is carried from step to
 step by key, and dropped when the overlap ends.
 """
@@ -13,8 +16,8 @@ import numpy as np
 from pdem.kernels.pairtable import carry_state
 
 #: State columns of a contact.
-STATE = ("ridged_volume", "slip_x", "slip_y", "onset_speed")
-VP, DSX, DSY, ONSET = range(len(STATE))
+STATE = ("ridged_volume", "slip_x", "slip_y", "onset_speed", "consolidated_volume")
+VP, DSX, DSY, ONSET, VRC = range(len(STATE))
 
 
 class ContactTable:

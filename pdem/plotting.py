@@ -13,7 +13,7 @@ import numpy as np
 
 from pdem.output import open_bonds, open_output, open_table, table_at
 
-__all__ = ["cover_segments", "floe_polygons", "plot_cover", "plot_series"]
+__all__ = ["cover_segments", "floe_polygons", "plot_cover", "plot_series", "plot_thickness"]
 
 
 def _snapshot(ds, k: int) -> int:
@@ -26,11 +26,15 @@ def floe_polygons(ds, k: int = -1) -> list[np.ndarray]:
     off = ds["vertex_offset"].values
     vx, vy = ds["vertex_x"].values, ds["vertex_y"].values
     x, y, th = (ds[n].values[k] for n in ("x", "y", "theta"))
+    # ridged ice into thickness moves centroids within the floe (pdem.ridging); the
+    # stored polygons are the build-time ones about the build-time centroids
+    sx, sy = ((ds[n].values[k] for n in ("shift_x", "shift_y")) if "shift_x" in ds
+              else (np.zeros_like(x), np.zeros_like(x)))
     polys = []
     for i in range(len(off) - 1):
         if not np.isfinite(x[i]):
             continue
-        bx, by = vx[off[i]:off[i + 1]], vy[off[i]:off[i + 1]]
+        bx, by = vx[off[i]:off[i + 1]] - sx[i], vy[off[i]:off[i + 1]] - sy[i]
         c, s = np.cos(th[i]), np.sin(th[i])
         polys.append(np.stack([x[i] + c * bx - s * by, y[i] + s * bx + c * by], axis=1))
     return polys
@@ -125,3 +129,37 @@ def plot_ensemble(ax, ensembles: dict[str, Any], *, ylabel: str = "") -> None:
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+
+
+def plot_thickness(axes, path: str | os.PathLike, k: int = -1) -> dict[str, Any]:
+    """Two panels for snapshot k of a run with contact.ridged_ice = thickness: the
+    floes coloured by thickness (m) on axes[0], and on axes[1] the distribution of
+    ice area over thickness (area-weighted histogram, m² per bin). Returns the
+    snapshot time (s) and the thickness range (m)."""
+    from matplotlib.collections import PolyCollection
+
+    from pdem.output import open_output
+
+    ds = open_output(path)
+    k = _snapshot(ds, k)
+    if "ice_thickness" not in ds:
+        raise ValueError(f"{path}: no ice_thickness in the snapshots (a run with "
+                         f"contact.ridged_ice = thickness writes it)")
+    h = ds["ice_thickness"].values[k]
+    area = ds["ice_area"].values[k]
+    ok = np.isfinite(h)
+    polys = floe_polygons(ds, k)
+    pc = PolyCollection(polys, array=h[ok], cmap="viridis", edgecolors="0.3",
+                        linewidths=0.2)
+    axes[0].add_collection(pc)
+    axes[0].set_aspect("equal")
+    axes[0].autoscale_view()
+    axes[0].figure.colorbar(pc, ax=axes[0], label="thickness (m)")
+    h0 = float(np.nanmin(ds["thickness"].values))
+    bins = np.linspace(h0, max(float(h[ok].max()), h0 * 1.001), 31)
+    axes[1].hist(h[ok], bins=bins, weights=area[ok] / 1e6, color="tab:blue")
+    axes[1].set_yscale("log")
+    axes[1].set_xlabel("floe thickness (m)")
+    axes[1].set_ylabel("ice area (km²)")
+    return {"time": float(ds["time"].values[k]), "h_min": float(h[ok].min()),
+            "h_max": float(h[ok].max())}

@@ -36,6 +36,7 @@ from pdem.kernels.drag import add_drag
 from pdem.kernels.faults import largest_move, largest_overlap
 from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
+from pdem.ridging import RidgedIce
 from pdem.walls import Walls
 from pdem.walls import none as no_walls
 
@@ -148,6 +149,10 @@ class Simulation:
         self.comm = comm
         self.mechanics = ContactMechanics(config, self.walls)
         self._local_gid, self._owned = floes.gid, None
+        self._local = floes
+        # contact.ridged_ice = thickness: the ridged overlap moves into the floes (pdem.ridging)
+        thicken = config.contact.ridged_ice == "thickness" and config.contact.ridging
+        self.ridged_ice = RidgedIce() if thicken else None
         self.bond_stats = BondStats()
         self.bonds = self._bond_mechanics(bonds)
         d = config.drag
@@ -276,7 +281,16 @@ class Simulation:
 
         def snapshot(sim: Simulation) -> None:
             g = sim.owned_floes
-            out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega)
+            extra = None
+            if sim.ridged_ice is not None:  # ridged ice changes thickness and footprint
+                extra = {"ice_thickness": (g.h, "m", "floe thickness"),
+                         "ice_area": (g.area, "m2", "floe area"),
+                         "shift_x": (g.shift_x, "m", "centroid x in the build-time body "
+                                     "frame (place /floe/vertex_xy at x + R(theta)(vertex "
+                                     "- shift))"),
+                         "shift_y": (g.shift_y, "m", "centroid y in the build-time body "
+                                     "frame")}
+            out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega, extra)
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:
                 ids, times = failed_bonds(sim)
@@ -372,7 +386,7 @@ class Simulation:
         else:
             local, owned = self.exchange.view(f)
         if mechanics is None:  # the state the ridge table refers to
-            self._local_gid, self._owned = local.gid, owned
+            self._local_gid, self._owned, self._local = local.gid, owned, local
         lfx, lfy, lmz = (self._array(k, local.n) for k in ("lfx", "lfy", "lmz"))
         lfx[:] = 0.0
         lfy[:] = 0.0
@@ -421,6 +435,8 @@ class Simulation:
         # (pdem.kernels.integrate): ½ (dt_prev + dt), exactly dt for a fixed step.
         kick = 0.5 * (self.dt_prev + dt) if self._verlet else dt
         fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
+        if self.ridged_ice is not None:
+            self.ridged_ice.consolidate(self, fx, fy, mz)
         f = self.floes
         if self.c_air or self.c_water:
             ua, va, uw, vw = (self._array(k, f.n) for k in ("ua", "va", "uw", "vw"))

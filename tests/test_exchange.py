@@ -140,12 +140,12 @@ def test_scatter_and_ghosts(comm):
 def make_tables(f):
     pairs, walls = ContactTable(4), ContactTable(4)
     g = f.gid[:-1]
-    st = np.stack([g * 1.0, g * 0.5, -g / 3.0, g * 0.25], axis=1)  # a column per STATE
+    st = np.stack([g * 1.0, g * 0.5, -g / 3.0, g * 0.25, g * 2.0], axis=1)  # one per STATE
     pairs.update(g, g + 1, g.size)
     pairs.state[: g.size] = st
     w = f.gid[::2]
     walls.update(w, (w * 37) % f.n, w.size)  # wall indices that collide with gids
-    walls.state[: w.size] = np.stack([w * 2.0, -w * 1.0, w / 7.0, w * 3.0], axis=1)
+    walls.state[: w.size] = np.stack([w * 2.0, -w * 1.0, w / 7.0, w * 3.0, w / 3.0], axis=1)
     return pairs, walls
 
 

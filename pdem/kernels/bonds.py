@@ -93,10 +93,14 @@ def summarize_bonds(res, n, ia, owned, scale, sigma_n):
 
 
 @njit(cache=True)
-def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, u, v, omega, mass, inertia, e_n, e_s,
-                sigma_n, cohesion, tan_theta, stress_mode, scale, damping, dt, fout, pout, res):
+def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega, mass,
+                inertia, e_n, e_s, sigma_n, cohesion, tan_theta, stress_mode, scale, damping,
+                dt, fout, pout, res):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
-    local floes ia[p] (A) and ib[p] (B); cos_t, sin_t: the floes' headings (headings).
+    local floes ia[p] (A) and ib[p] (B); cos_t, sin_t: the floes' headings (headings);
+    shift_x, shift_y: each floe's centroid in its build-time body frame (m), in which
+    the bond's face ends are kept (zero unless ridging moved ice into the floe,
+    pdem.ridging).
 
     e_n = E(1-ν)/((1+ν)(1-2ν)), e_s = E/(2(1+ν)) (Pa); sigma_n (Pa) the normal
     strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
@@ -142,10 +146,10 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, u, v, omega, mass, inertia, e
         ds0 = 0.0
         ds1 = 0.0
         for e in range(2):
-            ax = st[p, AX0 + 2 * e]
-            ay = st[p, AY0 + 2 * e]
-            bx = st[p, BX0 + 2 * e]
-            by = st[p, BY0 + 2 * e]
+            ax = st[p, AX0 + 2 * e] - shift_x[a]
+            ay = st[p, AY0 + 2 * e] - shift_y[a]
+            bx = st[p, BX0 + 2 * e] - shift_x[b]
+            by = st[p, BY0 + 2 * e] - shift_y[b]
             pax = x[a] + ca * ax - sa * ay
             pay = y[a] + sa * ax + ca * ay
             pbx = x[b] + cb * bx - sb * by

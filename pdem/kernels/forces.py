@@ -84,14 +84,16 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 
 
 @njit(cache=True)
-def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
+def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy, vrc,
                    k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, kick, dt_prev,
                    yield_weight, out):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
-    contact, updated in place: vp ridged volume (m^3), (dsx, dsy) tangential
-    displacement (m). Parameters in the units of docs/model.md; ridging: use
+    contact, updated in place: vp ridged volume held as overlap (m^3), (dsx, dsy)
+    tangential displacement (m); vrc (read only): the ridged volume already moved
+    into the floes' thickness (m^3, pdem.ridging), which hardens the yield force
+    like vp does. Parameters in the units of docs/model.md; ridging: use
     the ridging branch; dt: the step about to be taken (s; the critical step looks
     that far ahead); kick: the length of the velocity update the forces act over
     (s; ½ (dt_prev + dt), pdem.kernels.integrate), for the implicit dashpot and the
@@ -102,7 +104,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     FVE viscoelastic branch, FRG ridging branch, FT tangential force
     magnitude (N), PLASTIC 1 while yielding, DTC critical time step of the
     contact (s), WORK the power of the contact force on the pair (W), VPN the
-    ridged volume V_p after this step (m^3; the table row may move later), EV2
+    contact's whole ridged volume after this step, vp + vrc (m^3; the table row may
+    move later), EV2
     2 ω(V_e) / m_eff, the squared closing speed the contact's elastic energy is
     worth (m^2/s^2; for approach_time_step).
     ell: the length scale of the energy function (m; 0: the contact thickness h).
@@ -115,7 +118,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         for c_ in range(NFCOL):
             out[p, c_] = 0.0
         out[p, DTC] = 1e300
-        out[p, VPN] = vp[p]
+        out[p, VPN] = vp[p] + vrc[p]
         a = ia[p]
         b = ib[p]
         vol = geom[p, VOL]
@@ -148,7 +151,10 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         # The dashpot η dV/dt, taken implicitly in the pair's normal velocity
         # over the kick (docs/model.md §5): η_dt = η / (1 + kick η S inv_m) -> η as dt -> 0.
         eta_dt = eta / (1.0 + kick * eta * s * inv_m)
-        f_ve = _elastic(vol, c, m, s) + eta_dt * dvdt
+        # the viscoelastic branch sees the whole overlap, including the ridged volume
+        # already moved into the floes (vrc, contact.ridged_ice = thickness): the same
+        # branch as when that volume stays overlap
+        f_ve = _elastic(vol + vrc[p], c, m, s) + eta_dt * dvdt
         f_n = f_ve
         ve = vol
         if ridging:
@@ -157,11 +163,11 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             # implicit midpoint (w = 1/2), whose ridged volume hardly depends on dt
             eta_y = eta / (1.0 + yield_weight * kick * eta * s * inv_m)
             f_tr = _elastic(ve, c, m, s) + eta_y * dvdt if ve > 0.0 else 0.0
-            f_y0 = k_r * h * s
+            f_y0 = k_r * h * s + k_np * vrc[p]
             if f_tr > f_y0 + k_np * vp[p]:
                 vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_y, kick, k_np, f_y0)
                 vp[p] = vpn
-                out[p, VPN] = vpn
+                out[p, VPN] = vpn + vrc[p]
                 f_rg = f_y0 + k_np * vpn
                 ve = vol - vpn
                 out[p, PLASTIC] = 1.0
@@ -240,7 +246,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         if ve > 0.0:
             out[p, EV2] = 2.0 * inv_m * (c / m) * ve ** m
         if ridging and m > 1.0:
-            f_cap = k_r * h * s + k_np * vp[p]
+            f_cap = k_r * h * s + k_np * vrc[p] + k_np * vp[p]
             v_y = (f_cap / (c * s)) ** (1.0 / (m - 1.0))
             v_eval = min(v_eval, v_y)
         out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, m, s) * s + k_t, 0.0, inv_m)

@@ -238,6 +238,12 @@ class FloeExchange:
         self._mask = np.zeros(0, dtype=np.int8)
         self._pos: dict[int, np.ndarray] = {}  # rank (own: self.rank) -> rows of view
 
+    def geometry_changed(self) -> None:
+        """Some owned floes changed shape (pdem.ridging): the next :meth:`view` sends
+        every neighbour full floe records and rebuilds this rank's view."""
+        self._sent.clear()
+        self._view_owned = None
+
     def redecompose(self, decomposition: Decomposition) -> None:
         """Use new cuts from now on (the next ``migrate`` moves floes to their new owners)."""
         validate(decomposition, self.halo)
@@ -394,7 +400,8 @@ class FloeExchange:
         the one it sent last step sends only the six state arrays (STATE); when all
         do and this rank's owned FloeSet is the same object as last step (no
         migration), the cached view's state is overwritten in place and nothing
-        else is built. The geometry of a floe never changes within a run."""
+        else is built. A floe's geometry changes only through ridging into thickness
+        (pdem.ridging), which calls :meth:`geometry_changed` first."""
         send = {}
         for r in self.neighbours:
             mask = self.decomposition.ghost_mask(r, owned.x, owned.y, self.halo)

@@ -1,0 +1,156 @@
+"""Ridged ice is ice: the ridged volume of each contact moves into its floes' thickness.
+
+With ``contact.ridged_ice = "thickness"`` every step that a contact ridges, the
+ridged volume V_p it holds as overlap (eq 15, m^3) leaves the overlap: both floes
+are cut back along the contact (pdem.kernels.ridging) so that their overlap holds
+only the contact's elastic volume, and each floe keeps its mass over the smaller
+footprint, so its thickness grows (h' = m / (ρ A')). The ridged volume moved so far
+stays in the pair table (``consolidated_volume``) and keeps hardening the contact
+(F_y = k_r h S + k_np (V_p + V_c)). Ice volume Σ h A = Σ m / ρ is then exact at
+every step and no ice is counted twice; docs/model.md §2, "Ridged ice".
+
+Each rank cuts the floes it owns; the cut depth of a contact is computed from the
+same floes on every rank that holds it, so the cuts, and the run, are the same
+bits on any number of ranks.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pdem.kernels.forces import VPN
+from pdem.kernels.polygon import csr_to_world
+from pdem.kernels.ridging import apply_cuts, cut_depths, overlap_partials, recentre, volume_partials
+from pdem.pairs import VP, VRC
+from pdem.workspace import Workspace
+
+if TYPE_CHECKING:
+    from pdem.simulation import Simulation
+
+_NO_MASK = np.zeros(0, dtype=np.int8)
+
+
+class RidgedIce:
+    """Moves each step's ridged overlap into the thickness of the owned floes."""
+
+    def __init__(self) -> None:
+        self.buf = Workspace()
+        self.n_cut = 0  # floes cut in the last step on this rank
+        self.step = -1  # the step (sim.iteration after it) whose contacts `held` covers
+
+    def consolidate(self, sim: Simulation, fx: np.ndarray, fy: np.ndarray,
+                    mz: np.ndarray) -> int:
+        """Cut this step's ridging contacts (after the forces, before the drift); fx,
+        fy (N) and mz (N m) are the owned floes' forces, the moments moved to the new
+        centroids. Returns the number of owned floes cut."""
+        mech = sim.mechanics
+        local = sim._local
+        self.step = sim.iteration + 1
+        lowned = sim._owned
+        f = sim.floes
+        rho = f.density
+        verts = self.buf.get("verts", local.offsets[-1], cols=2)
+        csr_to_world(local.offsets, local.body_verts, local.x, local.y, local.theta, verts)
+        if lowned is None:
+            to_owned = np.arange(local.n)
+            is_owned = np.ones(local.n, dtype=bool)
+        else:
+            is_owned = lowned != 0
+            to_owned = np.cumsum(is_owned) - 1
+        wl = mech.walls
+        floes, nxs, nys, ds, keys = [], [], [], [], []
+        row0 = 0
+        for table, n, geom, ia, ib, wall in (
+                (mech.pairs, mech.n, getattr(mech, "geom", None), getattr(mech, "ia", None),
+                 getattr(mech, "ib", None), False),
+                (mech.wall_pairs, mech.nw, getattr(mech, "wgeom", None),
+                 getattr(mech, "wia", None), getattr(mech, "wgb", None), True)):
+            if not n:
+                continue
+            st = table.state
+            vp = np.ascontiguousarray(st[:n, VP])
+            out = self.buf.get("wall_out" if wall else "out", n, cols=7)
+            cut_depths(geom, n, ia, ib, vp, local.offsets, verts, local.x, local.y,
+                       local.mass, local.area, rho, wl.px, wl.py, wl.nx, wl.ny, wall, out)
+            held = self.buf.get("wall_held" if wall else "held", n)
+            held[:n] = np.where(out[:n, 0] == 1.0, 0.0, vp)  # overlap left (m^3)
+            done = np.flatnonzero(out[:n, 0] == 1.0)
+            if not len(done):
+                row0 += n
+                continue
+            st[done, VRC] += out[done, 6]
+            st[done, VP] -= out[done, 6]
+            a = ia[done]
+            mine = is_owned[a]
+            floes.append(to_owned[a[mine]])
+            nxs.append(out[done[mine], 2])
+            nys.append(out[done[mine], 3])
+            ds.append(out[done[mine], 4])
+            keys.append(row0 + done[mine])
+            if not wall:
+                b = ib[done]
+                mine = is_owned[b]
+                floes.append(to_owned[b[mine]])
+                nxs.append(-out[done[mine], 2])
+                nys.append(-out[done[mine], 3])
+                ds.append(out[done[mine], 5])
+                keys.append(row0 + done[mine])
+            row0 += n
+        self.n_cut = 0
+        if not floes:
+            return 0
+        cut_floe = np.concatenate(floes).astype(np.int64)
+        if not len(cut_floe):
+            return 0
+        # each floe's cuts in table order: the same order on every rank that owns it
+        order = np.lexsort((np.concatenate(keys), cut_floe))
+        cut_floe = np.ascontiguousarray(cut_floe[order])
+        cut_nx = np.ascontiguousarray(np.concatenate(nxs)[order])
+        cut_ny = np.ascontiguousarray(np.concatenate(nys)[order])
+        cut_d = np.ascontiguousarray(np.concatenate(ds)[order])
+        new_off = self.buf.get("offsets", f.n + 1, dtype=np.int64)[: f.n + 1]
+        new_body = self.buf.get("body", len(f.body_verts), cols=2)
+        changed = self.buf.get("changed", f.n, dtype=np.int8)[: f.n]
+        total = apply_cuts(f.offsets, f.body_verts, f.theta, cut_floe, cut_nx, cut_ny, cut_d,
+                           len(cut_floe), new_off, new_body, changed)
+        n_cut = int(changed.sum())
+        if not n_cut:
+            return 0
+        if total == len(f.body_verts) and np.array_equal(new_off, f.offsets):
+            f.body_verts[:] = new_body[:total]
+        else:
+            f.offsets = new_off.copy()
+            f.body_verts = new_body[:total].copy()
+        recentre(f.offsets, f.body_verts, changed, f.theta, rho, f.x, f.y, f.u, f.v, f.omega,
+                 f.mass, f.area, f.h, f.inertia, f.radius, f.shift_x, f.shift_y, fx, fy, mz)
+        mech.cells.n = -1  # the broad phase's list was built for the old radii
+        if sim.exchange is not None:
+            sim.exchange.geometry_changed()
+        self.n_cut = n_cut
+        return n_cut
+
+
+def volume_sums(sim: Simulation, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
+    """Rows q, q + 1 of the exact expansions p += the ice volume Σ h A of the owned
+    floes and the ridged volume still held as overlap, Σ V_p over the contacts whose
+    floe A this rank owns (m^3, pdem.diagnostics)."""
+    f = sim.owned_floes
+    volume_partials(f.n, f.h, f.area, _NO_MASK, p, cnt, q)
+    mech = sim.mechanics
+    owned = getattr(sim, "_owned", None)
+    owned = _NO_MASK if owned is None else owned
+    ice = sim.ridged_ice
+    for n, geom, ia, force, held in (
+            (mech.n, getattr(mech, "geom", None), getattr(mech, "ia", None),
+             getattr(mech, "force", None), "held"),
+            (mech.nw, getattr(mech, "wgeom", None), getattr(mech, "wia", None),
+             getattr(mech, "wforce", None), "wall_held")):
+        if n:
+            # the rows of the force step (a migration may merge table rows after it);
+            # after the cuts the ridged volume left as overlap is that of the contacts
+            # not cut (a cut contact's V_p is what ridged beyond the overlap)
+            vp = (ice.buf.get(held, n)[:n] if ice is not None and ice.step == sim.iteration
+                  else np.ascontiguousarray(force[:n, VPN]))
+            overlap_partials(vp, geom, n, ia, owned, p, cnt, q + 1)
