@@ -1,8 +1,8 @@
 """Energy conservation of the elastic contact at the adaptive step (issue 15).
 
 Two or three 30 km square floes, 0.25 m thick, closing at 0.25 m/s, with the
-energy-conserving contact alone (contact.energy_length = 30 m, no dashpot, no
-friction, no ridging, no drag): the kinetic energy after the contacts should equal
+energy-conserving contact alone (contact.elastic = energy, energy_length = 30 m, no
+dashpot, no friction, no ridging, no drag): the kinetic energy after the contacts should equal
 the one before. For each case and time.dt_safety (or fixed time.dt) this prints the
 steps with a contact, their mean and range, and the relative change of the kinetic
 energy, measured before and after the contacts where no force acts (so the
@@ -31,8 +31,8 @@ from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
 INTEGRATOR = ["verlet"]  # time.integrator of the runs (--integrator)
-ELASTIC = ["contact.energy_length=30", "contact.eta=0", "contact.mu=0",
-           "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false"]
+ELASTIC = ["contact.elastic=energy", "contact.energy_length=30", "contact.eta=0",
+           "contact.mu=0", "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false"]
 T_END = {"headon": 8.0, "offset": 12.0, "three": 30.0}  # s: every contact over by then
 
 

@@ -80,6 +80,12 @@ class Contact:
                                  "value gives the same results")
     energy_length: float | None = _pos(None, "m", "length l in omega = k_ne l^(4-3m) V^m; "
                                        "unset or 0 = contact thickness h", zero_is_none=True)
+    elastic: str = _f("linear", "-", "the elastic force of both branches: linear (eq 15's "
+                      "spring k_ne V; §3.1's damped pulse), energy (F_e = omega'(V) S, omega "
+                      "= k_ne l^(4-3m) V^m, the law of pdem <= 0.1 and of the field presets) "
+                      "or youngs ((M/L) V, M the plane-strain modulus of ice.youngs_modulus "
+                      "and ice.poisson_ratio, L the pair's length; docs/model.md §2)",
+                      choices=("linear", "energy", "youngs"))
 
 
 @dataclass(frozen=True)
@@ -248,14 +254,17 @@ def _collision():
         name="collision", contact=Contact(k_r=2e6), drag=Drag(enabled=False),
         domain=Domain(layout="two_squares", n_floes=2, mean_floe_area=400e6, floe_size=20e3,
                       initial_speed=1.0, walls=()),
-        time=Time(t_end=200.0, output_interval=10.0, diagnostics_interval=0.1),
+        # dt_max: the linear spring's 3 s pulse resolved by > 100 steps (docs/model.md §6)
+        time=Time(t_end=200.0, dt_max=0.02, output_interval=10.0, diagnostics_interval=0.1),
         output=Output(path="output/collision.h5", snapshot_interval=1.0))
 
 
 #: The floe-scale calibration of the field experiments (§3.2, §3.3), argued in
 #: docs/model.md §7: a softer energy function (its length scale) and a ridging
 #: pressure k_r h of Hibler's P* = 27.5 kPa for 1 m ice, in place of Table 2's 8 MPa.
-FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4)
+#: The energy-conserving elastic law is pinned: the calibration was made with it
+#: (docs/model.md §2, contact.elastic), and the presets keep their bits.
+FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4, elastic="energy")
 
 
 #: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the

@@ -17,12 +17,14 @@ from pdem.kernels.bonds import drop_bonded
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
     DTC,
+    ELASTIC_LAWS,
     NFCOL,
     VPN,
     accumulate,
     approach_time_step,
     contact_forces,
     contact_partials,
+    plane_strain_modulus,
     summarize,
 )
 from pdem.kernels.pairtable import (
@@ -62,8 +64,11 @@ class ContactMechanics:
         self.hold = config.time.integrator == "verlet"
         # contact.yield_dashpot: the dashpot's weight in the yield test (forces.py)
         self.yield_weight = 0.5 if c.yield_dashpot == "midpoint" else 1.0
+        # contact.elastic: the reading of the elastic force, an int for the kernels,
+        # and the modulus of its youngs reading (pdem.kernels.forces._law)
         self.params = (c.k_ne, c.k_np, c.k_r, c.eta, c.m, c.mu, c.mindlin_kappa, c.k_s,
-                       bool(c.ridging), float(c.energy_length or 0.0))
+                       bool(c.ridging), float(c.energy_length or 0.0), ELASTIC_LAWS[c.elastic],
+                       plane_strain_modulus(config.ice.youngs_modulus, config.ice.poisson_ratio))
         self.walls = walls
         self.cells = VerletList(c.verlet_skin)
         self.pairs = ContactTable()
@@ -143,7 +148,7 @@ class ContactMechanics:
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
         stats.dt_contacts = stats.dt_critical
-        k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell = self.params
+        k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell, law, modulus = self.params
         # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
         # contact rows and table rows are the touching candidates in candidate order.
         wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
@@ -151,7 +156,8 @@ class ContactMechanics:
                                     self.pairs.state[:, ONSET], wtable.state[:, ONSET],
                                     self.hold, f.h,
                                     f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
-                                    m, kappa, k_s, ridging, ell, float(reach_dt))
+                                    m, kappa, k_s, ridging, ell, law, modulus,
+                                    float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
         return stats
 
@@ -170,10 +176,10 @@ class ContactMechanics:
     def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned):
         out = self.buf.get(tag + "force", n, cols=NFCOL)
         st = table.state
-        k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell = self.params
+        k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], k_ne, k_np, k_r, eta, m, mu, kappa,
-                       k_s, ridging, ell, *self._steps, self.yield_weight, out)
+                       k_s, ridging, ell, law, modulus, *self._steps, self.yield_weight, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)

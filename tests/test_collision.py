@@ -66,8 +66,15 @@ def test_low_k_np_keeps_the_floes_in_contact_longer(cases):
 
 
 def test_kinetic_energy_is_lost_in_both_cases_more_while_hardening(cases):
+    # lost in both, and more than the dashpot alone takes from the same collision
+    # without ridging (eq 14 only): the ridging stage dissipates on top of the damping
+    cfg = config.apply_overrides(config.preset("collision"), ["contact.ridging=false",
+                                                              "time.t_end=20"])
+    viscoelastic = run(cfg)
+    kept = viscoelastic[-1]["kinetic_energy"] / viscoelastic[0]["kinetic_energy"]
+    assert kept < 1.0
     for c in cases.values():
-        assert c["kinetic_energy"][-1] < 0.01 * c["kinetic_energy"][0]
+        assert c["kinetic_energy"][-1] < kept * c["kinetic_energy"][0]
     hard, soft = cases[5e5], cases[10.0]
     during = plastic(hard) & (hard["time"] > 0.2)
     assert np.all(hard["kinetic_energy"][during] < soft["kinetic_energy"][during])

@@ -1,14 +1,15 @@
 """The energy-conserving contact conserves energy at the step pdem picks (issue 15).
 
 Two or three 30 km square floes, 0.25 m thick, closing at 0.25 m/s, with the
-elastic contact alone (contact.energy_length = 30 m, no dashpot, friction, ridging
-or drag) and the default adaptive step: the kinetic energy after the contacts must
-equal the one before to 0.1 %, and the error must shrink at second order with the
-step (docs/model.md §5). The energies are taken before and after the contacts,
-where no force acts, so the half-step velocities are the velocities. The error of
-one run depends on where the contacts' onsets fall within a step (it changes sign
-from one onset to the next), so the order is fitted to the root mean square over
-a few initial gaps (onset phases), against the mean step of the steps in contact.
+elastic contact alone (contact.elastic = energy, contact.energy_length = 30 m, no
+dashpot, friction, ridging or drag) and the default adaptive step: the kinetic
+energy after the contacts must equal the one before to 0.1 %, and the error must
+shrink at second order with the step (docs/model.md §5). The energies are taken
+before and after the contacts, where no force acts, so the half-step velocities are
+the velocities. The error of one run depends on where the contacts' onsets fall
+within a step (it changes sign from one onset to the next), so the order is fitted
+to the root mean square over a few initial gaps (onset phases), against the mean
+step of the steps in contact.
 """
 
 import numpy as np
@@ -20,7 +21,7 @@ from pdem.checkpoint import read_checkpoint
 from pdem.simulation import IterationInterval, Simulation
 
 SIDE = 30e3
-ELASTIC = ["contact.energy_length=30", "contact.eta=0", "contact.mu=0",
+ELASTIC = ["contact.elastic=energy", "contact.energy_length=30", "contact.eta=0", "contact.mu=0",
            "contact.ridging=false", "drag.enabled=false", "drag.coriolis=false",
            "time.integrator=verlet"]  # the second-order varying step (docs/model.md §5)
 T_END = {"headon": 8.0, "offset": 12.0, "three": 30.0}  # s: every contact over by then

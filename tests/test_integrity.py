@@ -223,7 +223,9 @@ def test_the_lock_of_a_killed_holder_is_free_and_a_live_one_is_named(tmp_path):
 # ========================================================= 3. fixed step above the bound
 
 def test_a_fixed_step_above_the_stability_bound_stops_naming_the_bound_and_the_pair():
-    cfg = config.apply_overrides(config.preset("collision"), ["time.t_end=2", "time.dt=0.05"])
+    # the energy law's stiff cubic contact (contact.elastic), whose bound is ms
+    cfg = config.apply_overrides(config.preset("collision"), [
+        "contact.elastic=energy", "time.t_end=2", "time.dt=0.05"])
     with pytest.raises(UnstableStepError) as err:
         run(cfg)
     msg = str(err.value)
@@ -236,7 +238,8 @@ def test_a_fixed_step_above_the_stability_bound_stops_naming_the_bound_and_the_p
 
 
 def test_a_fixed_step_below_the_bound_runs_and_allow_unstable_dt_counts_the_steps():
-    base = config.apply_overrides(config.preset("collision"), ["time.t_end=1"])
+    base = config.apply_overrides(config.preset("collision"), ["contact.elastic=energy",
+                                                                "time.t_end=1"])
     ok = run(config.apply_overrides(base, ["time.dt=0.001"]))
     assert ok[-1]["n_unstable_steps"] == 0 and ok[-1]["time"] == 1.0
     allowed = config.apply_overrides(base, ["time.dt=0.02", "time.allow_unstable_dt=true"])

@@ -3,10 +3,16 @@
 Units follow docs/model.md. With h the contact thickness min(h_A, h_B) (m),
 V the contact volume (m^3) and S = |S_n| (m^2):
 
-- elastic energy  ω(V) = k_ne l^(4-3m) V^m (J), so the elastic force is
+- the elastic force F_e(V) = c V^(m_e-1) S (N), by contact.elastic
+  (docs/model.md §2; the law id passed to the kernels, ENERGY, LINEAR, YOUNGS):
+  energy: the energy function ω(V) = k_ne l^(4-3m) V^m (J), so
   F_e(V) = ω'(V) S = m k_ne l^(4-3m) V^(m-1) S (N), with l the energy length
   (contact.energy_length; unset: l = h); for l = h = 1 m this is the
-  paper's eq 6 with its SI values verbatim;
+  paper's eq 6 with its SI values verbatim (c = m k_ne l^(4-3m), m_e = m);
+  linear: eq 15's spring F_e = k_ne V (N; c = k_ne/S, m_e = 2);
+  youngs: F_e = (M/L) V with M = E(1-ν)/((1+ν)(1-2ν)) the modulus of eq 17 (Pa)
+  and L = √2 (R_gA + R_gB) (m) the pair's length, R_g = √(I/m) the radius of
+  gyration (a wall adds nothing) (c = M/(L S), m_e = 2);
 - viscoelastic branch (eq 14): F_ve = F_e(V) + η dV/dt;
 - ridging branch (eq 15): the same Kelvin–Voigt element (k_ne, η) in series
   with a hardening ratchet that yields at F_y = k_r h S + k_np V_p, where V_p
@@ -28,6 +34,49 @@ from pdem.kernels.exactsum import grow
 #: Columns of a contact-force row.
 NFCOL = 11
 FX, FY, FN, FVE, FRG, FT, PLASTIC, DTC, WORK, VPN, EV2 = range(NFCOL)
+
+#: The elastic readings of contact.elastic, as the kernels take them (an int).
+ENERGY, LINEAR, YOUNGS = 0, 1, 2
+ELASTIC_LAWS = {"energy": ENERGY, "linear": LINEAR, "youngs": YOUNGS}
+
+_SQRT2 = 2.0 ** 0.5
+
+
+def plane_strain_modulus(youngs_modulus: float, poisson_ratio: float) -> float:
+    """M = E(1-ν)/((1+ν)(1-2ν)) (Pa): the constrained (plane-strain, uniaxial-strain)
+    modulus of the paper's bond law, eq 17, used by contact.elastic = youngs."""
+    nu = poisson_ratio
+    return youngs_modulus * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+@njit(cache=True)
+def _pair_length(mass_a, inertia_a, mass_b, inertia_b):
+    """L = √2 (R_gA + R_gB) (m), R_g = √(I/m) the radius of gyration (a disc's √2 R_g
+    is its radius, a square's 0.58 of its side): the length over which the youngs
+    reading spreads the overlap as strain. mass_b <= 0: a wall, which adds nothing."""
+    length = (inertia_a / mass_a) ** 0.5
+    if mass_b > 0.0:
+        length += (inertia_b / mass_b) ** 0.5
+    return _SQRT2 * length
+
+
+@njit(cache=True)
+def _linear_stiffness(law, k_ne, modulus, length):
+    """k (N/m^3) of a linear reading, F_e = k V: k_ne (linear, eq 15) or M/L (youngs;
+    modulus M in Pa, length L in m)."""
+    if law == YOUNGS:
+        return modulus / length
+    return k_ne
+
+
+@njit(cache=True)
+def _law(law, k_ne, m, lh, s, k_lin):
+    """(c, m_e) of F_e(V) = c V^(m_e-1) S (N) for the elastic reading law: energy,
+    c = m k_ne lh^(4-3m) (lh the energy length, m), m_e = m; linear and youngs,
+    c = k_lin/S (k_lin in N/m^3, S in m^2), m_e = 2, so that F_e = k_lin V."""
+    if law == ENERGY:
+        return m * k_ne * lh ** (4.0 - 3.0 * m), m
+    return k_lin / s, 2.0
 
 
 @njit(cache=True)
@@ -85,8 +134,8 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy,
-                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, dt, kick, dt_prev,
-                   yield_weight, out):
+                   k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus, dt,
+                   kick, dt_prev, yield_weight, out):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
@@ -106,6 +155,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     2 ω(V_e) / m_eff, the squared closing speed the contact's elastic energy is
     worth (m^2/s^2; for approach_time_step).
     ell: the length scale of the energy function (m; 0: the contact thickness h).
+    law: the elastic reading (ENERGY, LINEAR, YOUNGS; contact.elastic), modulus: M of
+    the youngs reading (Pa; plane_strain_modulus), see _law.
     yield_weight: how the dashpot enters the yield test and the ridged volume, η/(1 +
     w kick η S/m_eff): 1 backward Euler (the applied force's own, first order in the
     ridged volume), 0.5 the implicit midpoint (trapezoidal) dashpot, second order
@@ -131,7 +182,6 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         nx = sx / s
         ny = sy / s
         dvdt = geom[p, DVDT]
-        c = m * k_ne * (ell if ell > 0.0 else h) ** (4.0 - 3.0 * m)
         # Effective inverse mass of the pair along n, rotation about both centroids.
         cx = geom[p, CPX]
         cy = geom[p, CPY]
@@ -145,10 +195,15 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         else:
             rbx = 0.0
             rby = 0.0
+        k_lin = k_ne
+        if law == YOUNGS:
+            k_lin = _linear_stiffness(law, k_ne, modulus, _pair_length(
+                mass[a], inertia[a], mass[b] if b >= 0 else 0.0, inertia[b] if b >= 0 else 0.0))
+        c, me = _law(law, k_ne, m, ell if ell > 0.0 else h, s, k_lin)
         # The dashpot η dV/dt, taken implicitly in the pair's normal velocity
         # over the kick (docs/model.md §5): η_dt = η / (1 + kick η S inv_m) -> η as dt -> 0.
         eta_dt = eta / (1.0 + kick * eta * s * inv_m)
-        f_ve = _elastic(vol, c, m, s) + eta_dt * dvdt
+        f_ve = _elastic(vol, c, me, s) + eta_dt * dvdt
         f_n = f_ve
         ve = vol
         if ridging:
@@ -156,10 +211,10 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             # the yield test's dashpot: backward Euler (w = 1, eta_dt itself) or the
             # implicit midpoint (w = 1/2), whose ridged volume hardly depends on dt
             eta_y = eta / (1.0 + yield_weight * kick * eta * s * inv_m)
-            f_tr = _elastic(ve, c, m, s) + eta_y * dvdt if ve > 0.0 else 0.0
+            f_tr = _elastic(ve, c, me, s) + eta_y * dvdt if ve > 0.0 else 0.0
             f_y0 = k_r * h * s
             if f_tr > f_y0 + k_np * vp[p]:
-                vpn = ridged_volume(vol, vp[p], dvdt, c, m, s, eta_y, kick, k_np, f_y0)
+                vpn = ridged_volume(vol, vp[p], dvdt, c, me, s, eta_y, kick, k_np, f_y0)
                 vp[p] = vpn
                 out[p, VPN] = vpn
                 f_rg = f_y0 + k_np * vpn
@@ -238,12 +293,12 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         # including rotation about both centroids; the dashpot is implicit.
         v_eval = max(ve, 0.0) + abs(dvdt) * dt
         if ve > 0.0:
-            out[p, EV2] = 2.0 * inv_m * (c / m) * ve ** m
-        if ridging and m > 1.0:
+            out[p, EV2] = 2.0 * inv_m * (c / me) * ve ** me
+        if ridging and me > 1.0:
             f_cap = k_r * h * s + k_np * vp[p]
-            v_y = (f_cap / (c * s)) ** (1.0 / (m - 1.0))
+            v_y = (f_cap / (c * s)) ** (1.0 / (me - 1.0))
             v_eval = min(v_eval, v_y)
-        out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, m, s) * s + k_t, 0.0, inv_m)
+        out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, me, s) * s + k_t, 0.0, inv_m)
 
 
 @njit(cache=True)
@@ -278,6 +333,15 @@ def _approach_constants(h, k_ne, k_r, m, ridging, ell):
 
 
 @njit(cache=True)
+def _approach_linear(h, s, k_lin, k_r, ridging):
+    """_approach_constants of a linear reading (F_e = k_lin V, k_lin in N/m^3) for a
+    contact surface s (m^2): kh = k_lin/(2 s), its energy being kh V^2 (J) at a straight
+    contact, and the yield volume V_y = k_r h s/k_lin (m^3; inf without ridging)."""
+    v_yield = k_r * h * s / k_lin if ridging else math.inf
+    return k_lin / (2.0 * s), v_yield
+
+
+@njit(cache=True)
 def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
     """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
 
@@ -287,7 +351,8 @@ def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
     contact surface is at most s (m^2). Within the next step (at most reach_dt s;
     0: no limit) a contact that forms grows by at most speed × reach_dt in width,
     so V_max <= speed reach_dt s: an existing contact's own step then takes over
-    (docs/model.md §5).
+    (docs/model.md §5). m is the exponent m_e of the reading (2 for linear and
+    youngs, _law; with kh, v_yield from _approach_linear).
     """
     e = 0.5 * speed * speed / inv_m
     if e <= 0.0:
@@ -321,7 +386,7 @@ def _held_speed(speed, ev2, onset, k):
 @njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wforce, onset,
                        wonset, hold, h, mass, inertia, r, u, v, omega, k_ne, k_r, m, kappa,
-                       k_s, ridging, ell, reach_dt):
+                       k_s, ridging, ell, law, modulus, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h. The
@@ -333,7 +398,8 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
     pair in contact takes its held speed, so that the bound does not relax while
     its contact stores the kinetic energy and tighten again as it gives it back
     (docs/model.md §5); only with hold (time.integrator = verlet), else every pair
-    takes its current speed (the bound of pdem <= 0.1)."""
+    takes its current speed (the bound of pdem <= 0.1). law, modulus: the elastic
+    reading (contact_forces); a linear one takes its stiffness per pair."""
     best = 1e300
     h_last = -1.0
     kh = 0.0
@@ -356,8 +422,15 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
         s = hc * 2.0 * min(r[i], r[j])
         inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
                  + r[j] * r[j] / inertia[j])
-        best = min(best, _approach_step(hc, s, inv_m, speed, kh, v_yield, m, kappa, k_s,
-                                        reach_dt))
+        if law == ENERGY:
+            best = min(best, _approach_step(hc, s, inv_m, speed, kh, v_yield, m, kappa, k_s,
+                                            reach_dt))
+        else:
+            k_lin = _linear_stiffness(law, k_ne, modulus, _pair_length(
+                mass[i], inertia[i], mass[j], inertia[j]))
+            kl, vl = _approach_linear(hc, s, k_lin, k_r, ridging)
+            best = min(best, _approach_step(hc, s, inv_m, speed, kl, vl, 2.0, kappa, k_s,
+                                            reach_dt))
     w_row = 0
     for k in range(nwall):
         f = wf[k]
@@ -370,8 +443,16 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
             kh, v_yield = _approach_constants(h[f], k_ne, k_r, m, ridging, ell)
             h_last = h[f]
         inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
-        best = min(best, _approach_step(h[f], h[f] * 2.0 * r[f], inv_m, speed, kh, v_yield,
-                                        m, kappa, k_s, reach_dt))
+        s = h[f] * 2.0 * r[f]
+        if law == ENERGY:
+            best = min(best, _approach_step(h[f], s, inv_m, speed, kh, v_yield, m, kappa,
+                                            k_s, reach_dt))
+        else:
+            k_lin = _linear_stiffness(law, k_ne, modulus, _pair_length(
+                mass[f], inertia[f], 0.0, 0.0))
+            kl, vl = _approach_linear(h[f], s, k_lin, k_r, ridging)
+            best = min(best, _approach_step(h[f], s, inv_m, speed, kl, vl, 2.0, kappa, k_s,
+                                            reach_dt))
     return best
 
 
