@@ -15,7 +15,12 @@ four times over the wind speed and arrows, in the model plane) and
 ``<output>_speed.png`` (floe drift speed against the wind speed at the floe,
 with the free-drift speed of eqs 2-3 for comparison), and prints a summary.
 
-    mpirun -n 2 python drivers/reanalysis.py [--t-end 21600] [--set ...]
+``--preset reanalysis_soft`` runs the same case with the field stiffness rule
+(pdem.stiffness: contacts that stop two typical floes closing at 0.3 m/s within 1 %
+of their size) and steps of 10 s instead of 0.03-5 s (docs/model.md §5).
+
+    mpirun -n 2 python drivers/reanalysis.py [--preset reanalysis_soft] [--t-end 21600]
+        [--set ...]
 """
 
 import dataclasses
@@ -161,7 +166,8 @@ def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args, cfg = cli.parse(__doc__.splitlines()[0], preset="reanalysis", argv=argv)
+    args, cfg = cli.parse(__doc__.splitlines()[0], preset="reanalysis", argv=argv,
+                          presets=("reanalysis_soft",))
     cfg = resolve_forcing(cfg)
     comm = MPI.COMM_WORLD
     rank0 = comm.Get_rank() == 0

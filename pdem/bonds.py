@@ -26,6 +26,7 @@ from pdem.kernels import bonds as kb
 from pdem.kernels.contact import NCOL
 from pdem.kernels.exactsum import column_sums
 from pdem.kernels.forces import NFCOL, accumulate
+from pdem.stiffness import resolve as resolve_stiffness
 from pdem.workspace import Workspace
 
 __all__ = ["BondMechanics", "BondNetwork", "BondStats", "BondTable", "freeze"]
@@ -205,7 +206,7 @@ class BondMechanics:
     """Bond forces, fracture and the record of failed bonds for one rank."""
 
     def __init__(self, config: Config, network: BondNetwork, table: BondTable) -> None:
-        b, ice = config.bond, config.ice
+        b, ice = config.bond, resolve_stiffness(config).ice  # the field rule, if on
         e, nu = ice.youngs_modulus, ice.poisson_ratio
         self.e_n = e * (1 - nu) / ((1 + nu) * (1 - 2 * nu))  # eq (17)
         self.e_s = e / (2 * (1 + nu))  # eq (18)

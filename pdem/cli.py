@@ -14,6 +14,7 @@ and gets the same options everywhere:
 ``--output PATH``      output file (default ``output/<name>.h5``)
 ``--quiet``            no progress bar, fewer messages
 ``--overwrite``        allow replacing an existing output file
+``--preset NAME``      (drivers that run several presets) the experiment to run
 
 Every error (an unknown key, a value out of range, a missing or malformed file, a bad
 ``--t-end``, an existing output without ``--overwrite``) ends the program with one line
@@ -119,11 +120,14 @@ def _build(args, preset: str, name: str) -> Config:
 
 
 def parse(description: str, preset: str, argv: list[str] | None = None, *,
-          name: str | None = None, add_arguments=None) -> tuple[argparse.Namespace, Config]:
+          name: str | None = None, add_arguments=None,
+          presets: tuple[str, ...] = ()) -> tuple[argparse.Namespace, Config]:
     """Parse a driver's command line into ``(args, cfg)``.
 
     ``preset`` is the driver's experiment (the base of ``--config`` files without a
-    ``preset`` key; a file naming a different preset is an error). ``name`` (default:
+    ``preset`` key; a file naming a different preset is an error). ``presets``: other
+    presets the driver can run, chosen with ``--preset NAME`` (the default output is
+    then ``output/<NAME>.h5``). ``name`` (default:
     the driver script's stem) names the default output ``output/<name>.h5`` and the
     program in messages. ``add_arguments(parser)`` adds the driver's own options.
 
@@ -152,15 +156,21 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     parser.add_argument("--restart", metavar="PATH|latest",
                         help="continue from a checkpoint (a path, or 'latest': the newest "
                              "beside the output file), appending to the output file")
+    if presets:
+        choices = (preset, *[p for p in presets if p != preset])
+        parser.add_argument("--preset", choices=choices, default=preset,
+                            help=f"the experiment to run (default: {preset})")
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
-    args.name, args.preset = name, preset
+    chosen = getattr(args, "preset", None) or preset
+    out_name = chosen if chosen != preset else name
+    args.name, args.preset = name, chosen
 
     comm = _comm()
     error, cfg = None, None
     try:
-        cfg = _build(args, preset, name)
+        cfg = _build(args, chosen, out_name)
     except ConfigError as e:
         error = str(e)
     if (error is None and not args.overwrite and not args.restart and comm.Get_rank() == 0
@@ -284,7 +294,11 @@ def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet:
     import time
 
     from pdem.experiments import run
+    from pdem.stiffness import describe
 
+    line = describe(cfg)  # contact.allowed_overlap: what the field stiffness rule sets
+    if line and not quiet:
+        print(f"[{label}] {line}", flush=True)
     t0 = time.perf_counter()
     if restart == "done":  # complete already (case_restart): its records, nothing rerun
         return records_of(output), 0.0, 0

@@ -80,6 +80,18 @@ class Contact:
                                  "value gives the same results")
     energy_length: float | None = _pos(None, "m", "length l in omega = k_ne l^(4-3m) V^m; "
                                        "unset or 0 = contact thickness h", zero_is_none=True)
+    allowed_overlap: float | None = _f(None, "1", "field stiffness rule (pdem.stiffness): "
+                                       "the overlap a head-on pair of typical floes closing "
+                                       "at design_speed stops within, as a fraction of the "
+                                       "floe size; sets k_ne, k_s and the bond modulus "
+                                       "(ice.youngs_modulus); unset or 0 = off",
+                                       0.0, 0.5, lo_open=True, zero_is_none=True)
+    design_speed: float | None = _pos(None, "m/s", "closing speed of the typical pair of "
+                                      "the stiffness rule (needed with allowed_overlap)")
+    design_floe_size: float | None = _pos(None, "m", "typical floe size D of the stiffness "
+                                          "rule; unset = from the domain (two_squares: "
+                                          "floe_size; voronoi: sqrt(Lx Ly / n_floes) "
+                                          "(1 - shrink))")
 
 
 @dataclass(frozen=True)
@@ -296,13 +308,29 @@ def _reanalysis():
                   output=Output(path="output/reanalysis.h5", snapshot_interval=3600.0))
 
 
+#: The field stiffness rule of the `reanalysis_soft` preset (pdem.stiffness,
+#: docs/model.md §5): typical floes closing at 0.3 m/s, twice the free drift under
+#: a 10 m/s wind, stop within 1 % of their size.
+SOFT_FIELD_CONTACT = dict(allowed_overlap=0.01, design_speed=0.3)
+
+
+def _reanalysis_soft():
+    base = _reanalysis()
+    return replace(base, name="reanalysis_soft",
+                   contact=replace(base.contact, **SOFT_FIELD_CONTACT),
+                   time=replace(base.time, dt_max=10.0),
+                   output=replace(base.output, path="output/reanalysis_soft.h5"))
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
-            "reanalysis": _reanalysis}
+            "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft}
 PRESETS = tuple(_PRESETS)
 
 
 def preset(name: str, source: str = "preset") -> Config:
-    """The named paper experiment: ``collision`` (3.1), ``ridging`` (3.2), ``shear`` (3.3)."""
+    """The named experiment: ``collision`` (3.1), ``ridging`` (3.2), ``shear`` (3.3),
+    ``reanalysis`` (gridded forcing) and ``reanalysis_soft`` (the same with the field
+    stiffness rule, steps of seconds)."""
     if not isinstance(name, str) or name not in _PRESETS:
         close = difflib.get_close_matches(str(name), PRESETS, n=1)
         hint = f"did you mean {close[0]!r}? " if close else ""
@@ -467,6 +495,11 @@ def _cross_checks(cfg, source):
 
     if c.ridging and c.k_np <= 0:
         fail("contact", "k_np", "> 0 when contact.ridging = true")
+    if c.allowed_overlap is not None and c.design_speed is None:
+        raise ConfigError(f"{source}: contact.allowed_overlap = {_show(c.allowed_overlap)} "
+                          f"needs contact.design_speed (m/s, the closing speed of the "
+                          f"typical floe pair the stiffness rule is set for)",
+                          key="contact.design_speed", value=None, source=source)
     lx, ly = d.size
     if d.layout == "two_squares":
         if d.n_floes != 2:

@@ -16,6 +16,7 @@ from pdem.bonds import freeze
 from pdem.config import Config, dump
 from pdem.output import OutputFile, diagnostics_records
 from pdem.simulation import Simulation, TimeInterval
+from pdem.stiffness import describe as describe_stiffness
 
 
 def _same_case(cfg: Config, text: str, path) -> None:
@@ -233,6 +234,9 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
                            resumed_from=None if ckpt is None else ckpt.path)
     attrs = {"config": dump(cfg), "pdem_version": __version__, "driver": driver,
              "run_id": run_id}
+    soft = describe_stiffness(cfg)
+    if soft:  # contact.allowed_overlap: the values the field stiffness rule derived
+        attrs["stiffness"] = soft
     with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs,
                     resume_at=None if ckpt is None else ckpt.time) as out:
         if ckpt is not None:

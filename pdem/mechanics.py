@@ -34,6 +34,7 @@ from pdem.kernels.pairtable import (
 )
 from pdem.kernels.polygon import csr_to_world
 from pdem.pairs import DSX, DSY, ONSET, VP, ContactTable
+from pdem.stiffness import resolve as resolve_stiffness
 from pdem.walls import Walls
 from pdem.workspace import Workspace
 
@@ -56,6 +57,7 @@ class ContactMechanics:
     """Floe–floe and floe–wall contacts with persistent state (paper §2.2–2.3)."""
 
     def __init__(self, config: Config, walls: Walls) -> None:
+        config = resolve_stiffness(config)  # contact.allowed_overlap: the field rule
         c = config.contact
         # time.integrator = verlet: pairs in contact hold their closing speed in the
         # approach bound (pdem.kernels.forces._held_speed); leapfrog: today's bound
