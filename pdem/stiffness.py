@@ -27,7 +27,8 @@ m (m - 1)/2 (U/(f D))^2, whatever the floe mass: the critical step 2/omega_0 =
 
 The tangential (Mindlin) spring k_t = k_s L delta^(kappa-1) is set to Mindlin's ratio
 k_t/k_n = 2 (1 - nu)/(2 - nu) of the normal one at that overlap, so that it does not
-hold the step (left at its default k_s it would be 1e5 times the soft normal spring).
+hold the step (left at its default k_s it would be 3e5 times the soft normal spring of
+the reanalysis case).
 
 The bonds are softened by the same principle: a bonded pair of typical floes (face
 length D, centroid-to-face distances summing to D, so the bond's spring is E_n h)
