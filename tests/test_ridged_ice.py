@@ -13,27 +13,15 @@ import numpy as np
 import pytest
 import shapely
 from mpi4py import MPI
+from test_ridging_dt import SIDE, squares  # two 1e9 kg squares of 1 m ice, 1,040 m apart
 
 from pdem import cases, config
-from pdem.floes import FloeSet
 from pdem.forcing import flow_from_config
-from pdem.geometry import field_from_polygons
 from pdem.pairs import VP, VRC
 from pdem.simulation import Simulation
 
-SIDE = 1040.0  # m: two 1e9 kg squares of 1 m ice, a 1,040 m contact
 STATE = ("x", "y", "theta", "u", "v", "omega", "h", "area", "mass", "inertia", "radius",
          "shift_x", "shift_y")
-
-
-def squares(closing):
-    def sq(x0):
-        return np.array([[x0, 0], [x0 + SIDE, 0], [x0 + SIDE, SIDE], [x0, SIDE]])
-
-    f = FloeSet.from_field(field_from_polygons([sq(0.0), sq(SIDE + 0.05)], thickness=1.0),
-                           density=920.0)
-    f.u[:] = [closing / 2, -closing / 2]
-    return f
 
 
 def closing_event(mode, closing=0.016, dt=0.01, t_end=60.0):
@@ -158,6 +146,17 @@ def test_a_ridging_field_keeps_its_ice_volume_to_round_off():
     assert orecs[-1]["ridged_overlap_volume"] > 0.0  # counted twice there
 
 
+def assert_same_floes(mine, ref):
+    """This rank's floes are the one-rank run's, bit for bit: state and polygons."""
+    idx = np.searchsorted(ref.gid, mine.gid)
+    for name in STATE:
+        np.testing.assert_array_equal(getattr(mine, name), getattr(ref, name)[idx],
+                                      err_msg=name)
+    for i, k in enumerate(idx):
+        np.testing.assert_array_equal(mine.body_verts[mine.offsets[i]:mine.offsets[i + 1]],
+                                      ref.body_verts[ref.offsets[k]:ref.offsets[k + 1]])
+
+
 @pytest.mark.mpi
 def test_ridging_into_thickness_is_bitwise_the_same_on_any_number_of_ranks(comm):
     steps = 1500
@@ -165,15 +164,7 @@ def test_ridging_into_thickness_is_bitwise_the_same_on_any_number_of_ranks(comm)
     sim, recs = run_field("thickness", steps, comm)
     assert ref_recs[-1]["n_ridges"] > 10
     assert recs == ref_recs
-    mine = sim.floes
-    idx = np.searchsorted(reference.floes.gid, mine.gid)
-    for name in STATE:
-        np.testing.assert_array_equal(getattr(mine, name), getattr(reference.floes, name)[idx],
-                                      err_msg=name)
-    ref = reference.floes
-    for i, k in enumerate(idx):
-        np.testing.assert_array_equal(mine.body_verts[mine.offsets[i]:mine.offsets[i + 1]],
-                                      ref.body_verts[ref.offsets[k]:ref.offsets[k + 1]])
+    assert_same_floes(sim.floes, reference.floes)
 
 
 @pytest.mark.mpi
@@ -191,8 +182,4 @@ def test_a_fracturing_cover_ridging_into_thickness_is_the_same_on_any_number_of_
     assert d_ref["n_broken_bonds"] > 0
     assert np.any(reference.floes.shift_x != 0.0)  # some floes were cut by ridges
     assert d_par == d_ref
-    mine = sim.floes
-    idx = np.searchsorted(reference.floes.gid, mine.gid)
-    for name in STATE:
-        np.testing.assert_array_equal(getattr(mine, name), getattr(reference.floes, name)[idx],
-                                      err_msg=name)
+    assert_same_floes(sim.floes, reference.floes)
