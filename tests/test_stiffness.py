@@ -95,9 +95,9 @@ def peak_overlap(cfg, floes, t_end):
 def test_a_head_on_pair_at_the_design_speed_peaks_at_the_allowed_overlap(speed, side, law):
     f = 0.01
     cfg = config.apply_overrides(config.Config(), [
-        f"contact.elastic={law}", "contact.energy_length=30", "contact.eta=0", "contact.ridging=false",
-        "drag.enabled=false", f"contact.allowed_overlap={f}", f"contact.design_speed={speed}",
-        f"contact.design_floe_size={side}", "time.dt_max=1000"])
+        f"contact.elastic={law}", "contact.energy_length=30", "contact.eta=0",
+        "contact.ridging=false", "drag.enabled=false", f"contact.allowed_overlap={f}",
+        f"contact.design_speed={speed}", f"contact.design_floe_size={side}", "time.dt_max=1000"])
     expected = f * side
     t_end = 6 * expected / speed + 10.0
     peak, steps, in_contact = peak_overlap(cfg, two_squares(side, 1.0, speed), t_end)
