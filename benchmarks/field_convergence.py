@@ -184,26 +184,31 @@ def tables(found: dict, seeds: list[int]) -> tuple[list[str], dict]:
     return lines, ens
 
 
+def table_rows():
+    """(experiment, scheme, quantity name, title, scale) of every line of the reports."""
+    for exp in EXPERIMENTS:
+        for scheme in SCHEMES:
+            for name, title, scale, exps in QUANTITIES:
+                if exp in exps:
+                    yield exp, scheme, name, title, scale
+
+
 def agreement(ens: dict) -> list[str]:
     """Per experiment, scheme and quantity: each dt_safety's mean against 0.5's and
     0.125's against 0.25's, as the difference over the combined standard error."""
     lines = ["difference of the means / combined standard error sqrt(se1^2 + se2^2):"]
-    for exp in EXPERIMENTS:
-        for scheme in SCHEMES:
-            for name, title, _, exps in QUANTITIES:
-                if exp not in exps:
-                    continue
-                words = []
-                for a, b in ((0.5, 0.25), (0.25, 0.125), (0.5, 0.125)):
-                    if (exp, scheme, a, name) in ens and (exp, scheme, b, name) in ens:
-                        ma, _, sa, _ = ens[(exp, scheme, a, name)]
-                        mb, _, sb, _ = ens[(exp, scheme, b, name)]
-                        se = math.hypot(sa, sb)
-                        d = mb - ma
-                        words.append(f"{a:g}->{b:g}: {d:+.1f} / {se:.1f} = "
-                                     f"{d / se if se else float('nan'):+.2f}")
-                if words:
-                    lines.append(f"  {exp:8s} {scheme:8s} {title:18s} " + "; ".join(words))
+    for exp, scheme, name, title, _ in table_rows():
+        words = []
+        for a, b in ((0.5, 0.25), (0.25, 0.125), (0.5, 0.125)):
+            if (exp, scheme, a, name) in ens and (exp, scheme, b, name) in ens:
+                ma, _, sa, _ = ens[(exp, scheme, a, name)]
+                mb, _, sb, _ = ens[(exp, scheme, b, name)]
+                se = math.hypot(sa, sb)
+                d = mb - ma
+                words.append(f"{a:g}->{b:g}: {d:+.1f} / {se:.1f} = "
+                             f"{d / se if se else float('nan'):+.2f}")
+        if words:
+            lines.append(f"  {exp:8s} {scheme:8s} {title:18s} " + "; ".join(words))
     return lines
 
 
@@ -214,25 +219,21 @@ def paired(found: dict, seeds: list[int]) -> list[str]:
     lines = ["paired, per seed (value at dt_safety minus value at the smallest), "
              "mean ± standard error of the differences:"]
     ref = min(DT_SAFETY)
-    for exp in EXPERIMENTS:
-        for scheme in SCHEMES:
-            for name, title, scale, exps in QUANTITIES:
-                if exp not in exps:
-                    continue
-                words = []
-                for dts in DT_SAFETY:
-                    if dts == ref:
-                        continue
-                    keys = [(exp, scheme, dts, s) for s in seeds]
-                    refs = [(exp, scheme, ref, s) for s in seeds]
-                    if not all(k in found for k in keys + refs):
-                        continue
-                    d = [scale * (found[k]["last"][name] - found[r]["last"][name])
-                         for k, r in zip(keys, refs, strict=True)]
-                    m, _, se, _ = stats(d)
-                    words.append(f"{dts:g}: {m:+.1f} ± {se:.1f}")
-                if words:
-                    lines.append(f"  {exp:8s} {scheme:8s} {title:18s} " + "; ".join(words))
+    for exp, scheme, name, title, scale in table_rows():
+        words = []
+        for dts in DT_SAFETY:
+            if dts == ref:
+                continue
+            keys = [(exp, scheme, dts, s) for s in seeds]
+            refs = [(exp, scheme, ref, s) for s in seeds]
+            if not all(k in found for k in keys + refs):
+                continue
+            d = [scale * (found[k]["last"][name] - found[r]["last"][name])
+                 for k, r in zip(keys, refs, strict=True)]
+            m, _, se, _ = stats(d)
+            words.append(f"{dts:g}: {m:+.1f} ± {se:.1f}")
+        if words:
+            lines.append(f"  {exp:8s} {scheme:8s} {title:18s} " + "; ".join(words))
     return lines
 
 

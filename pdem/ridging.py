@@ -21,7 +21,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from pdem.kernels.forces import VPN
-from pdem.kernels.polygon import csr_to_world
 from pdem.kernels.ridging import apply_cuts, cut_depths, overlap_partials, recentre, volume_partials
 from pdem.pairs import VP, VRC
 from pdem.workspace import Workspace
@@ -51,14 +50,17 @@ class RidgedIce:
         lowned = sim._owned
         f = sim.floes
         rho = f.density
-        verts = self.buf.get("verts", local.offsets[-1], cols=2)
-        csr_to_world(local.offsets, local.body_verts, local.x, local.y, local.theta, verts)
-        if lowned is None:
-            to_owned = np.arange(local.n)
-            is_owned = np.ones(local.n, dtype=bool)
-        else:
-            is_owned = lowned != 0
-            to_owned = np.cumsum(is_owned) - 1
+        # the world vertices the contact geometry of this step was computed on (the
+        # floes have not moved since ContactMechanics.forces)
+        verts = mech.buf.get("verts", local.offsets[-1], cols=2)
+
+        def owned_rows(local_ids):
+            """(mask of the owned among local_ids, their rows in sim.floes)."""
+            mine = (np.ones(len(local_ids), dtype=bool) if lowned is None
+                    else lowned[local_ids] != 0)
+            # owned floes and the local view are both sorted by gid
+            return mine, np.searchsorted(f.gid, local.gid[local_ids[mine]])
+
         wl = mech.walls
         floes, nxs, nys, ds, keys = [], [], [], [], []
         row0 = 0
@@ -74,25 +76,24 @@ class RidgedIce:
             out = self.buf.get("wall_out" if wall else "out", n, cols=7)
             cut_depths(geom, n, ia, ib, vp, local.offsets, verts, local.x, local.y,
                        local.mass, local.area, rho, wl.px, wl.py, wl.nx, wl.ny, wall, out)
-            held = self.buf.get("wall_held" if wall else "held", n)
-            held[:n] = np.where(out[:n, 0] == 1.0, 0.0, vp)  # overlap left (m^3)
             done = np.flatnonzero(out[:n, 0] == 1.0)
+            held = self.buf.get("wall_held" if wall else "held", n)
+            held[:n] = vp  # the ridged volume left as overlap (m^3)
+            held[done] = 0.0
             if not len(done):
                 row0 += n
                 continue
             st[done, VRC] += out[done, 6]
             st[done, VP] -= out[done, 6]
-            a = ia[done]
-            mine = is_owned[a]
-            floes.append(to_owned[a[mine]])
+            mine, rows = owned_rows(ia[done])
+            floes.append(rows)
             nxs.append(out[done[mine], 2])
             nys.append(out[done[mine], 3])
             ds.append(out[done[mine], 4])
             keys.append(row0 + done[mine])
             if not wall:
-                b = ib[done]
-                mine = is_owned[b]
-                floes.append(to_owned[b[mine]])
+                mine, rows = owned_rows(ib[done])
+                floes.append(rows)
                 nxs.append(-out[done[mine], 2])
                 nys.append(-out[done[mine], 3])
                 ds.append(out[done[mine], 5])
