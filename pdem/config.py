@@ -200,10 +200,11 @@ class Time:
     fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
                                          "this fraction of the smaller floe's area (a floe "
                                          "in a wall: of its own area)")
-    integrator: str = _f("leapfrog", "-", "leapfrog: kick dt(n) (the bits of pdem <= 0.1); "
-                         "verlet: kick (dt(n-1) + dt(n))/2 and the approach bound held "
-                         "through a contact, second order for a varying step "
-                         "(docs/model.md §5)", choices=("leapfrog", "verlet"))
+    integrator: str = _f("verlet", "-", "verlet: kick (dt(n-1) + dt(n))/2 and the approach "
+                         "bound held through a contact, second order for a varying step, "
+                         "elastic contacts conserve energy to 1e-4 at the default step; "
+                         "leapfrog: kick dt(n) (the bits of pdem <= 0.1; the field presets "
+                         "keep it) (docs/model.md §5)", choices=("leapfrog", "verlet"))
     allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
                                  "n_unstable_steps) when a fixed time.dt exceeds the "
                                  "stability bound of the contacts or bonds; false: stop")
@@ -283,6 +284,12 @@ def _collision():
 #: (docs/model.md §2, contact.elastic), and the presets keep their bits.
 FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4, elastic="energy")
 
+#: The field presets keep the integrator they were calibrated with (and their bits):
+#: their statistics agree within the ensembles' standard errors with either
+#: integrator (docs/model.md §5, "The field check"); `--set time.integrator=verlet`
+#: runs them with the second-order varying step.
+FIELD_TIME = dict(integrator="leapfrog")
+
 
 #: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the
 #: start under a 5 m/s wind, so the ridging pressure k_r h (1 kPa for 1 m ice) must lie
@@ -294,7 +301,7 @@ def _ridging():
     return Config(name="ridging", contact=Contact(**RIDGING_CONTACT),
                   wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
                   domain=Domain(shrink=0.0),
-                  time=Time(t_end=14000.0), output=Output(path="output/ridging.h5"))
+                  time=Time(t_end=14000.0, **FIELD_TIME), output=Output(path="output/ridging.h5"))
 
 
 def _shear():
@@ -304,7 +311,7 @@ def _shear():
                   domain=Domain(walls=("left", "right")),
                   # half the stability limit: the statistics are those of 0.1-0.2
                   # (docs/model.md §5), at 2-4 times fewer steps
-                  time=Time(t_end=10000.0, dt_safety=0.5),
+                  time=Time(t_end=10000.0, dt_safety=0.5, **FIELD_TIME),
                   output=Output(path="output/shear.h5"))
 
 
@@ -318,7 +325,7 @@ def _reanalysis():
                                 shrink=0.5, walls=()),
                   drag=Drag(coriolis=True, latitude_deg=78.0),
                   time=Time(t_end=21600.0, dt_max=5.0, output_interval=3600.0,
-                            diagnostics_interval=600.0),
+                            diagnostics_interval=600.0, **FIELD_TIME),
                   output=Output(path="output/reanalysis.h5", snapshot_interval=3600.0))
 
 

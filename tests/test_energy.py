@@ -141,11 +141,24 @@ def test_with_a_fixed_step_the_two_integrators_are_the_same_bits():
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
-def test_the_default_leapfrog_loses_energy_at_a_varying_step():
-    """Why verlet exists: with today's kick of dt(n) the head-on contact loses far more
-    than 0.1 % at the default step (the issue measured 4.8 %)."""
-    cfg = config.apply_overrides(config.Config(), [*ELASTIC[:-1]])
+def test_leapfrog_loses_energy_at_a_varying_step():
+    """Why verlet exists: with the old kick of dt(n) (time.integrator = leapfrog, the
+    field presets' integrator) the head-on contact loses far more than 0.1 % at the
+    default step (the issue measured 4.8 %)."""
+    cfg = config.apply_overrides(config.Config(), [*ELASTIC[:-1], "time.integrator=leapfrog"])
     sim = Simulation(floes("headon", 0.5), cfg)
     e0 = kinetic(sim.floes)
     sim.run(T_END["headon"], progress=False)
     assert abs(kinetic(sim.floes) / e0 - 1) > 0.01
+
+
+@pytest.mark.parametrize("kind", CASES)
+def test_the_default_configuration_keeps_the_energy_to_0p1_percent(kind):
+    """The issue's check as a new user makes it: nothing but the elastic case's own
+    settings, so the integrator and the step are pdem's defaults."""
+    cfg = config.apply_overrides(config.Config(), ELASTIC[:-1])
+    assert cfg.time.integrator == "verlet"
+    sim = Simulation(floes(kind, 0.5), cfg)
+    e0 = kinetic(sim.floes)
+    sim.run(T_END[kind], progress=False)
+    assert abs(kinetic(sim.floes) / e0 - 1) < 1e-3
