@@ -35,9 +35,11 @@ def initial_floes(cfg: Config) -> FloeSet:
 
 
 def basin_walls(cfg: Config) -> Walls:
-    """The walls named by domain.walls around the basin [0, Lx] x [0, Ly]."""
+    """The walls named by domain.walls around the basin [0, Lx] x [0, Ly], moving at
+    domain.wall_velocity_<side> (m/s)."""
     lx, ly = cfg.domain.size
-    return box((0.0, 0.0, lx, ly), sides=cfg.domain.walls)
+    return box((0.0, 0.0, lx, ly), sides=cfg.domain.walls,
+               velocities=cfg.domain.wall_velocities())
 
 
 #: The elastic-contact energy cases of docs/model.md §5 (issue 15): 30 km squares,

@@ -183,6 +183,23 @@ class Domain:
                        0.0, 1.0, hi_open=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
+    wall_velocity_left: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
+                                                 "left wall (docs/model.md §4, Moving walls)")
+    wall_velocity_right: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of "
+                                                  "the right wall")
+    wall_velocity_bottom: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of "
+                                                   "the bottom wall")
+    wall_velocity_top: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
+                                                "top wall")
+
+    def wall_velocities(self) -> dict[str, tuple[float, float]]:
+        """(u, v) (m/s) of every side with a moving wall."""
+        out = {}
+        for side in ("left", "right", "bottom", "top"):
+            vel = tuple(float(c) for c in getattr(self, f"wall_velocity_{side}"))
+            if vel != (0.0, 0.0):
+                out[side] = vel
+        return out
 
 
 @dataclass(frozen=True)
@@ -533,6 +550,21 @@ def _cross_checks(cfg, source):
             fail("domain", "n_floes", '2 when domain.layout = "two_squares"')
         if 2 * d.floe_size > lx or d.floe_size > ly:
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
+    for side, (wu, wv) in d.wall_velocities().items():
+        if side not in d.walls:
+            fail("domain", f"wall_velocity_{side}", f"(0, 0): there is no {side} wall "
+                 f"(domain.walls = {list(d.walls)})")
+        if not (math.isfinite(wu) and math.isfinite(wv)):
+            fail("domain", f"wall_velocity_{side}", "finite")
+    vel = d.wall_velocities()
+    for lo, hi, axis, length in (("left", "right", 0, lx), ("bottom", "top", 1, ly)):
+        if lo in d.walls and hi in d.walls:
+            closing = vel.get(lo, (0.0, 0.0))[axis] - vel.get(hi, (0.0, 0.0))[axis]
+            if closing * cfg.time.t_end >= length:
+                fail("domain", f"wall_velocity_{hi if hi in vel else lo}",
+                     f"walls that stay apart until time.t_end = {_num(cfg.time.t_end)} s "
+                     f"(the {lo} and {hi} walls close at {_num(closing)} m/s over "
+                     f"{_num(length)} m)")
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
     for sec in ("wind", "current"):

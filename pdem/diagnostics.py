@@ -18,6 +18,7 @@ import numpy as np
 from pdem.kernels.exactsum import new_partials, weighted_square, weighted_squares
 from pdem.mechanics import ContactMechanics
 from pdem.ridging import volume_sums
+from pdem.walls import SIDES
 
 if TYPE_CHECKING:
     from pdem.simulation import Simulation
@@ -51,6 +52,11 @@ UNITS = {
     "ridged_overlap_volume": "m3",
 }
 
+#: The force the floes exert on the wall of each side (N, x and y; 0 where there is
+#: no wall), pdem.mechanics.ContactMechanics.wall_partials.
+WALL_FORCES = tuple(f"wall_force_{c}_{side}" for side in SIDES for c in ("x", "y"))
+UNITS.update(dict.fromkeys(WALL_FORCES, "N"))
+
 
 #: Units of the per-snapshot ridge table (pdem.mechanics.ContactMechanics.ridges).
 RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": "1",
@@ -59,7 +65,7 @@ RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": 
 
 #: The float sums of the record, in the row order of exact_sums.
 SUMS = ("kinetic_energy_translational", "kinetic_energy_rotational", *ContactMechanics.SUMS,
-        "bond_energy", "ice_volume", "ridged_overlap_volume")
+        "bond_energy", "ice_volume", "ridged_overlap_volume", *WALL_FORCES)
 
 _NO_MASK = np.zeros(0, dtype=np.int8)
 
@@ -82,13 +88,15 @@ def sum_over_ranks(p: np.ndarray, cnt: np.ndarray, comm=None) -> list[float]:
 
 
 def exact_sums(sim: Simulation) -> dict[str, float]:
-    """The float sums of the record (SUMS: J, J, N, N, N, W, m, J) over every rank."""
+    """The float sums of the record (SUMS: J, J, N, N, N, W, m, J, m3, m3, N...) over
+    every rank."""
     p, cnt = new_partials(len(SUMS))
     _kinetic_partials(sim.owned_floes, p, cnt)
     sim.mechanics.partials(p, cnt, 2)
     if sim.bonds is not None:
         sim.bonds.partials(p, cnt, SUMS.index("bond_energy"))
     volume_sums(sim, p, cnt, SUMS.index("ice_volume"))
+    sim.mechanics.wall_partials(p, cnt, SUMS.index(WALL_FORCES[0]))
     return dict(zip(SUMS, sum_over_ranks(p, cnt, sim.comm), strict=True))
 
 
@@ -187,4 +195,5 @@ def record(sim: Simulation) -> dict[str, float | int]:
         # first the floes' mass over rho_i at every step (pdem.ridging)
         "ice_volume": sums["ice_volume"],
         "ridged_overlap_volume": sums["ridged_overlap_volume"],
+        **{k: sums[k] for k in WALL_FORCES},
     }

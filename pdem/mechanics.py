@@ -26,6 +26,7 @@ from pdem.kernels.forces import (
     contact_partials,
     plane_strain_modulus,
     summarize,
+    wall_force_partials,
 )
 from pdem.kernels.pairtable import (
     compact_contacts,
@@ -134,18 +135,18 @@ class ContactMechanics:
         nwc = 0
         wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
         wcnt = self.buf.get("wcnt", max(nf * wl.n, 1), dtype=np.int64)
+        ww = self.buf.get("ww", max(nf * wl.n, 1), dtype=np.int64)
         if wl.n:
-            ww = self.buf.get("ww", nf * wl.n, dtype=np.int64)
             nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
                                   wf, ww)
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
-                          wl.nx, wl.ny, wf, ww, nwc, wgeom, wcnt)
+                          wl.nx, wl.ny, wl.u, wl.v, wf, ww, nwc, wgeom, wcnt)
             self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._table(
                 "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
-                                      self.wib, f, fx, fy, mz, wstats, owned)
+                                      self.wib, f, fx, fy, mz, wstats, owned, self.wgb)
             stats.n_wall_contacts = wstats.counted
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
@@ -155,7 +156,8 @@ class ContactMechanics:
         # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
         # contact rows and table rows are the touching candidates in candidate order.
         wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
-        dt_app = approach_time_step(pi, pj, npair, wf, nwc, cnt, wcnt, self.force, wforce,
+        dt_app = approach_time_step(pi, pj, npair, wf, ww, nwc, wl.u, wl.v, cnt, wcnt,
+                                    self.force, wforce,
                                     self.pairs.state[:, ONSET], wtable.state[:, ONSET],
                                     self.hold, f.h,
                                     f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
@@ -176,14 +178,21 @@ class ContactMechanics:
         table.update(ga, gb, n)
         return n, cgeom, ia, ib, gb
 
-    def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned):
+    def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned, wall=None):
+        """Forces of the n contacts of table (wall: the wall index of each row, for
+        floe–wall contacts, whose walls may move)."""
         out = self.buf.get(tag + "force", n, cols=NFCOL)
+        fixed_u = self.buf.get(tag + "fixed_u", max(n, 1))
+        fixed_v = self.buf.get(tag + "fixed_v", max(n, 1))
+        if wall is not None:
+            np.take(self.walls.u, wall[:n], out=fixed_u[:n])
+            np.take(self.walls.v, wall[:n], out=fixed_v[:n])
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus = self.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], st[:, VRC], k_ne, k_np, k_r, eta, m,
                        mu, kappa, k_s, ridging, ell, law, modulus, *self._steps,
-                       self.yield_weight, out)
+                       self.yield_weight, fixed_u, fixed_v, out)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
@@ -225,6 +234,14 @@ class ContactMechanics:
         if self.nw:
             contact_partials(self.wforce, self.wgeom, self.nw,
                              self.wia, self._owned, rows, counts)
+
+    def wall_partials(self, p: np.ndarray, cnt: np.ndarray, q0: int = 0) -> None:
+        """Add the force the floes exert on each wall in the last step (N; x and y per
+        side of pdem.walls.SIDES, rows q0.. q0 + 7; floe A owned) as exact expansions,
+        so that the global sums do not depend on the ranks."""
+        if self.nw:
+            wall_force_partials(self.wforce, self.nw, self.wia, self.wgb, self.walls.slot(),
+                                self._owned, p, cnt, q0)
 
     def ridges(self, gid: np.ndarray, owned: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """This step's ridges (contacts with a ridged volume, floe A owned), paper §3.2:

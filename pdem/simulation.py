@@ -403,6 +403,7 @@ class Simulation:
             reach = float(t.dt_max)
         else:  # the next step is at most twice this one
             reach = min(float(t.dt_max), 2.0 * dt)
+        mech.walls.at_time(self.time)  # moving walls: their lines at t
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach, kick, dt_prev)
         if mechanics is None:
             self._overlap = self._largest_overlap(mech, local)

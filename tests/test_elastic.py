@@ -62,7 +62,7 @@ def one_contact(law, width, *, dvdt=0.0, vp=0.0, ridging=False, eta=0.0, dt=1e-3
                    zeros.copy(), zeros.copy(), np.full(2, MASS), np.full(2, INERTIA),
                    np.array([vp]), np.zeros(1), np.zeros(1), np.zeros(1), T1["k_ne"], T1["k_np"],
                    T1["k_r"], eta, T1["m"], 0.0, 1.5, k_s, ridging, ell, law, MODULUS, dt,
-                   dt, dt, 1.0, out)
+                   dt, dt, 1.0, np.zeros(1), np.zeros(1), out)
     return out[0]
 
 
@@ -169,7 +169,8 @@ def test_the_approach_bound_takes_the_linear_stiffness_on_the_largest_surface(la
     zero1 = np.zeros(1, dtype=np.int64)
     force = np.zeros((1, NFCOL))
     for speed in (0.1, 1.0):
-        dt = approach_time_step(np.array([0]), np.array([1]), 1, zero1, 0, zero1, zero1, force,
+        dt = approach_time_step(np.array([0]), np.array([1]), 1, zero1, zero1, 0, np.zeros(1),
+                                np.zeros(1), zero1, zero1, force,
                                 force, np.zeros(1), np.zeros(1), False, np.full(2, H), mass,
                                 inertia, r, np.array([speed, 0.0]), np.zeros(2), np.zeros(2),
                                 T1["k_ne"], T1["k_r"], T1["m"], 1.5, 0.0, True, 0.0, law,

@@ -162,13 +162,14 @@ def _store(out, p, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy):
 
 @njit(cache=True)
 def wall_geometry(offsets, verts, x, y, u, v, omega, h, wall_px, wall_py, wall_nx, wall_ny,
-                  floe, wall, npairs, out, overlap_count):
+                  wall_u, wall_v, floe, wall, npairs, out, overlap_count):
     """Contact geometry of floe ``floe[p]`` (A) with the half-plane wall ``wall[p]`` (B).
 
     A wall is the region (r - p)·n >= 0 beyond the line through p = (wall_px,
     wall_py) (m) with unit normal n = (wall_nx, wall_ny) pointing out of the
-    basin. Rows as in ``pair_geometry``; S_n points from the floe into the wall
-    and dV_c/dt comes from the floe's motion alone (walls do not move).
+    basin; (wall_u, wall_v) (m/s): its velocity. Rows as in ``pair_geometry``; S_n
+    points from the floe into the wall and dV_c/dt comes from the floe's motion
+    relative to the wall's.
     Returns the number of floes in contact with a wall.
     """
     nmax = max_vertex_count(offsets)
@@ -192,7 +193,8 @@ def wall_geometry(offsets, verts, x, y, u, v, omega, h, wall_px, wall_py, wall_n
         if m == 0:
             continue
         area, sx, sy, g, cenx, ceny, rate = overlap_properties(
-            px, py, pt, m, na, h[f], u[f], v[f], omega[f], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            px, py, pt, m, na, h[f], u[f], v[f], omega[f], 0.0, 0.0, wall_u[w], wall_v[w],
+            0.0, 0.0, 0.0,
         )
         if area <= 0.0:
             continue

@@ -135,8 +135,10 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy, vrc,
                    k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus, dt,
-                   kick, dt_prev, yield_weight, out):
-    """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
+                   kick, dt_prev, yield_weight, fixed_u, fixed_v, out):
+    """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a wall, of
+    infinite mass, moving at (fixed_u[p], fixed_v[p]) m/s; those two are read for
+    such rows only).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
     contact, updated in place: vp ridged volume held as overlap (m^3), (dsx, dsy)
@@ -241,8 +243,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             vbx = u[b] - omega[b] * rby
             vby = v[b] + omega[b] * rbx
         else:
-            vbx = 0.0
-            vby = 0.0
+            vbx = fixed_u[p]
+            vby = fixed_v[p]
         vrx = vbx - vax
         vry = vby - vay
         vn = vrx * nx + vry * ny
@@ -390,11 +392,12 @@ def _held_speed(speed, ev2, onset, k):
 
 
 @njit(cache=True)
-def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wforce, onset,
-                       wonset, hold, h, mass, inertia, r, u, v, omega, k_ne, k_r, m, kappa,
-                       k_s, ridging, ell, law, modulus, reach_dt):
+def approach_time_step(pi, pj, npairs, wf, ww, nwall, wall_u, wall_v, touching, wtouching,
+                       force, wforce, onset, wonset, hold, h, mass, inertia, r, u, v, omega,
+                       k_ne, k_r, m, kappa, k_s, ridging, ell, law, modulus, reach_dt):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
-    near walls, wf[:nwall]) could form at their current speeds (see _approach_step);
+    wf[:nwall] near walls ww[:nwall], which move at (wall_u, wall_v) m/s) could form at
+    their current speeds (see _approach_step);
     the contact surface is bounded by the smaller bounding diameter times h. The
     per-thickness constants are recomputed only when the thickness changes.
 
@@ -440,7 +443,9 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
     w_row = 0
     for k in range(nwall):
         f = wf[k]
-        speed = (u[f] * u[f] + v[f] * v[f]) ** 0.5 + abs(omega[f]) * r[f]
+        du = u[f] - wall_u[ww[k]]
+        dv = v[f] - wall_v[ww[k]]
+        speed = (du * du + dv * dv) ** 0.5 + abs(omega[f]) * r[f]
         if wtouching[k] != 0:
             if hold:
                 speed = _held_speed(speed, wforce[w_row, EV2], wonset, w_row)
@@ -545,3 +550,17 @@ def contact_partials(out, geom, n, ia, owned, p, cnt):
         if out[k, VPN] > 0.0:
             s = (geom[k, SX] ** 2 + geom[k, SY] ** 2) ** 0.5
             grow(p, cnt, 4, s * geom[k, AREA] / geom[k, VOL])
+
+
+@njit(cache=True)
+def wall_force_partials(out, n, ia, wall, slot, owned, p, cnt, q0):
+    """Exact sums (pdem.kernels.exactsum) of the force the floes exert on each wall
+    (N): over the n wall-contact rows whose floe A is owned, FX and FY of row k (the
+    force on B, the wall wall[k]) go to rows q0 + 2 slot[wall[k]] and q0 + 2
+    slot[wall[k]] + 1 of p."""
+    for k in range(n):
+        if owned[ia[k]] == 0:
+            continue
+        q = q0 + 2 * slot[wall[k]]
+        grow(p, cnt, q, out[k, FX])
+        grow(p, cnt, q + 1, out[k, FY])
