@@ -20,7 +20,7 @@ C_AIR = 0.5 * 0.001 * 1.293  # ½ c_a ρ_a: still air drags a moving floe too
 
 
 def square_floe(x0, y0):
-    sq = np.array([[0.0, 0.0], [SIDE, 0.0], [SIDE, SIDE], [0.0, SIDE]]) + [x0, y0]
+    sq = np.array([[0.0, 0.0], [SIDE, 0.0], [SIDE, SIDE], [0.0, SIDE]]) + np.array([x0, y0])
     return FloeSet.from_field(field_from_polygons([sq], thickness=1.0, source="square"))
 
 
@@ -106,7 +106,7 @@ def test_walls_move_their_lines_and_fixed_walls_keep_their_bits():
 
 
 def test_bad_wall_velocities_are_config_errors():
-    with pytest.raises(ConfigError, match="domain.wall_velocity_top.*no top wall"):
+    with pytest.raises(ConfigError, match=r"domain.wall_velocity_top.*no top wall"):
         config.apply_overrides(config.Config(), ['domain.walls=["left"]',
                                                  "domain.wall_velocity_top=[0.0, -1.0]"])
     with pytest.raises(ConfigError, match="stay apart"):
