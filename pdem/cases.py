@@ -24,11 +24,28 @@ def two_squares(cfg: Config) -> FloeSet:
     return floes
 
 
+def file_floes(cfg: Config) -> FloeSet:
+    """The floes of domain.floe_file (docs/geo.md) in the model plane of cfg.geo, with
+    the file's thickness (default ice.thickness) and u, v properties; the basin
+    [0, Lx] x [0, Ly] is the field's domain."""
+    from pdem.floefile import field_from_file
+    from pdem.geo import ModelPlane
+
+    d = cfg.domain
+    plane = None if d.floe_crs == "model" else ModelPlane.from_config(cfg.geo)
+    lx, ly = d.size
+    ff = field_from_file(d.floe_file, plane, crs=d.floe_crs, thickness=cfg.ice.thickness,
+                         bounds=(0.0, 0.0, lx, ly))
+    return ff.floes(density=cfg.ice.rho_i)
+
+
 def initial_floes(cfg: Config) -> FloeSet:
     """The floe field named by domain.layout."""
     d = cfg.domain
     if d.layout == "two_squares":
         return two_squares(cfg)
+    if d.layout == "file":
+        return file_floes(cfg)
     field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
                           seed=d.seed, shrink=d.shrink)
     return FloeSet.from_field(field, density=cfg.ice.rho_i)

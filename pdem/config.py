@@ -18,7 +18,7 @@ from pathlib import Path
 
 __all__ = [
     "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
-    "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
+    "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
     "loads",
     "preset", "reference", "save", "to_dict", "validate",
 ]
@@ -173,7 +173,8 @@ class Domain:
     """Basin and initial floe field; the basin is [0, Lx] x [0, Ly]."""
 
     size: tuple[float, float] = _pos((100e3, 100e3), "m", "basin size (Lx, Ly)")
-    layout: str = _f("voronoi", "-", "initial floe field", choices=("voronoi", "two_squares"))
+    layout: str = _f("voronoi", "-", "initial floe field; file: the polygons of floe_file",
+                     choices=("voronoi", "two_squares", "file"))
     n_floes: int = _f(1000, "1", "number of floes", 1)
     mean_floe_area: float = _pos(10e6, "m^2", "nominal mean floe area")
     floe_size: float = _pos(20e3, "m", "side of each square (two_squares)")
@@ -181,8 +182,23 @@ class Domain:
     seed: int = _f(1, "1", "random seed of the floe field", 0)
     shrink: float = _f(0.0, "1", "each Voronoi floe scaled by (1 - shrink) about its centroid",
                        0.0, 1.0, hi_open=True)
+    floe_file: str = _f("", "-", "file: GeoJSON, shapefile or GeoPackage of floe polygons "
+                        "(docs/geo.md)", empty_ok=True)
+    floe_crs: str = _f("", "-", "file: CRS of floe_file's coordinates; empty: the file's "
+                       "(GeoJSON without one: lon/lat, RFC 7946); model: model-plane metres",
+                       empty_ok=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
+
+
+@dataclass(frozen=True)
+class Land:
+    """Coastlines and islands: immovable land polygons read from a file (docs/geo.md)."""
+
+    path: str = _f("", "-", "GeoJSON, shapefile or GeoPackage of land polygons; empty: no "
+                   "land", empty_ok=True)
+    crs: str = _f("", "-", "CRS of the land file's coordinates; empty: the file's (GeoJSON "
+                  "without one: lon/lat, RFC 7946); model: model-plane metres", empty_ok=True)
 
 
 @dataclass(frozen=True)
@@ -255,6 +271,7 @@ class Config:
     current: Flow = field(default_factory=Flow, metadata=_md("ocean current field"))
     geo: Geo = field(default_factory=Geo, metadata=_md("geographic placement and start date"))
     domain: Domain = field(default_factory=Domain, metadata=_md("basin and floe field"))
+    land: Land = field(default_factory=Land, metadata=_md("coastlines and islands"))
     time: Time = field(default_factory=Time, metadata=_md("time stepping"))
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
@@ -528,6 +545,24 @@ def _cross_checks(cfg, source):
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
+    for sec, name in (("domain", "floe_crs"), ("land", "crs")):
+        spec = getattr(getattr(cfg, sec), name)
+        if spec and spec != "model":
+            from pyproj import CRS
+            from pyproj.exceptions import CRSError
+
+            try:
+                CRS.from_user_input(spec)
+            except CRSError:
+                fail(sec, name, 'empty, "model" or a CRS pyproj knows (e.g. "EPSG:4326")')
+    if d.layout == "file" and not d.floe_file:
+        fail("domain", "floe_file", 'non-empty when domain.layout = "file"')
+    if d.layout == "file" and c.allowed_overlap is not None and c.design_floe_size is None:
+        raise ConfigError(f'{source}: contact.allowed_overlap = {_show(c.allowed_overlap)} '
+                          f'with domain.layout = "file" needs contact.design_floe_size (m, '
+                          f'the typical floe size of the stiffness rule; the domain does '
+                          f'not give one for floes from a file)',
+                          key="contact.design_floe_size", value=None, source=source)
     for sec in ("wind", "current"):
         if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
             fail(sec, "path", f'non-empty when {sec}.kind = "file"')

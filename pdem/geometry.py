@@ -254,6 +254,8 @@ class FloeField:
     faces that freeze into bonds (for a shrunk Voronoi field: the faces of
     the unshrunk tessellation). ``tol`` (m) is the tolerance used to clean
     vertices and find the shared edges; ``seed`` the generator seed, if any.
+    ``parent`` (int64, per element; default: floe_id) is the input feature a floe
+    comes from: the parts of a MultiPolygon feature are floes of one parent.
     """
 
     bounds: tuple[float, float, float, float]
@@ -268,6 +270,7 @@ class FloeField:
     seed: int | None = None
     tol: float = 0.0
     source: str = "<field>"
+    parent: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.bounds = tuple(float(b) for b in self.bounds)
@@ -288,6 +291,10 @@ class FloeField:
             raise ValueError("every polygon needs at least 3 vertices")
         if self.floe_id.shape != (n,):
             raise ValueError(f"floe_id must have shape ({n},), got {self.floe_id.shape}")
+        self.parent = np.ascontiguousarray(
+            self.floe_id if self.parent is None else self.parent, dtype=np.int64).copy()
+        if self.parent.shape != (n,):
+            raise ValueError(f"parent must have shape ({n},), got {self.parent.shape}")
         e = len(self.edge_i)
         if not (self.edge_j.shape == (e,) and self.edge_p0.shape == (e, 2) == self.edge_p1.shape):
             raise ValueError("edge_i, edge_j, edge_p0, edge_p1 must have matching lengths")
@@ -556,9 +563,17 @@ def _build_field(
     label: str,
     bounds: Any,
     tol: float | None,
+    names: Sequence[Any] | None = None,
+    parents: Sequence[int] | None = None,
 ) -> FloeField:
+    """The field of ``items``; ``names`` (default: the item indices) name the items
+    in errors, ``parents`` (default: the item indices) are their parent indices."""
+
+    def name(k: int) -> Any:
+        return k if names is None else names[k]
+
     def err_for(k: int) -> Any:
-        return lambda problem: GeometryError(source, k, problem, label)
+        return lambda problem: GeometryError(source, name(k), problem, label)
 
     if len(items) == 0:
         raise GeometryError(source, None, "no polygons given")
@@ -598,8 +613,8 @@ def _build_field(
             i, j = int(qi[bad[0]]), int(qj[bad[0]])
             raise GeometryError(
                 source,
-                i,
-                f"overlaps {label} {j} (intersection area {inter[bad[0]]:.6g} m^2)",
+                name(i),
+                f"overlaps {label} {name(j)} (intersection area {inter[bad[0]]:.6g} m^2)",
                 label,
             )
 
@@ -630,12 +645,13 @@ def _build_field(
 
     offsets, verts = csr_from_list(pieces)
     ei, ej, p0, p1 = shared_edges(offsets, verts, tol)
+    fid_a = np.array(fid, dtype=np.int64)
     return FloeField(
         bounds=tuple(bounds),
         offsets=offsets,
         verts=verts,
         thickness=np.array(th_out),
-        floe_id=np.array(fid, dtype=np.int64),
+        floe_id=fid_a,
         edge_i=ei,
         edge_j=ej,
         edge_p0=p0,
@@ -643,6 +659,7 @@ def _build_field(
         seed=None,
         tol=float(tol),
         source=source,
+        parent=None if parents is None else np.asarray(parents, dtype=np.int64)[fid_a],
     )
 
 
