@@ -18,8 +18,8 @@ from pathlib import Path
 
 __all__ = [
     "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
-    "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
-    "loads",
+    "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict",
+    "load", "loads",
     "preset", "reference", "save", "to_dict", "validate",
 ]
 

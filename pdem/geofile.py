@@ -138,7 +138,7 @@ def _read_ogr(path: Path, source: str) -> tuple[list, list, Any, bool, dict]:
     try:
         import pyogrio
         import pyogrio.raw
-        from pyogrio.errors import DataSourceError, DataLayerError
+        from pyogrio.errors import DataLayerError, DataSourceError
 
         layers = pyogrio.list_layers(path)
         if len(layers) > 1:
