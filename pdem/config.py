@@ -553,7 +553,7 @@ def _cross_checks(cfg, source):
 
             try:
                 CRS.from_user_input(spec)
-            except CRSError:
+            except (CRSError, TypeError, ValueError):  # ValueError: UnicodeEncodeError
                 fail(sec, name, 'empty, "model" or a CRS pyproj knows (e.g. "EPSG:4326")')
     if d.layout == "file" and not d.floe_file:
         fail("domain", "floe_file", 'non-empty when domain.layout = "file"')

@@ -168,7 +168,7 @@ def test_lonlat_floe_areas_are_those_of_pyproj_and_shapely(tmp_path):
     assert len(areas) == 4
     np.testing.assert_allclose(areas, [q.area for q in oracle], rtol=1e-9, atol=0)
     # 0.1 deg x 0.05 deg at 77 N: 2.50 km x 5.56 km = 13.9 km^2, times EPSG:3413's areal
-    # scale k^2 = 0.97 there (true scale at 70 N); not the 0.005 m^2 of degrees as metres
+    # scale k^2 = 0.965 there (true scale at 70 N); not the 0.005 m^2 of degrees as metres
     assert 1.3e7 < areas[0] < 1.4e7
     for k, q in enumerate(oracle):
         w = f.areas()[f.floe_id == k]
@@ -426,10 +426,16 @@ def test_layout_file_config_errors(tmp_path):
     assert C.loads(C.dump(cfg)) == cfg
 
 
-def test_geometry_errors_are_input_errors():
-    from pdem.cli import input_errors
+def test_a_bad_floe_file_is_bad_input_exit_2(tmp_path, capsys):
+    from pdem.cli import guarded
 
-    assert GeometryError in input_errors()
+    path = write_geojson(tmp_path / "floes.geojson", lonlat_floes(),
+                         crs={"type": "EPSG", "properties": {"code": 3413}})
+    cfg = file_config(path)
+    value, status = guarded(lambda: cases.initial_floes(cfg), prog="pdem")
+    assert (value, status) == (None, 2)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "floes.geojson: coordinates look like degrees" in err[0]
 
 
 @pytest.mark.mpi
