@@ -135,17 +135,18 @@ def _read_geojson(path: Path, source: str) -> tuple[list, list, Any, bool, dict]
 
 
 def _read_ogr(path: Path, source: str) -> tuple[list, list, Any, bool, dict]:
-    try:
-        import pyogrio
-        import pyogrio.raw
-        from pyogrio.errors import DataLayerError, DataSourceError
+    import pyogrio
+    import pyogrio.raw
+    from pyogrio import errors as ogr
 
+    try:
         layers = pyogrio.list_layers(path)
         if len(layers) > 1:
             names = ", ".join(str(n) for n in layers[:, 0])
             raise _err(source, None, f"{len(layers)} layers ({names}); give a file with one")
         meta, _, wkb, data = pyogrio.raw.read(path, force_2d=True)
-    except (DataSourceError, DataLayerError, OSError) as exc:
+    except (ogr.DataSourceError, ogr.DataLayerError, ogr.FeatureError, ogr.FieldError,
+            ogr.GeometryError, ogr.CRSError, OSError) as exc:
         raise _err(source, None, f"cannot read the file ({exc})") from None
     crs, named = None, False
     if meta.get("crs"):
