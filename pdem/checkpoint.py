@@ -7,7 +7,9 @@ the full floe state, plus the pair state as gathered tables:
 - ``/floe`` (static data and polygons), ``/snapshot`` (one row: x, y, theta, u,
   v, omega), ``/floe_radius`` (bounding radii);
 - ``/contact`` and ``/wall_contact``: every contact's keys and state (ridged
-  volume, tangential spring), from all ranks, sorted by key;
+  volume, tangential spring), from all ranks, sorted by key; ``/land_contact`` the
+  same for land contacts, and ``/land`` the land pieces (a run with land: a restart
+  on other land is refused, pdem.simulation.Simulation.restore);
 - ``/bond_state``: every intact bond's row (corners in both body frames,
   intact ends, strength); ``/bond_network``: the frozen network as built (for
   lead statistics); ``/failed_bond``: failed bond ids and failure times;
@@ -208,11 +210,17 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
                                   "centroid in the build-time body frame")
         out.write_snapshot(sim.time, f.gid, f.x, f.y, f.theta, f.u, f.v, f.omega)
         m = sim.mechanics
-        for name, table in (("contact", m.pairs), ("wall_contact", m.wall_pairs)):
+        tables = [("contact", m.pairs, STATE), ("wall_contact", m.wall_pairs, STATE)]
+        if m.land is not None:
+            from pdem.landcontact import LAND_STATE
+
+            tables.append(("land_contact", m.land.pairs, LAND_STATE))
+            out.write_land(sim.land)
+        for name, table, names in tables:
             ka, kb_, st = _gather_table(comm, table.key_a[: table.n].copy(),
                                         table.key_b[: table.n].copy(),
                                         table.state[: table.n].copy())
-            out.write_table(name, sim.time, _table_columns(ka, kb_, st, STATE))
+            out.write_table(name, sim.time, _table_columns(ka, kb_, st, names))
         if sim.bonds is not None:
             t = sim.bonds.table
             ka, kb_, st = _gather_table(comm, t.key_a[: t.n].copy(), t.key_b[: t.n].copy(),
@@ -253,6 +261,7 @@ class Checkpoint:
     output: str = ""  # the output file of the run that wrote it
     n_unstable_steps: int = 0  # steps above the stability bound so far (allow_unstable_dt)
     dt_prev: float | None = None  # the last step (None: written before it was stored)
+    land: Any = None  # pdem.land.Land of a run with land, else None
 
     def network(self):
         """The frozen BondNetwork, or None for a run without bonds."""
@@ -306,8 +315,13 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                         shift_x=h["floe_shift_x"]["value"][...] if "floe_shift_x" in h else None,
                         shift_y=h["floe_shift_y"]["value"][...] if "floe_shift_y" in h else None)
         tables = {}
-        for name in ("contact", "wall_contact", "bond_state", "bond_network", "bond_vertex",
-                     "failed_bond"):
+        land = None
+        if "land" in h:
+            from pdem.output import read_land
+
+            land = read_land(h["land"])
+        for name in ("contact", "wall_contact", "land_contact", "bond_state", "bond_network",
+                     "bond_vertex", "failed_bond"):
             if name in h:
                 tables[name] = {k: h[name][k][...] for k in h[name] if k not in
                                 ("time", "row_size")}
@@ -320,7 +334,7 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                           output=_text(h.attrs.get("output", "")),
                           n_unstable_steps=int(h.attrs.get("n_unstable_steps", 0)),
                           dt_prev=(float(h.attrs["dt_prev"]) if "dt_prev" in h.attrs
-                                   else None))
+                                   else None), land=land)
 
 
 def _text(v) -> str:

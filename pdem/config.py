@@ -18,8 +18,8 @@ from pathlib import Path
 
 __all__ = [
     "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
-    "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
-    "loads",
+    "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict",
+    "load", "loads",
     "preset", "reference", "save", "to_dict", "validate",
 ]
 
@@ -238,6 +238,16 @@ class Output:
     checkpoint_steps: int = _f(0, "1", "steps between checkpoints; 0: none", 0)
 
 
+@dataclass(frozen=True)
+class Land:
+    """Coastlines and islands: immovable land that floes touch (pdem.land)."""
+
+    path: str = _f("", "-", "land polygons file; empty: no land", empty_ok=True)
+    crs: str = _f("", "-", "CRS of the land file's coordinates; empty: the file's own",
+                  empty_ok=True)
+    max_piece_size: float = _pos(5000.0, "m", "largest bounding radius of a convex land piece")
+
+
 def _md(doc):
     return dict(doc=doc, units="-")
 
@@ -258,6 +268,7 @@ class Config:
     time: Time = field(default_factory=Time, metadata=_md("time stepping"))
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
+    land: Land = field(default_factory=Land, metadata=_md("coastlines and islands"))
 
 
 _SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}
@@ -539,6 +550,9 @@ def _cross_checks(cfg, source):
         fail("geo", "start_date", "an ISO 8601 date and time, e.g. 2024-03-01T00:00:00")
     if not -90.0 <= cfg.geo.origin_lonlat[1] <= 90.0:
         fail("geo", "origin_lonlat", "latitude in [-90, 90]")
+    if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
+        fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
+             'and a floe is not cut against land)')
 
 # --------------------------------------------------------------------- dict and TOML
 

@@ -32,6 +32,7 @@ UNITS = {
     "kinetic_energy_rotational": "J",
     "n_contacts": "1",
     "n_wall_contacts": "1",
+    "n_land_contacts": "1",
     "n_ridges": "1",
     "n_yielding": "1",
     "normal_force": "N",
@@ -144,7 +145,10 @@ def record(sim: Simulation) -> dict[str, float | int]:
     st = sim.contact_stats
     bs = sim.bond_stats
     sums = exact_sums(sim)
+    land = getattr(sim, "land", None) is not None
     counts = [st.n_contacts, st.n_wall_contacts, st.n_ridges, st.n_yielding, bs.n_bonds]
+    if land:
+        counts.append(st.n_land_contacts)
     counts = sim.reduce_sum(counts)
     ratio = bs.max_stress_ratio
     if sim.comm is not None and sim.comm.Get_size() > 1:
@@ -155,7 +159,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
     n_leads, lead_length = (lead_statistics(sim.bonds.network, ids) if sim.bonds is not None
                             else (0, 0.0))
     n_segments = lead_segments(sim.bonds.network, ids) if sim.bonds is not None else 0
-    return {
+    rec = {
         "time": sim.time,
         "step": sim.iteration,
         "dt": sim.dt,
@@ -188,3 +192,6 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "ice_volume": sums["ice_volume"],
         "ridged_overlap_volume": sums["ridged_overlap_volume"],
     }
+    if land:  # only in a run with land: the records of other runs keep their names
+        rec["n_land_contacts"] = int(counts[5])
+    return rec

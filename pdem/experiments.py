@@ -43,7 +43,7 @@ def _same_case(cfg: Config, text: str, path) -> None:
 def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         progress: bool = False, driver: str = "pdem", comm=None,
         on_record: Callable[[dict], None] | None = None,
-        restart: str | Path | None = None) -> list[dict]:
+        restart: str | Path | None = None, land=None) -> list[dict]:
     """Run the case that cfg describes (no forcing beyond what cfg sets) to time.t_end.
 
     Diagnostics are recorded every time.diagnostics_interval and returned (the same
@@ -55,7 +55,9 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     diagnostics record (e.g. to log progress). restart: a checkpoint path, or
     "latest" (the newest checkpoint of the run that wrote `output`): the run
     continues from it, appending to `output`, with the same bits as an
-    uninterrupted run.
+    uninterrupted run. land: immovable land (pdem.land.Land, the same on every rank);
+    a restart without it takes the checkpoint's land, and one with other land than the
+    checkpoint's is refused.
 
     Before anything is built the run checks its memory need (pdem.memory) and, with
     an output, takes the output's lock and decides which run the files beside it
@@ -77,7 +79,7 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
         raise ValueError("restart needs the run's output file")
     try:
         return _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id,
-                    ckpt_path, flow_from_config)
+                    ckpt_path, flow_from_config, land)
     finally:
         if lock is not None:
             lock.release()
@@ -184,7 +186,7 @@ def _claim_restart(output: Path, cfg: Config, restart) -> tuple[str, Path]:
 
 
 def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt_path,
-         flow_from_config) -> list[dict]:
+         flow_from_config, land=None) -> list[dict]:
     ckpt = None
     if ckpt_path is not None:
         from pdem.checkpoint import read_checkpoint
@@ -193,6 +195,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         _same_case(cfg, ckpt.config_text, ckpt_path)
         floes = ckpt.floes
         bonds = ckpt.network()
+        land = ckpt.land if land is None else land
+        from pdem.simulation import check_land
+
+        check_land(ckpt, land)  # before the output is reopened
     else:
         floes = cases.initial_floes(cfg)
         b = cfg.bond
@@ -212,7 +218,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
                      wind=flow_from_config(cfg.wind, cfg.domain.size, cfg.geo, "wind"),
                      current=flow_from_config(cfg.current, cfg.domain.size, cfg.geo, "current"),
                      comm=comm,
-                     exchange=exchange, bonds=bonds)
+                     exchange=exchange, bonds=bonds, land=land)
     records: list[dict] = []
     every = TimeInterval(cfg.time.diagnostics_interval)
 

@@ -807,10 +807,11 @@ def plot_field(
     show_domain: bool = True,
     alpha: float = 0.9,
     linewidth: float = 0.3,
+    land: Any = None,
 ) -> Any:
     """Draw the field on a matplotlib Axes (created on an Agg-safe Figure if
     none given); colour by ``floe_id`` or ``thickness``; optionally draw the
-    shared edges. Returns the Axes."""
+    shared edges and ``land`` (a pdem.land.Land, filled grey). Returns the Axes."""
     from matplotlib.collections import LineCollection, PolyCollection
     from matplotlib.figure import Figure
 
@@ -831,6 +832,10 @@ def plot_field(
     else:
         raise ValueError(f"color_by must be 'floe_id', 'thickness' or None, got {color_by!r}")
     ax.add_collection(coll)
+    if land is not None:
+        from pdem.plotting import draw_land
+
+        draw_land(ax, land)
     if show_edges and field.n_edges:
         segs = np.stack([field.edge_p0, field.edge_p1], axis=1)
         ax.add_collection(LineCollection(segs, colors=edge_color, linewidths=1.5 * linewidth + 0.5))

@@ -3,7 +3,8 @@
 Pipeline per step (kernels in pdem.kernels, no physics here beyond the order):
 world vertices → broad phase → orient pairs by global id → GJK + clipping →
 keep overlapping pairs → carry pair state by key → force law → the same for
-walls → per-floe sums in partner-id order.
+walls → the same for land (pdem.landcontact, when given) → per-floe sums in
+partner-id order.
 """
 
 from dataclasses import dataclass
@@ -35,6 +36,8 @@ from pdem.kernels.pairtable import (
     wall_candidates,
 )
 from pdem.kernels.polygon import csr_to_world
+from pdem.land import COMPONENTS, LAND_KEY, Land
+from pdem.landcontact import LandContacts
 from pdem.pairs import DSX, DSY, ONSET, VP, VRC, ContactTable
 from pdem.stiffness import resolve as resolve_stiffness
 from pdem.walls import Walls
@@ -48,6 +51,7 @@ class ContactStats:
 
     n_contacts: int = 0
     n_wall_contacts: int = 0
+    n_land_contacts: int = 0
     n_ridges: int = 0
     n_yielding: int = 0
     dt_critical: float = np.inf
@@ -56,9 +60,10 @@ class ContactStats:
 
 
 class ContactMechanics:
-    """Floe–floe and floe–wall contacts with persistent state (paper §2.2–2.3)."""
+    """Floe–floe, floe–wall and floe–land contacts with persistent state (paper
+    §2.2–2.3). land: the pieces this rank holds (pdem.land.Land.select; None: no land)."""
 
-    def __init__(self, config: Config, walls: Walls) -> None:
+    def __init__(self, config: Config, walls: Walls, land: Land | None = None) -> None:
         config = resolve_stiffness(config)  # contact.allowed_overlap: the field rule
         c = config.contact
         # time.integrator = verlet: pairs in contact hold their closing speed in the
@@ -79,6 +84,11 @@ class ContactMechanics:
         self.buf = Workspace()
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
+        self.land = None if land is None else LandContacts(land)
+
+    def set_land(self, land: Land) -> None:
+        """Hold these land pieces from now on (after a re-cut of the basin)."""
+        self.land.set_land(land)
 
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
                mz: np.ndarray, owned: np.ndarray | None = None,
@@ -150,6 +160,8 @@ class ContactMechanics:
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
+        if self.land is not None:
+            self.land.forces(self, f, verts, owned, fx, fy, mz, stats)
         stats.dt_contacts = stats.dt_critical
         k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell, law, modulus = self.params
         # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
@@ -162,6 +174,15 @@ class ContactMechanics:
                                     m, kappa, k_s, ridging, ell, law, modulus,
                                     float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
+        lc = self.land
+        if lc is not None and lc.na:  # floes near land, as the walls' part of the bound
+            af, at = lc.approach
+            dt_land = approach_time_step(pi, pj, 0, af, lc.na, cnt, at, self.force, lc.force,
+                                         self.pairs.state[:, ONSET], lc.pairs.state[:, ONSET],
+                                         self.hold, f.h, f.mass, f.inertia, f.radius, f.u, f.v,
+                                         f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell, law,
+                                         modulus, float(reach_dt))
+            stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
 
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
@@ -194,9 +215,9 @@ class ContactMechanics:
         return out
 
     def stiffest(self, gid: np.ndarray) -> tuple[int, int, float]:
-        """(gid A, gid B or -1 - wall index, critical step s) of the contact of the last
-        step with the smallest critical step ((-1, -1, inf) without contacts); gid: the
-        global ids of the floes the step was computed on."""
+        """(gid A, gid B or -1 - wall index or LAND_KEY - land body, critical step s) of
+        the contact of the last step with the smallest critical step ((-1, -1, inf)
+        without contacts); gid: the global ids of the floes the step was computed on."""
         best = (-1, -1, np.inf)
         if self.n:
             k = int(np.argmin(self.force[: self.n, DTC]))
@@ -206,6 +227,11 @@ class ContactMechanics:
             if self.wforce[k, DTC] < best[2]:
                 best = (int(gid[self.wia[k]]), -1 - int(self.wgb[k]),
                         float(self.wforce[k, DTC]))
+        lc = self.land
+        if lc is not None and lc.n:
+            k = int(np.argmin(lc.force[: lc.n, DTC]))
+            if lc.force[k, DTC] < best[2]:
+                best = (int(gid[lc.ia[k]]), lc.partner(k), float(lc.force[k, DTC]))
         return best
 
     #: The sums of partials(), in row order (units N, N, N, W, m).
@@ -214,8 +240,8 @@ class ContactMechanics:
 
     def partials(self, p: np.ndarray, cnt: np.ndarray, q0: int = 0) -> None:
         """Add the last step's contact sums (SUMS: ΣF_n, ΣF_ve, ΣF_rg in N, the contact
-        power in W, the ridge length Σ L_r in m; floe–floe and floe–wall contacts whose
-        floe A this rank owns) as exact expansions to rows q0.. of p
+        power in W, the ridge length Σ L_r in m; floe–floe, floe–wall and floe–land
+        contacts whose floe A this rank owns) as exact expansions to rows q0.. of p
         (pdem.kernels.exactsum), so their global sum is independent of the ranks."""
         rows = p[q0:q0 + len(self.SUMS)]
         counts = cnt[q0:q0 + len(self.SUMS)]
@@ -225,17 +251,24 @@ class ContactMechanics:
         if self.nw:
             contact_partials(self.wforce, self.wgeom, self.nw,
                              self.wia, self._owned, rows, counts)
+        lc = self.land
+        if lc is not None and lc.n:
+            contact_partials(lc.force, lc.geom, lc.n, lc.ia, self._owned, rows, counts)
 
     def ridges(self, gid: np.ndarray, owned: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """This step's ridges (contacts with a ridged volume, floe A owned), paper §3.2:
         position (m), unit normal, length L_r = |S_n|/h and width W_r = V_c/(h L_r) (m),
-        the floe pair (gid_b = -1 - wall index for a wall)."""
+        the floe pair (gid_b = -1 - wall index for a wall, LAND_KEY - body for land)."""
         parts = []
+        lc = self.land
         for n, geom, ia, ib, force, wall in (
                 (self.n, getattr(self, "geom", None), getattr(self, "ia", None),
                  getattr(self, "ib", None), getattr(self, "force", None), False),
                 (self.nw, getattr(self, "wgeom", None), getattr(self, "wia", None),
-                 getattr(self, "wgb", None), getattr(self, "wforce", None), True)):
+                 getattr(self, "wgb", None), getattr(self, "wforce", None), True),
+                (lc.n if lc is not None else 0, getattr(lc, "geom", None),
+                 getattr(lc, "ia", None), getattr(lc, "kb", None), getattr(lc, "force", None),
+                 "land")):
             if not n:
                 continue
             g = geom[:n]
@@ -246,7 +279,10 @@ class ContactMechanics:
             g = g[m]
             s = np.hypot(g[:, SX], g[:, SY])
             h = g[:, VOL] / g[:, AREA]
-            gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
+            if wall == "land":
+                gb = LAND_KEY - ib[:n][m] // COMPONENTS
+            else:
+                gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
             parts.append(dict(gid_a=gid[a[m]], gid_b=gb, x=g[:, CPX], y=g[:, CPY],
                               nx=g[:, SX] / s, ny=g[:, SY] / s, length=s / h,
                               width=g[:, VOL] / s))

@@ -26,7 +26,7 @@ from h5py import h5d, h5fd, h5p, h5s
 from pdem.diagnostics import UNITS
 
 __all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_bonds", "open_diagnostics",
-           "open_output", "open_table", "table_at"]
+           "open_land", "open_output", "open_table", "read_land", "table_at"]
 
 #: Value of the root attribute ``format``.
 FORMAT = "pdem-output-1"
@@ -499,6 +499,28 @@ class OutputFile:
                 self._put_root(d, 0, xy[:, k])
         self.flush()
 
+    def write_land(self, land: Any) -> None:
+        """Write the land pieces once (collective; the land is the same on every rank,
+        rank 0 writes): group /land, piece_offset (pieces + 1), vertex_x, vertex_y
+        (world, m), body (the land polygon of each piece); attributes source,
+        max_piece_size (m), n_bodies and digest (pdem.land.Land.digest)."""
+        g = self._h5.create_group("land")
+        g.attrs.update(source=land.source, max_piece_size=float(land.max_piece_size),
+                       n_bodies=int(land.n_bodies), digest=land.digest())
+        cols = {
+            "piece_offset": (land.offsets, "1", "index of each piece's first vertex"),
+            "vertex_x": (land.verts[:, 0], "m", "land piece vertex x (world, CCW)"),
+            "vertex_y": (land.verts[:, 1], "m", "land piece vertex y (world, CCW)"),
+            "body": (land.body, "1", "land polygon (body) of each piece"),
+        }
+        for name, (values, unit, long_name) in cols.items():
+            values = np.ascontiguousarray(values)
+            d = g.create_dataset(name, shape=values.shape, dtype=values.dtype)
+            _label(d, unit, long_name)
+            if values.size:
+                self._put_root(d, 0, values)
+        self.flush()
+
     def write_table(self, name: str, time: float, columns: dict[str, Any],
                     units: dict[str, str] | None = None) -> None:
         """Append one snapshot of a table (collective; every rank passes the same,
@@ -673,6 +695,27 @@ def open_table(path: str | os.PathLike, name: str) -> xr.Dataset:
         data = {n: _var("snapshot" if n in ("time", "row_size") else "row", d)
                 for n, d in g.items()}
         return xr.Dataset(data, attrs=_attrs(f))
+
+
+def read_land(group: h5py.Group) -> Any:
+    """The pdem.land.Land of an open /land group (write_land)."""
+    from pdem.land import Land
+
+    xy = np.stack([group["vertex_x"][...], group["vertex_y"][...]], axis=1)
+    a = group.attrs
+    return Land.from_pieces(group["piece_offset"][...], xy, group["body"][...],
+                            int(a["n_bodies"]), float(a["max_piece_size"]),
+                            _text(a.get("source", "<file>")))
+
+
+def _text(v: Any) -> str:
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def open_land(path: str | os.PathLike) -> Any:
+    """The land of an output file or checkpoint (pdem.land.Land), None without land."""
+    with _open(path, ()) as f:
+        return read_land(f["land"]) if "land" in f else None
 
 
 def table_at(table: xr.Dataset, k: int) -> xr.Dataset:

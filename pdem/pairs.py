@@ -21,14 +21,15 @@ VP, DSX, DSY, ONSET, VRC = range(len(STATE))
 
 
 class ContactTable:
-    """Keys (gid_a < gid_b, or floe gid and wall index) and state, sorted by key."""
+    """Keys (gid_a < gid_b, or floe gid and wall index) and state, sorted by key.
+    ncol: state columns (STATE's; land contacts keep more, pdem.landcontact)."""
 
-    def __init__(self, capacity: int = 256) -> None:
+    def __init__(self, capacity: int = 256, ncol: int = len(STATE)) -> None:
         self.n = 0
         self.key_a = np.zeros(capacity, dtype=np.int64)
         self.key_b = np.zeros(capacity, dtype=np.int64)
-        self.state = np.zeros((capacity, len(STATE)))
-        self._spare_state = np.zeros((capacity, len(STATE)))
+        self.state = np.zeros((capacity, ncol))
+        self._spare_state = np.zeros((capacity, ncol))
 
     def _reserve(self, n: int) -> None:
         if n > self.key_a.shape[0]:
@@ -37,10 +38,11 @@ class ContactTable:
                 new = np.zeros(cap, dtype=np.int64)
                 new[: self.n] = getattr(self, name)[: self.n]
                 setattr(self, name, new)
-            st = np.zeros((cap, len(STATE)))
+            ncol = self.state.shape[1]
+            st = np.zeros((cap, ncol))
             st[: self.n] = self.state[: self.n]
             self.state = st
-            self._spare_state = np.zeros((cap, len(STATE)))
+            self._spare_state = np.zeros((cap, ncol))
 
     def update(self, key_a: np.ndarray, key_b: np.ndarray, n: int) -> int:
         """Make the first n (sorted) keys the table; state carried by key, zero for new

@@ -11,9 +11,26 @@ from typing import Any
 
 import numpy as np
 
-from pdem.output import open_bonds, open_output, open_table, table_at
+from pdem.output import open_bonds, open_land, open_output, open_table, table_at
 
-__all__ = ["cover_segments", "floe_polygons", "plot_cover", "plot_series", "plot_thickness"]
+__all__ = ["cover_segments", "draw_land", "floe_polygons", "plot_cover", "plot_series",
+           "plot_thickness"]
+
+#: Face colour of land in the figures.
+LAND_COLOR = "0.55"
+
+
+def draw_land(ax, land) -> Any:
+    """Fill the pieces of a pdem.land.Land grey on a matplotlib Axes (edges in the face
+    colour, so the joints do not show); returns the collection, None without land."""
+    from matplotlib.collections import PolyCollection
+
+    if land is None or land.n == 0:
+        return None
+    pc = PolyCollection(land.polygons(), facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
+                        linewidths=0.3, zorder=0.5)
+    ax.add_collection(pc)
+    return pc
 
 
 def _snapshot(ds, k: int) -> int:
@@ -78,11 +95,13 @@ def cover_segments(path: str | os.PathLike, k: int = -1) -> dict[str, Any]:
 
 def plot_cover(ax, path: str | os.PathLike, k: int = -1, *, title: str | None = None,
                floes: bool = True, leads: bool = True, ridges: bool = True) -> dict[str, Any]:
-    """Draw the floes (grey), the leads (blue) and the ridges (red; line width
-    proportional to the ridge width W_r) of snapshot k on a matplotlib Axes."""
+    """Draw the floes (light grey), the land (grey, when the file has land), the leads
+    (blue) and the ridges (red; line width proportional to the ridge width W_r) of
+    snapshot k on a matplotlib Axes."""
     from matplotlib.collections import LineCollection, PolyCollection
 
     seg = cover_segments(path, k)
+    draw_land(ax, open_land(path))
     if floes:
         ds = open_output(path)
         ax.add_collection(PolyCollection(floe_polygons(ds, k), facecolors="0.88",

@@ -35,6 +35,7 @@ from pdem.kernels.contact import VOL
 from pdem.kernels.drag import add_drag
 from pdem.kernels.faults import largest_move, largest_overlap
 from pdem.kernels.integrate import leapfrog
+from pdem.land import LAND_KEY, Land, owned_region
 from pdem.mechanics import ContactMechanics, ContactStats
 from pdem.ridging import RidgedIce
 from pdem.walls import Walls
@@ -122,6 +123,23 @@ class _Scheduled:
             self.last = sim.iteration
 
 
+def check_land(ckpt, land: Land | None) -> None:
+    """Refuse (CheckpointError) a checkpoint written with other land than `land`, or
+    with land where there is none, or none where there is."""
+    from pdem.checkpoint import CheckpointError
+
+    theirs = getattr(ckpt, "land", None)
+    if theirs is None and land is None:
+        return
+    if theirs is not None and land is not None and theirs.digest() == land.digest():
+        return
+    mine = "no land" if land is None else f"the land of {land.source}"
+    what = "no land" if theirs is None else f"other land ({theirs.source})"
+    raise CheckpointError(f"{ckpt.path}: written by a run with {what} than this one "
+                          f"({mine}): restart with the land it was written with",
+                          path=ckpt.path)
+
+
 class Simulation:
     """Floes, their pair state, forcing and walls, advanced in time.
 
@@ -132,12 +150,15 @@ class Simulation:
     the basin is split over ranks (then `floes` are this rank's owned floes,
     ghosts are refreshed and floes migrate every step); bonds: the frozen bonds
     of the whole run (pdem.bonds.freeze of all floes; with bond.enabled and no
-    bonds given, the floes passed here are frozen, which needs a single rank).
+    bonds given, the floes passed here are frozen, which needs a single rank);
+    land: immovable land (pdem.land.Land: all of it, the same on every rank; each rank
+    keeps the pieces within its halo, Land.select, again after every re-cut).
     """
 
     def __init__(self, floes: FloeSet, config: Config, *, walls: Walls | None = None,
                  wind: Flow | None = None, current: Flow | None = None, comm=None,
-                 exchange=None, bonds: BondNetwork | None = None) -> None:
+                 exchange=None, bonds: BondNetwork | None = None,
+                 land: Land | None = None) -> None:
         self.floes = floes
         self.exchange = exchange
         if exchange is not None and comm is None:
@@ -147,7 +168,16 @@ class Simulation:
         self.wind = wind if wind is not None else ZeroFlow()
         self.current = current if current is not None else ZeroFlow()
         self.comm = comm
-        self.mechanics = ContactMechanics(config, self.walls)
+        self.land = land
+        if land is not None and config.contact.ridged_ice == "thickness" and \
+                config.contact.ridging:
+            from pdem.config import ConfigError
+
+            raise ConfigError(
+                f'{land.source}: contact.ridged_ice = "thickness" with land: land is not cut '
+                f'and the cut of a floe against it is not implemented; take "overlap"',
+                key="contact.ridged_ice", value="thickness", source=land.source)
+        self.mechanics = ContactMechanics(config, self.walls, self._land_here())
         self._local_gid, self._owned = floes.gid, None
         self._local = floes
         # contact.ridged_ice = thickness: the ridged overlap moves into the floes (pdem.ridging)
@@ -182,6 +212,14 @@ class Simulation:
 
     # ----------------------------------------------------------------- set-up
 
+    def _land_here(self) -> Land | None:
+        """The land pieces this rank holds: all on one rank, else those within the halo
+        of the region it owns (every piece an owned floe can touch)."""
+        if self.land is None or self.exchange is None:
+            return self.land
+        ex = self.exchange
+        return self.land.select(owned_region(ex.decomposition, ex.rank), ex.halo)
+
     @property
     def owned_floes(self) -> FloeSet:
         """The floes this rank owns (all of them on one rank)."""
@@ -215,6 +253,7 @@ class Simulation:
         wrote the checkpoint)."""
         from pdem.checkpoint import CheckpointError
         from pdem.kernels.bonds import BOND_COLUMNS
+        from pdem.landcontact import LAND_STATE
         from pdem.pairs import STATE
 
         if len(ckpt.schedules) != len(self._callbacks):
@@ -235,16 +274,23 @@ class Simulation:
             cb.last = self.iteration  # they fired at this moment in the run that wrote it
         self._anchor_checkpoints()
         own = self.floes.gid
-        for name, table, wall in (("contact", self.mechanics.pairs, False),
-                                  ("wall_contact", self.mechanics.wall_pairs, True)):
+        tables = [("contact", self.mechanics.pairs, False),
+                  ("wall_contact", self.mechanics.wall_pairs, True)]
+        check_land(ckpt, self.land)
+        if self.mechanics.land is not None:
+            tables.append(("land_contact", self.mechanics.land.pairs, True))
+        for name, table, wall in tables:
+            if name == "land_contact" and name not in ckpt.tables:
+                continue
             t = ckpt.tables[name]
             mine = np.isin(t["key_a"], own)
             if not wall:
                 mine |= np.isin(t["key_b"], own)
             # A column missing from an older checkpoint (onset_speed) restarts at zero.
-            cols = [t[c][mine] if c in t else np.zeros(int(mine.sum())) for c in STATE]
+            names = LAND_STATE if name == "land_contact" else STATE
+            cols = [t[c][mine] if c in t else np.zeros(int(mine.sum())) for c in names]
             table.load(t["key_a"][mine], t["key_b"][mine],
-                       np.stack(cols, axis=1).reshape(-1, len(STATE)))
+                       np.stack(cols, axis=1).reshape(-1, len(names)))
         if self.bonds is not None:
             from pdem.bonds import BondTable
 
@@ -278,6 +324,8 @@ class Simulation:
                              f.floe_id)
             if self.bonds is not None:
                 out.write_bonds(self.bonds.network)
+            if self.land is not None:
+                out.write_land(self.land)
 
         def snapshot(sim: Simulation) -> None:
             g = sim.owned_floes
@@ -339,7 +387,7 @@ class Simulation:
         t = self.config.time
         if t.dt:
             return float(t.dt)
-        probe = ContactMechanics(self.config, self.walls)
+        probe = ContactMechanics(self.config, self.walls, self._land_here())
         bonds = self.bonds
         if bonds is not None:  # a throw-away copy: the probe must not change bond state
             table = copy.deepcopy(bonds.table)
@@ -413,8 +461,9 @@ class Simulation:
 
     @staticmethod
     def _largest_overlap(mech: ContactMechanics, local: FloeSet) -> tuple[int, int, float]:
-        """(gid A, gid B or -1 - wall index, ratio) of the deepest contact of this step:
-        overlap area over the smaller floe's area (floe A's for a wall)."""
+        """(gid A, gid B or -1 - wall index or LAND_KEY - land body, ratio) of the deepest
+        contact of this step: overlap area over the smaller floe's area (floe A's for a
+        wall or land)."""
         worst = (-1, -1, 0.0)
         if mech.n:
             k, ratio = largest_overlap(mech.geom, mech.n, mech.ia, mech.ib, local.h,
@@ -426,6 +475,11 @@ class Simulation:
                                        local.area, VOL)
             if k >= 0 and ratio > worst[2]:
                 worst = (int(local.gid[mech.wia[k]]), -1 - int(mech.wgb[k]), ratio)
+        lc = mech.land
+        if lc is not None and lc.n:
+            k, ratio = largest_overlap(lc.geom, lc.n, lc.ia, lc.ib, local.h, local.area, VOL)
+            if k >= 0 and ratio > worst[2]:
+                worst = (int(local.gid[lc.ia[k]]), lc.partner(k), ratio)
         return worst
 
     def step(self) -> None:
@@ -465,6 +519,8 @@ class Simulation:
             tables = [(m.pairs, False), (m.wall_pairs, True)]
             if self.bonds is not None:
                 tables.append((self.bonds.table, False))
+            if m.land is not None:
+                tables.append((m.land.pairs, True))
             self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
@@ -494,6 +550,8 @@ class Simulation:
                                                     format_rebalance(record))
         if record["rebalanced"]:
             ex.redecompose(new)
+            if self.land is not None:  # land never migrates: select the new region's
+                self.mechanics.set_land(self._land_here())
         return bool(record["rebalanced"])
 
     def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray, dt_next: float) -> float:
@@ -568,6 +626,8 @@ class Simulation:
         dtc, kind, a, b = mine
         if not np.isfinite(dtc):
             return "the contacts and bonds"
+        if kind == "contact" and b <= LAND_KEY:
+            return f"the contact of floe {a} with land body {LAND_KEY - b}"
         if kind == "contact" and b < 0:
             return f"the contact of floe {a} with wall {-1 - b}"
         return f"the {kind} between floes {a} and {b}"
@@ -720,6 +780,8 @@ class Simulation:
         a, b, ratio = self._overlap
         if ratio <= frac:
             who = "two floes on another rank overlap too deeply"
+        elif b <= LAND_KEY:
+            who = f"floe {a} overlaps land body {LAND_KEY - b} over {ratio:.3g} of its area"
         elif b < 0:
             who = f"floe {a} overlaps wall {-1 - b} over {ratio:.3g} of its area"
         else:
