@@ -1,0 +1,120 @@
+"""The cost of land (issue 16): the step time of a field with land against the same field
+without it.
+
+The field: the ``ridging`` preset (§3.2: Voronoi floes under a wind toward -y), its
+bottom wall replaced by a coast (land y in [-5 km, 0] along the whole basin) and three
+round islands in the basin (64-gons, 3-6 km radius), the floes that would overlap land
+removed. Without land: the same floes, the bottom wall back at y = 0, no islands. Both
+runs take the same number of steps on one rank after a warm-up (Numba compilation),
+stepped in turn;
+the script prints the wall time per step of each, their ratio (the issue's aim: at
+most 1.2), the share of the step spent in the land contacts (pdem.landcontact), the
+land pieces, the (floe, piece) candidates and the land contacts per step.
+
+    python benchmarks/land_step.py [--floes 1000] [--size 100e3] [--steps 400]
+        [--piece 5000] [--set KEY=VALUE ...]
+"""
+
+import argparse
+import time
+
+import numpy as np
+import shapely
+from shapely import STRtree
+
+from pdem import cases, config
+from pdem.forcing import flow_from_config
+from pdem.land import Land
+from pdem.landcontact import LandContacts
+from pdem.simulation import Simulation
+
+
+def field(n_floes: int, size: float, piece: float, items: list[str]):
+    """(config, land, the floes clear of the land)."""
+    wind = 5.0 * (100e3 / size) ** 0.5
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        f"domain.n_floes={n_floes}", f"domain.size=[{size!r}, {size!r}]",
+        f"wind.speed={wind!r}", 'domain.walls=["left", "right", "top"]', *items])
+    polys = [shapely.box(-5e3, -5e3, size + 5e3, 0.0)]
+    for fx, fy, r in ((0.25, 0.3, 0.06), (0.6, 0.2, 0.04), (0.75, 0.65, 0.03)):
+        polys.append(shapely.Point(fx * size, fy * size).buffer(r * size, 16))
+    land = Land.from_polygons(polys, max_piece_size=piece, source="land_step")
+    floes = cases.initial_floes(cfg)
+    shapes = np.array([shapely.Polygon(floes.polygon(i)) for i in range(floes.n)])
+    tree = STRtree([shapely.Polygon(p) for p in land.polygons()])
+    i, j = tree.query(shapes, predicate="intersects")
+    over = shapely.area(shapely.intersection(shapes[i], tree.geometries[j])) > 0.0
+    keep = np.ones(floes.n, dtype=bool)
+    keep[i[over]] = False
+    floes = floes.take(keep)
+    floes.gid[:] = np.arange(floes.n)
+    return cfg, land, floes
+
+
+def land_watch(sim: Simulation) -> dict:
+    """Time LandContacts.forces of sim (s, summed) and count its candidates and contacts."""
+    stats = {"land_s": 0.0, "candidates": 0, "contacts": 0}
+    lc = sim.mechanics.land
+    inner = LandContacts.forces
+
+    def forces(self, *a, **kw):
+        t = time.perf_counter()
+        inner(self, *a, **kw)
+        stats["land_s"] += time.perf_counter() - t
+        stats["candidates"] += self.nc
+        stats["contacts"] += self.n
+
+    lc.forces = forces.__get__(lc)
+    return stats
+
+
+def timed(sims: list[Simulation], steps: int, warm: int) -> list[float]:
+    """Wall time per step (s) of each simulation over `steps` steps after `warm` untimed
+    ones, the simulations stepped in turn (so that a load on the machine from elsewhere
+    costs them alike)."""
+    for _ in range(warm):
+        for s in sims:
+            s.step()
+    wall = [0.0] * len(sims)
+    for _ in range(steps):
+        for k, s in enumerate(sims):
+            t0 = time.perf_counter()
+            s.step()
+            wall[k] += time.perf_counter() - t0
+    return [w / steps for w in wall]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--floes", type=int, default=1000)
+    ap.add_argument("--size", type=float, default=100e3, help="basin side (m)")
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--warm", type=int, default=50)
+    ap.add_argument("--piece", type=float, default=5000.0, help="land.max_piece_size (m)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    a = ap.parse_args(argv)
+    cfg, land, floes = field(a.floes, a.size, a.piece, a.set)
+    wind = flow_from_config(cfg.wind, cfg.domain.size)
+    with_land = Simulation(floes.copy(), cfg, walls=cases.basin_walls(cfg), wind=wind,
+                           land=land)
+    bottom = config.apply_overrides(cfg, ['domain.walls=["left", "right", "bottom", "top"]'])
+    without = Simulation(floes.copy(), bottom, walls=cases.basin_walls(bottom), wind=wind)
+    for _ in range(a.warm):
+        with_land.step()
+        without.step()
+    st = land_watch(with_land)
+    t_land, t_none = timed([with_land, without], a.steps, 0)
+    print(f"field: {floes.n} floes in a {a.size / 1e3:g} km basin (ridging preset), "
+          f"{land.n} land pieces (land.max_piece_size {a.piece:g} m, {land.n_bodies} "
+          f"bodies), {a.steps} steps after {a.warm}")
+    print(f"step with land    {1e3 * t_land:8.3f} ms")
+    print(f"step without land {1e3 * t_none:8.3f} ms (bottom wall at y = 0)")
+    print(f"ratio             {t_land / t_none:8.3f}  (aim <= 1.2)")
+    print(f"land contacts     {1e3 * st['land_s'] / a.steps:8.3f} ms a step, "
+          f"{st['land_s'] / (t_land * a.steps):.1%} of the step; "
+          f"{st['candidates'] / a.steps:.0f} (floe, piece) candidates and "
+          f"{st['contacts'] / a.steps:.1f} contacts a step")
+
+
+if __name__ == "__main__":
+    main()
