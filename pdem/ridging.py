@@ -135,8 +135,8 @@ class RidgedIce:
 
 def volume_sums(sim: Simulation, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
     """Rows q, q + 1 of the exact expansions p += the ice volume Σ h A of the owned
-    floes and the ridged volume still held as overlap, Σ V_p over the contacts whose
-    floe A this rank owns (m^3, pdem.diagnostics)."""
+    floes and the ridged volume still held as overlap, Σ V_p over the contacts (with
+    walls and land too) whose floe A this rank owns (m^3, pdem.diagnostics)."""
     f = sim.owned_floes
     volume_partials(f.n, f.h, f.area, _NO_MASK, p, cnt, q)
     mech = sim.mechanics
@@ -155,3 +155,7 @@ def volume_sums(sim: Simulation, p: np.ndarray, cnt: np.ndarray, q: int) -> None
             vp = (ice.buf.get(held, n)[:n] if ice is not None and ice.step == sim.iteration
                   else np.ascontiguousarray(force[:n, VPN]))
             overlap_partials(vp, geom, n, ia, owned, p, cnt, q + 1)
+    lc = mech.land  # land contacts (never cut: ridged ice into thickness refuses land)
+    if lc is not None and lc.n:
+        overlap_partials(np.ascontiguousarray(lc.force[: lc.n, VPN]), lc.geom, lc.n, lc.ia,
+                         owned, p, cnt, q + 1)

@@ -107,6 +107,17 @@ def test_land_pieces_are_a_partition_of_each_polygon_into_small_convex_pieces():
     np.testing.assert_array_equal(again.verts, land.verts)
 
 
+def test_plot_field_fills_the_land_grey():
+    from pdem.geometry import plot_field, voronoi_field
+    from pdem.plotting import LAND_COLOR
+
+    land = coast(2000.0)
+    ax = plot_field(voronoi_field(domain=(10e3, 10e3), n_floes=20, seed=1), land=land)
+    grey = [c for c in ax.collections if len(c.get_paths()) == land.n
+            and tuple(c.get_facecolor()[0][:3]) == (float(LAND_COLOR),) * 3]
+    assert len(grey) == 1
+
+
 def test_bad_land_polygons_are_refused_naming_the_polygon():
     bow = shapely.Polygon([(0, 0), (1, 1), (1, 0), (0, 1)])
     with pytest.raises(pdem.geometry.GeometryError, match=r"coast\.geojson: land polygon 1: "
