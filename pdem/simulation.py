@@ -387,7 +387,9 @@ class Simulation:
         t = self.config.time
         if t.dt:
             return float(t.dt)
-        probe = ContactMechanics(self.config, self.walls, self._land_here())
+        held = self.mechanics.land
+        probe = ContactMechanics(self.config, self.walls,
+                                 None if held is None else held.index.land)
         bonds = self.bonds
         if bonds is not None:  # a throw-away copy: the probe must not change bond state
             table = copy.deepcopy(bonds.table)
