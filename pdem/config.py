@@ -216,6 +216,8 @@ class Land:
                    "land", empty_ok=True)
     crs: str = _f("", "-", "CRS of the land file's coordinates; empty: the file's (GeoJSON "
                   "without one: lon/lat, RFC 7946); model: model-plane metres", empty_ok=True)
+    max_piece_size: float = _pos(5000.0, "m", "largest bounding radius of a convex land piece "
+                                 "(pdem.land)")
 
 
 @dataclass(frozen=True)
@@ -613,6 +615,9 @@ def _cross_checks(cfg, source):
         fail("geo", "start_date", "an ISO 8601 date and time, e.g. 2024-03-01T00:00:00")
     if not -90.0 <= cfg.geo.origin_lonlat[1] <= 90.0:
         fail("geo", "origin_lonlat", "latitude in [-90, 90]")
+    if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
+        fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
+             'and a floe is not cut against land)')
 
 # --------------------------------------------------------------------- dict and TOML
 
