@@ -5,6 +5,7 @@ import numpy as np
 from pdem.config import Config
 from pdem.floes import FloeSet
 from pdem.geometry import field_from_polygons, voronoi_field
+from pdem.land import Land
 from pdem.walls import Walls, box
 
 
@@ -89,3 +90,50 @@ def energy_collision(kind: str, gap: float, side: float = 30e3) -> FloeSet:
     f.u[:] = u
     f.v[:] = 0.02
     return f
+
+
+def land_polygons(cfg: Config) -> tuple[list, dict]:
+    """The land of land.path in the model plane of cfg.geo, clipped to the basin
+    [0, Lx] x [0, Ly]: (shapely Polygons, the reader's report; pdem.landfile)."""
+    from pdem.geo import ModelPlane
+    from pdem.landfile import read_land
+
+    plane = None if cfg.land.crs == "model" else ModelPlane.from_config(cfg.geo)
+    lx, ly = cfg.domain.size
+    return read_land(cfg.land.path, plane, (0.0, 0.0, lx, ly), crs=cfg.land.crs)
+
+
+def land_from_config(cfg: Config) -> tuple[Land | None, list, dict]:
+    """(pdem.land.Land of land.path in pieces of land.max_piece_size, its polygons, the
+    reader's report); (None, [], {}) without land.path."""
+    if not cfg.land.path:
+        return None, [], {}
+    polygons, report = land_polygons(cfg)
+    land = Land.from_polygons(polygons, cfg.land.max_piece_size, source=cfg.land.path)
+    return land, polygons, report
+
+
+def check_clear_of_land(floes: FloeSet, polygons: list, source: str,
+                        tolerance: float = 1e-9) -> None:
+    """GeometryError naming ``source`` and the first floe whose footprint overlaps the
+    land polygons by more than ``tolerance`` of its area (initial floes must lie in
+    the ocean; the seeded fields do by construction)."""
+    if not polygons or floes.n == 0:
+        return
+    import shapely
+
+    from pdem.geometry import GeometryError
+
+    land = shapely.union_all(polygons)
+    shapely.prepare(land)
+    verts = floes.world_vertices()
+    polys = [shapely.Polygon(verts[floes.offsets[i]:floes.offsets[i + 1]])
+             for i in range(floes.n)]
+    hit = np.flatnonzero(shapely.intersects(land, polys))
+    for i in hit:
+        share = shapely.area(shapely.intersection(land, polys[i])) / floes.area[i]
+        if share > tolerance:
+            raise GeometryError(source, int(floes.gid[i]),
+                                f"lies {share:.3g} of its area on land (land.path = "
+                                f"{source!r}; move the floes or seed the ocean only, with "
+                                f"domain.concentration)", "floe")

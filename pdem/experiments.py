@@ -200,7 +200,11 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
 
         check_land(ckpt, land)  # before the output is reopened
     else:
+        polygons = []
+        if land is None and cfg.land.path:
+            land, polygons, _ = cases.land_from_config(cfg)
         floes = cases.initial_floes(cfg)
+        cases.check_clear_of_land(floes, polygons, cfg.land.path)
         b = cfg.bond
         bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
                  if b.enabled else None)

@@ -143,12 +143,15 @@ class LandContacts:
         ib[:n] = -1
         self.ib = ib
         out = self.buf.get("force", n, cols=NFCOL)
+        # land does not move: the partner velocity of every row is zero
+        self._still = self.buf.get("still", max(n, 1))
+        self._still[:] = 0.0
         st = t.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus = mech.params
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], st[:, VRC], k_ne, k_np, k_r, eta, m,
                        mu, kappa, k_s, ridging, ell, law, modulus, *mech._steps,
-                       mech.yield_weight, out)
+                       mech.yield_weight, self._still, self._still, out)
         nfl = f.n
         count = mech.buf.get("count", nfl, dtype=np.int64)
         start = mech.buf.get("start", nfl + 1, dtype=np.int64)

@@ -179,7 +179,13 @@ class ContactMechanics:
         lc = self.land
         if lc is not None and lc.na:  # floes near land, as the walls' part of the bound
             af, at = lc.approach
-            dt_land = approach_time_step(pi, pj, 0, af, lc.na, cnt, at, self.force, lc.force,
+            # land does not move: every floe near it takes partner 0 of a still "wall"
+            lw = self.buf.get("land_ww", lc.na, dtype=np.int64)
+            lw[:] = 0
+            still = self.buf.get("land_still", 1)
+            still[:] = 0.0
+            dt_land = approach_time_step(pi, pj, 0, af, lw, lc.na, still, still, cnt, at,
+                                         self.force, lc.force,
                                          self.pairs.state[:, ONSET], lc.pairs.state[:, ONSET],
                                          self.hold, f.h, f.mass, f.inertia, f.radius, f.u, f.v,
                                          f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell, law,

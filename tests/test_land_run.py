@@ -1,0 +1,41 @@
+"""land.path from the config to the run (pdem.experiments, pdem.cases): the land is
+read, split and touched; initial floes on land are refused (issue 16)."""
+
+import json
+
+import pytest
+
+from pdem import config, experiments
+from pdem.geometry import GeometryError
+
+
+def write(path, polygons):
+    feats = [{"type": "Feature", "properties": {},
+              "geometry": {"type": "Polygon", "coordinates": [p]}} for p in polygons]
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": feats}))
+    return str(path)
+
+
+def square(x0, y0, a):
+    return [[x0, y0], [x0 + a, y0], [x0 + a, y0 + a], [x0, y0 + a], [x0, y0]]
+
+
+def test_a_floe_driven_onto_an_island_from_the_config_touches_it(tmp_path):
+    island = write(tmp_path / "island.geojson", [square(20e3, 8e3, 4e3)])
+    floes = write(tmp_path / "floes.geojson", [square(16.5e3, 8.5e3, 3e3)])
+    cfg = config.apply_overrides(config.Config(), [
+        "domain.size=[40000.0, 20000.0]", "domain.walls=[]", "domain.layout=file",
+        f"domain.floe_file={floes}", "domain.floe_crs=model", f"land.path={island}",
+        "land.crs=model", "land.max_piece_size=1000", "wind.kind=uniform", "wind.speed=20",
+        "time.t_end=4000", "time.diagnostics_interval=500", "drag.coriolis=false"])
+    recs = experiments.run(cfg)
+    assert max(r["n_land_contacts"] for r in recs) == 1
+    assert recs[-1]["n_contacts"] == 0
+
+
+def test_initial_floes_on_land_are_refused_naming_the_land_file(tmp_path):
+    island = write(tmp_path / "island.geojson", [square(40e3, 40e3, 20e3)])
+    cfg = config.apply_overrides(config.Config(), [
+        "domain.n_floes=100", f"land.path={island}", "land.crs=model", "time.t_end=10"])
+    with pytest.raises(GeometryError, match=r"island\.geojson.*floe .*on land"):
+        experiments.run(cfg)
