@@ -21,11 +21,13 @@ import shapely
 
 from pdem.config import Config
 from pdem.floes import FloeSet
-from pdem.geometry import shared_edges
+from pdem.geometry import csr_take, shared_edges
 from pdem.kernels import bonds as kb
 from pdem.kernels.contact import NCOL
 from pdem.kernels.exactsum import column_sums
 from pdem.kernels.forces import NFCOL, accumulate
+from pdem.kernels.periodic import minimum_image
+from pdem.periodic import periods
 from pdem.stiffness import resolve as resolve_stiffness
 from pdem.workspace import Workspace
 
@@ -105,13 +107,56 @@ def strength_factors(n: int, weibull_modulus: float, seed: int) -> np.ndarray:
     return w / math.gamma(1.0 + 1.0 / weibull_modulus)
 
 
+def _seam_edges(floes: FloeSet, verts: np.ndarray, tol: float,
+                period: tuple[float, float]):
+    """shared_edges of the floes and of their images one period back along each
+    periodic axis ((Lx, Ly) m, 0: not periodic), for the floes near the far side: the
+    faces shared across the seam too. Returns (edge_i, edge_j, p0, p1, shift_j), i, j
+    floe indices and shift_j (E, 2) (m) the shift of j into i's frame (p0, p1 are
+    there); each pair once."""
+    lx, ly = period
+    hi = np.maximum.reduceat(verts, floes.offsets[:-1], axis=0)  # each floe's upper corner
+    src, shifts = [np.arange(floes.n)], [np.zeros((floes.n, 2))]
+    for length, axis in ((lx, 0), (ly, 1)):
+        if length:
+            near = np.flatnonzero(hi[:, axis] >= length - 4.0 * tol - 1e-9 * length)
+            sh = np.zeros((len(near), 2))
+            sh[:, axis] = -length
+            src.append(near)
+            shifts.append(sh)
+    src_i, shift = np.concatenate(src), np.concatenate(shifts)
+    off, body = csr_take(floes.offsets, verts, src_i)
+    world = body + np.repeat(shift, np.diff(off), axis=0)
+    ei, ej, p0, p1 = shared_edges(off, world, tol)
+    fi, fj = src_i[ei], src_i[ej]
+    real_i, real_j = ei < floes.n, ej < floes.n
+    keep = (real_i | real_j) & (fi != fj)
+    # the shift of j into i's frame: i's image shift removed from both
+    sj = shift[ej] - shift[ei]
+    p0 = p0 - shift[ei]
+    p1 = p1 - shift[ei]
+    ei, ej, p0, p1, sj = fi[keep], fj[keep], p0[keep], p1[keep], sj[keep]
+    order = np.lexsort((floes.gid[np.maximum(ei, ej)], floes.gid[np.minimum(ei, ej)]))
+    ei, ej, p0, p1, sj = ei[order], ej[order], p0[order], p1[order], sj[order]
+    a, b = np.minimum(ei, ej), np.maximum(ei, ej)
+    first = np.ones(len(a), dtype=bool)
+    first[1:] = (a[1:] != a[:-1]) | (b[1:] != b[:-1])
+    return ei[first], ej[first], p0[first], p1[first], sj[first]
+
+
 def freeze(floes: FloeSet, tol: float, weibull_modulus: float = 0.0,
-           seed: int = 0) -> BondNetwork:
+           seed: int = 0, period: tuple[float, float] = (0.0, 0.0)) -> BondNetwork:
     """Bond every pair of floes (all floes of the run, any order) whose faces lie
     within tol (m) of each other and overlap by more than tol. Strengths: the
-    configured ones times strength_factors(n, weibull_modulus, seed)."""
+    configured ones times strength_factors(n, weibull_modulus, seed). period: (Lx,
+    Ly) (m) of the periodic axes (0: not periodic; pdem.periodic.periods), whose
+    floes are bonded across the seam as well (the face in floe A's frame)."""
     verts = floes.world_vertices()
-    ei, ej, p0, p1 = shared_edges(floes.offsets, verts, tol)
+    sj = None
+    if period[0] or period[1]:
+        ei, ej, p0, p1, sj = _seam_edges(floes, verts, tol, period)
+    else:
+        ei, ej, p0, p1 = shared_edges(floes.offsets, verts, tol)
     ga, gb = floes.gid[ei], floes.gid[ej]
     d = p1 - p0
     length = np.hypot(d[:, 0], d[:, 1])
@@ -125,25 +170,41 @@ def freeze(floes: FloeSet, tol: float, weibull_modulus: float = 0.0,
     order = np.lexsort((gb, ga))
     ia, ib, ga, gb = ia[order], ib[order], ga[order], gb[order]
     p0, p1, nrm, length = p0[order], p1[order], nrm[order], length[order]
-    vid = _vertex_ids(np.concatenate([p0, p1]), tol) if len(p0) else np.zeros(0, np.int64)
+    # each floe's centroid in the frame of the face (i's): j's shifted across a seam
+    cx = {"a": floes.x[ia], "b": floes.x[ib]}
+    cy = {"a": floes.y[ia], "b": floes.y[ib]}
+    ends = np.concatenate([p0, p1])
+    if sj is not None:
+        sj = sj[order]
+        for side, moved in (("a", swap[order]), ("b", ~swap[order])):  # j is b unless swapped
+            cx[side] = cx[side] + np.where(moved, sj[:, 0], 0.0)
+            cy[side] = cy[side] + np.where(moved, sj[:, 1], 0.0)
+        # one id for a face end wherever the seam puts it: ends within tol of a
+        # periodic side taken a period back (ids only; the positions stay)
+        ends = ends.copy()
+        for axis, length_ax in enumerate(period):
+            if length_ax:
+                e = np.mod(ends[:, axis], length_ax)
+                ends[:, axis] = np.where(e > length_ax - 2.0 * tol, e - length_ax, e)
+    vid = _vertex_ids(ends, tol) if len(p0) else np.zeros(0, np.int64)
     nb = len(ga)
     rows = np.zeros((nb, kb.NBCOL))
     rows[:, kb.BID] = np.arange(nb)
     rows[:, kb.BV0] = vid[:nb]
     rows[:, kb.BV1] = vid[nb:]
     for side, idx, col in (("a", ia, kb.AX0), ("b", ib, kb.BX0)):
-        cx, cy, th = floes.x[idx], floes.y[idx], floes.theta[idx]
+        sx, sy, th = cx[side], cy[side], floes.theta[idx]
         for e, pt in enumerate((p0, p1)):
-            bx, by = _rotate(pt[:, 0] - cx, pt[:, 1] - cy, -th)
+            bx, by = _rotate(pt[:, 0] - sx, pt[:, 1] - sy, -th)
             rows[:, col + 2 * e] = bx
             rows[:, col + 2 * e + 1] = by
         nx, ny = _rotate(nrm[:, 0], nrm[:, 1], -th)
         ncol = kb.NAX if side == "a" else kb.NBX
         rows[:, ncol] = nx
         rows[:, ncol + 1] = ny
-    lever = (np.abs((floes.x[ia] - p0[:, 0]) * nrm[:, 0] + (floes.y[ia] - p0[:, 1]) * nrm[:, 1])
-             + np.abs((floes.x[ib] - p0[:, 0]) * nrm[:, 0]
-                      + (floes.y[ib] - p0[:, 1]) * nrm[:, 1]))
+    lever = (np.abs((cx["a"] - p0[:, 0]) * nrm[:, 0] + (cy["a"] - p0[:, 1]) * nrm[:, 1])
+             + np.abs((cx["b"] - p0[:, 0]) * nrm[:, 0]
+                      + (cy["b"] - p0[:, 1]) * nrm[:, 1]))
     rows[:, kb.LEVER] = lever
     rows[:, kb.LENGTH] = length
     rows[:, kb.THICK] = np.minimum(floes.h[ia], floes.h[ib])
@@ -226,6 +287,8 @@ class BondMechanics:
         self._last: tuple[int, np.ndarray | None] = (0, None)
         self._lookup_gid: np.ndarray | None = None
         self._lookup_size = 1
+        # domain.periodic: a bond across the seam sees B's image next to A
+        self.periods = periods(config)
 
     def _gid_lookup(self, f: FloeSet) -> tuple[np.ndarray, int]:
         """A dense map gid -> index in the local floes f (-1: absent), rebuilt only
@@ -339,10 +402,18 @@ class BondMechanics:
         res = self._get("res", n, cols=kb.NBOUT)
         cos_t, sin_t = self._get("cos", f.n), self._get("sin", f.n)
         kb.headings(f.theta, f.n, cos_t, sin_t)
+        shx = shy = shx2 = shy2 = None
+        if any(self.periods):  # B's shift into A's frame, each end's too
+            shx, shy = self._get("shx", n), self._get("shy", n)
+            minimum_image(ia, ib, n, f.x, f.y, *self.periods, shx, shy)
+            shx2, shy2 = self._get("shx2", 2 * n), self._get("shy2", 2 * n)
+            for a, b in ((shx2, shx), (shy2, shy)):
+                a[0 : 2 * n : 2] = b[:n]
+                a[1 : 2 * n : 2] = b[:n]
         kb.bond_forces(t.state, n, ia, ib, f.x, f.y, cos_t, sin_t, f.shift_x, f.shift_y,
                        f.u, f.v, f.omega, f.mass, f.inertia, self.e_n, self.e_s, self.sigma_n,
                        self.cohesion, self.tan_theta, self.stress_mode, self.scale,
-                       self.damping, dt, fout, pout, res)
+                       self.damping, dt, fout, pout, res, shx, shy)
         ia2 = self._get("ia2", 2 * n, np.int64)
         ib2 = self._get("ib2", 2 * n, np.int64)
         ia2[0 : 2 * n : 2] = ia[:n]
@@ -352,7 +423,7 @@ class BondMechanics:
         nfl = f.n
         accumulate(nfl, ia2, ib2, 2 * n, fout, pout, f.x, f.y,
                    self._get("count", nfl, np.int64), self._get("start", nfl + 1, np.int64),
-                   self._get("entry", 4 * n, np.int64), fx, fy, mz)
+                   self._get("entry", 4 * n, np.int64), fx, fy, mz, shx2, shy2)
         (stats.n_failed, stats.n_bonds, stats.max_stress_ratio, stats.dt_critical,
          any_failed) = kb.summarize_bonds(res, n, ia, owned, self.scale, self.sigma_n)
         self._rows_before_failure = n

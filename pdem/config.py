@@ -183,6 +183,10 @@ class Domain:
                        0.0, 1.0, hi_open=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
+    periodic: tuple[str, ...] = _f((), "-", "periodic axes: a floe leaving the basin across "
+                                   "x = Lx comes back at x = 0 (and y), contacts and bonds "
+                                   "act across the seam; no wall on a periodic side",
+                                   choices=("x", "y"))
 
 
 @dataclass(frozen=True)
@@ -526,6 +530,15 @@ def _cross_checks(cfg, source):
             fail("domain", "n_floes", '2 when domain.layout = "two_squares"')
         if 2 * d.floe_size > lx or d.floe_size > ly:
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
+    for axis, sides in (("x", ("left", "right")), ("y", ("bottom", "top"))):
+        on = [w for w in d.walls if w in sides]
+        if axis in d.periodic and on:
+            raise ConfigError(
+                f"{source}: domain.periodic = {_show(d.periodic)} makes {axis} periodic, but "
+                f"domain.walls = {_show(d.walls)} puts a wall on its {' and '.join(on)} "
+                f"side: a periodic side has no wall; drop {', '.join(on)} from domain.walls "
+                f"or {axis} from domain.periodic", key="domain.walls", value=d.walls,
+                source=source)
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
     for sec in ("wind", "current"):

@@ -15,6 +15,7 @@ from pdem import __version__, cases
 from pdem.bonds import freeze
 from pdem.config import Config, dump
 from pdem.output import OutputFile, diagnostics_records
+from pdem.periodic import periods, wrap_floes
 from pdem.simulation import Simulation, TimeInterval
 from pdem.stiffness import describe as describe_stiffness
 
@@ -195,9 +196,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         bonds = ckpt.network()
     else:
         floes = cases.initial_floes(cfg)
+        wrap_floes(floes, periods(cfg))  # domain.periodic: centroids in [0, L)
         b = cfg.bond
-        bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
-                 if b.enabled else None)
+        bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
+                        periods(cfg)) if b.enabled else None)
     n_floes = floes.n
     exchange = None
     if comm is not None:

@@ -34,8 +34,10 @@ from pdem.kernels.pairtable import (
     orient_pairs,
     wall_candidates,
 )
+from pdem.kernels.periodic import compact_shifts
 from pdem.kernels.polygon import csr_to_world
 from pdem.pairs import DSX, DSY, ONSET, VP, VRC, ContactTable
+from pdem.periodic import PeriodicPairs, periods, wrap
 from pdem.stiffness import resolve as resolve_stiffness
 from pdem.walls import Walls
 from pdem.workspace import Workspace
@@ -74,6 +76,10 @@ class ContactMechanics:
         self.walls = walls
         self.cells = VerletList(c.verlet_skin)
         self.cells.watch_radius = c.ridged_ice == "thickness"
+        # domain.periodic: pairs across the seam in their canonical frames (pdem.periodic)
+        lengths = periods(config)
+        self.periodic = PeriodicPairs(lengths) if any(lengths) else None
+        self.shx = self.shy = None  # B's shift of each contact row (periodic only)
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
@@ -107,24 +113,31 @@ class ContactMechanics:
         self._owned = owned
         verts = self.buf.get("verts", f.offsets[-1], cols=2)
         csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
-        pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
-        npair = len(pi)
-        ordered = orient_pairs(f.gid, pi, pj, npair)
-        if not ordered:
-            order = np.lexsort((f.gid[pj], f.gid[pi]))
-            pi[:] = pi[order]
-            pj[:] = pj[order]
-        npair = keep_owned_pairs(pi, pj, npair, owned)
-        if bonded is not None and bonded[2]:
-            npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
+        shx = shy = None
+        if self.periodic is not None:  # oriented, sorted, owned, not bonded
+            pi, pj, shx, shy, npair = self.periodic.pairs(f, owned, self.cells, bonded)
+        else:
+            pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
+            npair = len(pi)
+            ordered = orient_pairs(f.gid, pi, pj, npair)
+            if not ordered:
+                order = np.lexsort((f.gid[pj], f.gid[pi]))
+                pi[:] = pi[order]
+                pj[:] = pj[order]
+            npair = keep_owned_pairs(pi, pj, npair, owned)
+            if bonded is not None and bonded[2]:
+                npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
         geom = self.buf.get("geom", npair, cols=NCOL)
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
         known = self.buf.get("known", npair, dtype=np.int8)
         mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
         pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
-                      geom, cnt, known)
+                      geom, cnt, known, shx, shy)
         self.n, self.geom, self.ia, self.ib, _ = self._table(
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
+        if shx is not None:
+            self.shx, self.shy = (self.buf.get(k, npair) for k in ("pshx", "pshy"))
+            compact_shifts(cnt, npair, shx, shy, self.shx, self.shy)
         stats = ContactStats()
         self.force = self._apply("p", self.pairs, self.n, self.geom, self.ia, self.ib, f,
                                  fx, fy, mz, stats, owned)
@@ -180,15 +193,17 @@ class ContactMechanics:
         out = self.buf.get(tag + "force", n, cols=NFCOL)
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus = self.params
+        shx, shy = (self.shx, self.shy) if tag == "p" else (None, None)
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], st[:, VRC], k_ne, k_np, k_r, eta, m,
                        mu, kappa, k_s, ridging, ell, law, modulus, *self._steps,
-                       self.yield_weight, out)
+                       self.yield_weight, out, shx, shy)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
         entry = self.buf.get("entry", 2 * n, dtype=np.int64)
-        accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
+        accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz,
+                   shx, shy)
         (stats.n_ridges, stats.n_yielding, stats.counted,
          stats.dt_critical) = summarize(out, n, ia, owned)
         return out
@@ -247,7 +262,10 @@ class ContactMechanics:
             s = np.hypot(g[:, SX], g[:, SY])
             h = g[:, VOL] / g[:, AREA]
             gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
-            parts.append(dict(gid_a=gid[a[m]], gid_b=gb, x=g[:, CPX], y=g[:, CPY],
+            cx, cy = g[:, CPX], g[:, CPY]
+            if self.periodic is not None:  # the ridge where it is in the basin
+                cx, cy = wrap(cx, self.periodic.lx), wrap(cy, self.periodic.ly)
+            parts.append(dict(gid_a=gid[a[m]], gid_b=gb, x=cx, y=cy,
                               nx=g[:, SX] / s, ny=g[:, SY] / s, length=s / h,
                               width=g[:, VOL] / s))
         keys = ("gid_a", "gid_b", "x", "y", "nx", "ny", "length", "width")

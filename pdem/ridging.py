@@ -74,8 +74,10 @@ class RidgedIce:
             st = table.state
             vp = np.ascontiguousarray(st[:n, VP])
             out = self.buf.get("wall_out" if wall else "out", n, cols=7)
+            seam = (None, None) if wall else (mech.shx, mech.shy)  # domain.periodic
             cut_depths(geom, n, ia, ib, vp, local.offsets, verts, local.x, local.y,
-                       local.mass, local.area, rho, wl.px, wl.py, wl.nx, wl.ny, wall, out)
+                       local.mass, local.area, rho, wl.px, wl.py, wl.nx, wl.ny, wall, out,
+                       *seam)
             done = np.flatnonzero(out[:n, 0] == 1.0)
             held = self.buf.get("wall_held" if wall else "held", n)
             held[:n] = vp  # the ridged volume left as overlap (m^3)

@@ -36,6 +36,7 @@ from pdem.kernels.drag import add_drag
 from pdem.kernels.faults import largest_move, largest_overlap
 from pdem.kernels.integrate import leapfrog
 from pdem.mechanics import ContactMechanics, ContactStats
+from pdem.periodic import check_length, periods, wrap_floes
 from pdem.ridging import RidgedIce
 from pdem.walls import Walls
 from pdem.walls import none as no_walls
@@ -147,6 +148,11 @@ class Simulation:
         self.wind = wind if wind is not None else ZeroFlow()
         self.current = current if current is not None else ZeroFlow()
         self.comm = comm
+        # domain.periodic: (Lx, Ly) of the periodic axes (0: not periodic); positions
+        # are kept wrapped, pairs across the seam are computed in one frame (pdem.periodic)
+        self.periods = periods(config)
+        if any(self.periods):
+            self._check_periodic(floes)
         self.mechanics = ContactMechanics(config, self.walls)
         self._local_gid, self._owned = floes.gid, None
         self._local = floes
@@ -182,6 +188,18 @@ class Simulation:
 
     # ----------------------------------------------------------------- set-up
 
+    def _check_periodic(self, floes: FloeSet) -> None:
+        """A periodic axis must be longer than twice the halo (pdem.periodic.check_length,
+        the largest radius over all ranks), and the floes lie wrapped in the basin."""
+        r = float(floes.radius.max()) if floes.n else 0.0
+        if self.comm is not None and self.comm.Get_size() > 1:
+            from mpi4py import MPI
+
+            r = self.comm.allreduce(r, op=MPI.MAX)
+        check_length(self.config, r)
+        if self.exchange is None:
+            wrap_floes(floes, self.periods)
+
     @property
     def owned_floes(self) -> FloeSet:
         """The floes this rank owns (all of them on one rank)."""
@@ -196,7 +214,7 @@ class Simulation:
                                  "freeze of the whole floe field, before decomposing)")
             b = self.config.bond
             network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
-                             self.config.domain.seed)
+                             self.config.domain.seed, self.periods)
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
@@ -387,6 +405,9 @@ class Simulation:
             local, owned = self.exchange.view(f)
         if mechanics is None:  # the state the ridge table refers to
             self._local_gid, self._owned, self._local = local.gid, owned, local
+        if mech.periodic is not None and self.exchange is not None:  # the rank's part
+            ex = self.exchange
+            mech.periodic.region = ex.decomposition.region(ex.rank)
         lfx, lfy, lmz = (self._array(k, local.n) for k in ("lfx", "lfy", "lmz"))
         lfx[:] = 0.0
         lfy[:] = 0.0
@@ -445,6 +466,8 @@ class Simulation:
                      fx, fy, mz)
         bad = leapfrog(f.n, dt, kick, self.f_coriolis, f.mass, f.inertia, fx, fy, mz,
                        f.x, f.y, f.theta, f.u, f.v, f.omega)
+        if self.periods[0] or self.periods[1]:  # a floe across the seam comes back
+            wrap_floes(f, self.periods)
         fast, ratio = largest_move(f.n, dt, f.u, f.v, f.omega, f.radius)
         self._move = (fast, ratio)
         t = self.config.time

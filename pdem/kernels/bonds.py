@@ -95,7 +95,7 @@ def summarize_bonds(res, n, ia, owned, scale, sigma_n):
 @njit(cache=True)
 def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega, mass,
                 inertia, e_n, e_s, sigma_n, cohesion, tan_theta, stress_mode, scale, damping,
-                dt, fout, pout, res):
+                dt, fout, pout, res, seam_x=None, seam_y=None):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
     local floes ia[p] (A) and ib[p] (B); cos_t, sin_t: the floes' headings (headings);
     shift_x, shift_y: each floe's centroid in its build-time body frame (m), in which
@@ -115,10 +115,17 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
     SIG_S the largest tensile and shear corner stress (Pa, unscaled), FAILED 1 when
     the bond fails this step, BROKE_END the ends broken this step, ENERGY its elastic
     energy (J), BDTC its critical time step (s).
+    seam_x, seam_y (m; None: none): per bond, B's shift into A's frame across a
+    periodic seam (pdem.periodic); the face points are then in A's frame.
     """
     for p in range(n):
         a = ia[p]
         b = ib[p]
+        xb = x[b]
+        yb = y[b]
+        if seam_x is not None:
+            xb = x[b] + seam_x[p]
+            yb = y[b] + seam_y[p]
         ca = cos_t[a]
         sa = sin_t[a]
         cb = cos_t[b]
@@ -152,8 +159,8 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             by = st[p, BY0 + 2 * e] - shift_y[b]
             pax = x[a] + ca * ax - sa * ay
             pay = y[a] + sa * ax + ca * ay
-            pbx = x[b] + cb * bx - sb * by
-            pby = y[b] + sb * bx + cb * by
+            pbx = xb + cb * bx - sb * by
+            pby = yb + sb * bx + cb * by
             dx = pbx - pax
             dy = pby - pay
             dn = dx * nx + dy * ny
@@ -169,7 +176,7 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             pout[2 * p + e, CPX] = cx
             pout[2 * p + e, CPY] = cy
             arm = max(arm, ((cx - x[a]) ** 2 + (cy - y[a]) ** 2) / inertia[a]
-                      + ((cx - x[b]) ** 2 + (cy - y[b]) ** 2) / inertia[b])
+                      + ((cx - xb) ** 2 + (cy - yb) ** 2) / inertia[b])
             if st[p, INT0 + e] <= 0.0:
                 continue
             sig_n = e_n * dn / lev  # eq (17), tension > 0
@@ -213,8 +220,8 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             if c_d > 0.0:
                 cx = pout[r, CPX]
                 cy = pout[r, CPY]
-                vrx = (u[b] - omega[b] * (cy - y[b])) - (u[a] - omega[a] * (cy - y[a]))
-                vry = (v[b] + omega[b] * (cx - x[b])) - (v[a] + omega[a] * (cx - x[a]))
+                vrx = (u[b] - omega[b] * (cy - yb)) - (u[a] - omega[a] * (cy - y[a]))
+                vry = (v[b] + omega[b] * (cx - xb)) - (v[a] + omega[a] * (cx - x[a]))
                 fn -= c_d * (vrx * nx + vry * ny)
                 fs -= c_d * (vrx * tx + vry * ty)
             fout[r, FX] = fn * nx + fs * tx

@@ -82,7 +82,7 @@ def _apart_along_centres(ax, ay, na, bx, by, nb, dx, dy):
 @njit(cache=True)
 def pair_geometry(
     offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
-    known=None,
+    known=None, seam_x=None, seam_y=None,
 ):
     """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
 
@@ -94,6 +94,8 @@ def pair_geometry(
     receives (a_c m^2, S_x m^2, S_y m^2, G_n m^3, contact point x, y m,
     dV_c/dt m^3/s, V_c m^3); a pair without positive overlap gets a zero row and
     overlap_count[p] = 0, otherwise the overlap polygon's vertex count.
+    seam_x, seam_y (m; None: none): B's shift into A's frame across a periodic seam
+    (pdem.periodic): B is taken at its position plus the shift.
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -111,11 +113,18 @@ def pair_geometry(
         j = pair_j[p]
         ox = x[i]
         oy = y[i]
+        # B's vertices about A's centroid; across a periodic seam about A's centroid
+        # moved into B's frame (ox - shift), the same as B moved into A's
+        oxb = ox
+        oyb = oy
+        if seam_x is not None:
+            oxb = ox - seam_x[p]
+            oyb = oy - seam_y[p]
         na = _load(offsets, verts, i, ox, oy, ax, ay)
-        nb = _load(offsets, verts, j, ox, oy, bx, by)
+        nb = _load(offsets, verts, j, oxb, oyb, bx, by)
         skip = known is not None and known[p] != 0
         if use_gjk and not skip and _apart_along_centres(ax, ay, na, bx, by, nb,
-                                                         x[j] - ox, y[j] - oy):
+                                                         x[j] - oxb, y[j] - oyb):
             continue
         if use_gjk and not skip and not gjk_overlap(ax, ay, na, bx, by, nb):
             continue
@@ -125,7 +134,7 @@ def pair_geometry(
         hc = min(h[i], h[j])
         area, sx, sy, g, cenx, ceny, rate = overlap_properties(
             px, py, pt, m, na, hc, u[i], v[i], omega[i], 0.0, 0.0,
-            u[j], v[j], omega[j], x[j] - ox, y[j] - oy,
+            u[j], v[j], omega[j], x[j] - oxb, y[j] - oyb,
         )
         if area <= 0.0:
             continue

@@ -135,7 +135,7 @@ def ridged_volume(v, vp, dvdt, c, m, s, eta, dt, k_np, f_yield0):
 @njit(cache=True)
 def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, dsy, vrc,
                    k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus, dt,
-                   kick, dt_prev, yield_weight, out):
+                   kick, dt_prev, yield_weight, out, seam_x=None, seam_y=None):
     """Forces of n contacts between floes ia[p] (A) and ib[p] (B; -1 = a fixed wall).
 
     geom: contact-geometry rows (pdem.kernels.contact layout); state per
@@ -164,6 +164,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     w kick η S/m_eff): 1 backward Euler (the applied force's own, first order in the
     ridged volume), 0.5 the implicit midpoint (trapezoidal) dashpot, second order
     (contact.yield_dashpot, docs/model.md §5).
+    seam_x, seam_y (m; None: none): B's shift into A's frame across a periodic seam
+    (pdem.periodic), the frame of the contact point.
     """
     for p in range(n):
         for c_ in range(NFCOL):
@@ -192,8 +194,12 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         ray = cy - y[a]
         inv_m = 1.0 / mass[a] + (rax * ny - ray * nx) ** 2 / inertia[a]
         if b >= 0:
-            rbx = cx - x[b]
-            rby = cy - y[b]
+            if seam_x is not None:
+                rbx = cx - (x[b] + seam_x[p])
+                rby = cy - (y[b] + seam_y[p])
+            else:
+                rbx = cx - x[b]
+                rby = cy - y[b]
             inv_m += 1.0 / mass[b] + (rbx * ny - rby * nx) ** 2 / inertia[b]
         else:
             rbx = 0.0
@@ -463,7 +469,8 @@ def approach_time_step(pi, pj, npairs, wf, nwall, touching, wtouching, force, wf
 
 
 @njit(cache=True)
-def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, fx, fy, mz):
+def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, fx, fy, mz,
+               seam_x=None, seam_y=None):
     """Add the contact forces to the floes, each floe's sum in partner-id order.
 
     Contacts must be sorted by (gid A, gid B) with gid A < gid B, so listing
@@ -471,6 +478,8 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
     (lower ids, where it is B, come first). Walls (ib = -1) add to A only, in
     table order. count (nfloe,), start (nfloe + 1,), entry (2 ncontact,):
     int64 work arrays. fx, fy (N) and mz (N m) are added to, not reset.
+    seam_x, seam_y (m; None: none): per contact, B's shift into the frame of the
+    contact point (A's, across a periodic seam; pdem.periodic).
     """
     for f in range(nfloe):
         count[f] = 0
@@ -502,7 +511,11 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
             gy = sign * force[p, FY]
             sfx += gx
             sfy += gy
-            smz += (geom[p, CPX] - x[f]) * gy - (geom[p, CPY] - y[f]) * gx
+            if seam_x is not None and e > 0:
+                smz += ((geom[p, CPX] - (x[f] + seam_x[p])) * gy
+                        - (geom[p, CPY] - (y[f] + seam_y[p])) * gx)
+            else:
+                smz += (geom[p, CPX] - x[f]) * gy - (geom[p, CPY] - y[f]) * gx
         fx[f] = sfx
         fy[f] = sfy
         mz[f] = smz

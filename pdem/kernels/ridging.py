@@ -87,7 +87,7 @@ def _misfit(s, ax, ay, na, bx, by, nb, wall, nx, ny, ta, tb, ma, mb, rho, target
 
 @njit(cache=True)
 def cut_depths(geom, n, ia, ib, vp, offsets, verts, x, y, mass, area, rho,
-               wall_px, wall_py, wall_nx, wall_ny, wall, out):
+               wall_px, wall_py, wall_nx, wall_ny, wall, out, seam_x=None, seam_y=None):
     """Cut depth of every contact p < n holding ridged overlap (vp[p] > 0).
 
     geom: this step's contact rows (pdem.kernels.contact), ia/ib local floe ids
@@ -99,6 +99,8 @@ def cut_depths(geom, n, ia, ib, vp, offsets, verts, x, y, mass, area, rho,
     can ridge more than overlaps: the rest stays V_p, force-free as before). A contact
     is not cut when a floe would keep less than KEEP_AT_LEAST of its footprint (its
     overlap stays, as with ridged_ice = overlap).
+    seam_x, seam_y (m; None: none): per contact, B's shift into A's frame across a
+    periodic seam (pdem.periodic).
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 4
@@ -120,6 +122,11 @@ def cut_depths(geom, n, ia, ib, vp, offsets, verts, x, y, mass, area, rho,
         a = ia[p]
         ox = x[a]
         oy = y[a]
+        oxb = ox  # B about A's centroid, moved into B's frame across a periodic seam
+        oyb = oy
+        if seam_x is not None:
+            oxb = ox - seam_x[p]
+            oyb = oy - seam_y[p]
         na = _load_rel(offsets, verts, a, ox, oy, ax, ay, at)
         if wall:
             w = ib[p]
@@ -135,7 +142,7 @@ def cut_depths(geom, n, ia, ib, vp, offsets, verts, x, y, mass, area, rho,
                 continue
             nx = geom[p, SX] / s_len
             ny = geom[p, SY] / s_len
-            nb = _load_rel(offsets, verts, b, ox, oy, bx, by, bt)
+            nb = _load_rel(offsets, verts, b, oxb, oyb, bx, by, bt)
             tb = _support(bx, by, nb, nx, ny, False)
             mb = mass[b]
         ta = _support(ax, ay, na, nx, ny, True)
@@ -179,7 +186,7 @@ def cut_depths(geom, n, ia, ib, vp, offsets, verts, x, y, mass, area, rho,
         if not wall:
             if area_b < KEEP_AT_LEAST * area[ib[p]]:
                 continue
-            d_b = (x[ib[p]] - ox) * nx + (y[ib[p]] - oy) * ny - tb - s
+            d_b = (x[ib[p]] - oxb) * nx + (y[ib[p]] - oyb) * ny - tb - s
         out[p, 0] = 1.0
         out[p, 1] = s
         out[p, 2] = nx

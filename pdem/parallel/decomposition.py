@@ -25,6 +25,13 @@ Conventions (every rank computes the same answers from the same inputs):
   ``halo = 2 R_max + skin`` every floe that can touch an owned floe is present.
 * Subdomains must be at least ``halo`` wide along every axis that is cut, so a
   ghost always comes from one of the 8 neighbours (:func:`validate`).
+* A periodic axis (``periodic = (px_periodic, py_periodic)``, domain.periodic)
+  wraps the grid: the first and last slabs along it are neighbours (with one slab
+  a rank is its own neighbour there, which needs no message), its basin sides are
+  not open, and distances for ghosts are taken through the seam as well (a floe
+  near x = 0 is a ghost of the rank whose box ends at x = Lx). The floes travel
+  as they are, at their wrapped positions; the pair kernels bring a floe across
+  the seam into its partner's frame (pdem.periodic).
 * :func:`choose_decomposition` picks the grid: MPI_Dims_create's choice when
   its balanced cuts are all at least one halo wide, else the most square other
   factorization ``px * py = P`` (allowed by the fixed entries of
@@ -264,6 +271,7 @@ class Decomposition:
     dims: tuple[int, int]
     x_cuts: tuple[float, ...]
     y_cuts: tuple[float, ...]
+    periodic: tuple[bool, bool] = (False, False)
 
     def __post_init__(self) -> None:
         b = _check_bounds(self.bounds)
@@ -281,10 +289,15 @@ class Decomposition:
         object.__setattr__(self, "dims", d)
         object.__setattr__(self, "x_cuts", xc)
         object.__setattr__(self, "y_cuts", yc)
+        per = tuple(bool(v) for v in self.periodic)
+        if len(per) != 2:
+            raise ValueError(f"periodic must be two flags (x, y), got {self.periodic!r}")
+        object.__setattr__(self, "periodic", per)
 
     # ---- construction -------------------------------------------------------------
     @classmethod
-    def uniform(cls, bounds: Sequence[float], dims: Sequence[int]) -> Decomposition:
+    def uniform(cls, bounds: Sequence[float], dims: Sequence[int],
+                periodic: Sequence[bool] = (False, False)) -> Decomposition:
         """Equal-width cuts."""
         b, (px, py) = _check_bounds(bounds), _check_dims(dims)
         return cls(
@@ -292,6 +305,7 @@ class Decomposition:
             (px, py),
             tuple(np.linspace(b[0], b[2], px + 1)),
             tuple(np.linspace(b[1], b[3], py + 1)),
+            tuple(periodic),
         )
 
     @classmethod
@@ -304,6 +318,7 @@ class Decomposition:
         weights: Any = None,
         previous: Decomposition | None = None,
         min_width: float = 0.0,
+        periodic: Sequence[bool] | None = None,
     ) -> Decomposition:
         """Cuts at weighted quantiles of the global centroid distribution, per axis.
 
@@ -320,6 +335,8 @@ class Decomposition:
         Where an axis cannot be balanced (fewer distinct coordinates than slabs,
         or zero total weight) its cuts are kept from ``previous`` (the
         decomposition in force, same bounds and dims) or else made uniform.
+        ``periodic`` (x, y flags): the periodic axes; default those of ``previous``,
+        else none.
         """
         b, d = _check_bounds(bounds), _check_dims(dims)
         x, y = _points(x, y)
@@ -327,7 +344,10 @@ class Decomposition:
         min_width = float(min_width)
         if previous is not None and (previous.bounds != b or previous.dims != d):
             raise ValueError("previous decomposition has other bounds or dims")
-        fallback = previous if previous is not None else cls.uniform(b, d)
+        if periodic is None:
+            periodic = previous.periodic if previous is not None else (False, False)
+        periodic = tuple(bool(v) for v in periodic)
+        fallback = previous if previous is not None else cls.uniform(b, d, periodic)
         cuts = []
         for axis, v, n, lo, hi, old in (
             ("x", x, d[0], b[0], b[2], fallback.x_cuts),
@@ -338,7 +358,7 @@ class Decomposition:
                 inner = np.asarray(old[1:-1])
             inner = _spread(inner, lo, hi, min_width, axis)
             cuts.append((lo, *inner.tolist(), hi))
-        return cls(b, d, cuts[0], cuts[1])
+        return cls(b, d, cuts[0], cuts[1], periodic)
 
     # ---- grid ---------------------------------------------------------------------
     @property
@@ -366,15 +386,42 @@ class Decomposition:
         return self.x_cuts[ix], self.y_cuts[iy], self.x_cuts[ix + 1], self.y_cuts[iy + 1]
 
     def neighbours(self, rank: int) -> list[int]:
-        """The up to 8 ranks around ``rank`` in the grid (non-periodic), sorted, not itself."""
+        """The up to 8 ranks around ``rank`` in the grid, sorted, not itself; along a
+        periodic axis the grid wraps (the first and last slabs are neighbours)."""
         ix, iy = self.coords(rank)
         px, py = self.dims
-        return sorted(
-            self.rank_of(i, j)
-            for j in range(max(iy - 1, 0), min(iy + 2, py))
-            for i in range(max(ix - 1, 0), min(ix + 2, px))
-            if (i, j) != (ix, iy)
-        )
+        if not any(self.periodic):
+            return sorted(
+                self.rank_of(i, j)
+                for j in range(max(iy - 1, 0), min(iy + 2, py))
+                for i in range(max(ix - 1, 0), min(ix + 2, px))
+                if (i, j) != (ix, iy)
+            )
+        out = set()
+        for dj in (-1, 0, 1):
+            for di in (-1, 0, 1):
+                i, j = ix + di, iy + dj
+                if self.periodic[0]:
+                    i %= px
+                if self.periodic[1]:
+                    j %= py
+                if 0 <= i < px and 0 <= j < py and (i, j) != (ix, iy):
+                    out.add(self.rank_of(i, j))
+        return sorted(out)
+
+    def region(self, rank: int) -> tuple[float, float, float, float]:
+        """The region ``rank`` owns, (x0, y0, x1, y1) (m): its box, open (infinite)
+        across every side on the basin boundary of an axis that is not periodic."""
+        ix, iy = self.coords(rank)
+        px, py = self.dims
+        x0, y0, x1, y1 = self.box(rank)
+        if not self.periodic[0]:
+            x0 = -np.inf if ix == 0 else x0
+            x1 = np.inf if ix == px - 1 else x1
+        if not self.periodic[1]:
+            y0 = -np.inf if iy == 0 else y0
+            y1 = np.inf if iy == py - 1 else y1
+        return x0, y0, x1, y1
 
     # ---- floes --------------------------------------------------------------------
     def owner(self, x: Any, y: Any) -> np.ndarray:
@@ -390,6 +437,8 @@ class Decomposition:
         Distance is Euclidean to the rectangle (0 inside), ``<= halo`` counts;
         a side on the basin boundary is taken as open, matching ownership of
         centroids outside the basin (identical to the box for centroids inside).
+        Along a periodic axis the distance is the shortest through the seam too (the
+        floe's images one period either way).
         """
         halo = float(halo)
         if not (np.isfinite(halo) and halo >= 0.0):
@@ -402,8 +451,16 @@ class Decomposition:
         y0 = -np.inf if iy == 0 else y0
         x1 = np.inf if ix == px - 1 else x1
         y1 = np.inf if iy == py - 1 else y1
+        if any(self.periodic):
+            x0, y0, x1, y1 = self.region(rank)
         dx = np.maximum(np.maximum(x0 - x, x - x1), 0.0)
         dy = np.maximum(np.maximum(y0 - y, y - y1), 0.0)
+        for axis, d, v, lo, hi in ((0, dx, x, x0, x1), (1, dy, y, y0, y1)):
+            if self.periodic[axis]:
+                length = self.bounds[axis + 2] - self.bounds[axis]
+                for s in (-length, length):
+                    w = v + s
+                    np.minimum(d, np.maximum(np.maximum(lo - w, w - hi), 0.0), out=d)
         return (dx * dx + dy * dy <= halo * halo) & (self.owner(x, y) != rank)
 
     def counts(self, x: Any, y: Any) -> np.ndarray:
@@ -462,12 +519,13 @@ def _fits(bounds: tuple[float, float, float, float], dims: tuple[int, int], halo
     return (dims[0] == 1 or dims[0] * halo <= lx) and (dims[1] == 1 or dims[1] * halo <= ly)
 
 
-def _try(bounds, dims, x, y, weights, halo) -> Decomposition | None:
+def _try(bounds, dims, x, y, weights, halo, periodic=(False, False)) -> Decomposition | None:
     """The balanced decomposition on ``dims`` when all its cut slabs are >= halo, else None."""
     if not _fits(bounds, dims, halo):
         return None
     try:
-        return Decomposition.balanced(bounds, dims, x, y, weights, min_width=halo)
+        return Decomposition.balanced(bounds, dims, x, y, weights, min_width=halo,
+                                      periodic=periodic)
     except DecompositionError:  # an exact fit lost to rounding
         return None
 
@@ -518,6 +576,7 @@ def choose_decomposition(
     *,
     halo_note: str = "",
     remedy: str = "a narrower halo (smaller floes or a smaller halo skin)",
+    periodic: Sequence[bool] = (False, False),
 ) -> Decomposition:
     """The balanced decomposition of the global field over ``n_ranks`` ranks.
 
@@ -531,6 +590,7 @@ def choose_decomposition(
     grids tried, the largest rank count that can work (:func:`max_ranks`) and
     what to change (``remedy``, besides fewer ranks). Deterministic: every rank
     passing the same global arrays gets the same decomposition or the same error.
+    ``periodic`` (x, y flags): the periodic axes (domain.periodic), kept by the result.
     """
     b = _check_bounds(bounds)
     x, y = _points(x, y)
@@ -550,7 +610,7 @@ def choose_decomposition(
             f"on at most {_ranks(best)}"
         )
     for grid in grids:
-        dec = _try(b, grid, x, y, w, halo)
+        dec = _try(b, grid, x, y, w, halo, tuple(bool(v) for v in periodic))
         if dec is not None:
             return dec
     lx, ly = b[2] - b[0], b[3] - b[1]

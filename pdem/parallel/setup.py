@@ -49,7 +49,8 @@ def decompose(floes: FloeSet, cfg: Config, comm) -> tuple[FloeSet, FloeExchange]
     (pdem.parallel.decomposition.choose_decomposition). A DecompositionError (dims
     that do not match the rank count, more ranks than floes, a halo wider than
     every grid's subdomains: one line saying what to change) is raised on every
-    rank alike, before any step.
+    rank alike, before any step. Along a periodic axis (domain.periodic) the grid
+    wraps; the floes must lie in the basin, wrapped (pdem.periodic.wrap_floes).
     """
     lx, ly = cfg.domain.size
     bounds = (0.0, 0.0, float(lx), float(ly))
@@ -62,8 +63,10 @@ def decompose(floes: FloeSet, cfg: Config, comm) -> tuple[FloeSet, FloeExchange]
                   f"smaller parallel.halo_skin")
     else:
         remedy = "a smaller parallel.halo_skin"
+    periodic = ("x" in cfg.domain.periodic, "y" in cfg.domain.periodic)
     dec = choose_decomposition(bounds, comm.Get_size(), floes.x, floes.y, halo,
-                               dims=cfg.parallel.dims, halo_note=note, remedy=remedy)
+                               dims=cfg.parallel.dims, halo_note=note, remedy=remedy,
+                               periodic=periodic)
     exchange = FloeExchange(comm, dec, halo, n_total=floes.n)
     owned = exchange.scatter_initial(floes)
     if owned.n and not np.all(np.diff(owned.gid) > 0):
