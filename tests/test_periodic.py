@@ -17,6 +17,7 @@ from pdem.config import ConfigError
 from pdem.floes import FloeSet
 from pdem.forcing import ShearFlow
 from pdem.geometry import voronoi_field
+from pdem.kernels.forces import VPN
 from pdem.parallel import Decomposition
 from pdem.parallel.exchange import FloeExchange
 from pdem.periodic import periods, wrap_floes
@@ -314,16 +315,20 @@ def _decomposed(comm, floes, cfg, dims, halo):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("axes, cut", [("x", "x"), ("x", "y"), ("xy", "x"), ("xy", "y")])
-def test_a_periodic_run_is_bitwise_the_one_rank_run(comm, axes, cut):
+@pytest.mark.parametrize("axes, cut, ridged", [("x", "x", "overlap"), ("x", "y", "overlap"),
+                                               ("xy", "x", "overlap"), ("xy", "y", "overlap"),
+                                               ("xy", "x", "thickness")])
+def test_a_periodic_run_is_bitwise_the_one_rank_run(comm, axes, cut, ridged):
     """A packed field of fast floes, periodic along axes, cut into slabs along `cut`
     (cut across the periodic axis: the first and last slabs are neighbours; along
     the other: one slab along the periodic axis, a rank its own neighbour there).
     The field is shifted so that a fast floe is 1 mm from the seam: it crosses and
-    is wrapped (and migrates, where slabs are cut along the axis)."""
+    is wrapped (and migrates, where slabs are cut along the axis). With ridged ice
+    into thickness, floes are cut along contacts across the seam too."""
     size = comm.Get_size()
     side = 300.0
-    cfg = periodic_cfg(side, axes, "parallel.debug=true", "drag.coriolis=true")
+    cfg = periodic_cfg(side, axes, "parallel.debug=true", "drag.coriolis=true",
+                       f"contact.ridged_ice={ridged}")
     wind = ShearFlow(10.0, 0.0, side)
     steps = 250
 
@@ -338,19 +343,24 @@ def test_a_periodic_run_is_bitwise_the_one_rank_run(comm, axes, cut):
         return f, fast
 
     def run(sim):
-        jumped = set()
+        jumped, ridged_seam = set(), 0
         for _ in range(steps):
             x0 = dict(zip(sim.floes.gid.tolist(), sim.floes.x.tolist(), strict=True))
             sim.step()
             for g, x in zip(sim.floes.gid.tolist(), sim.floes.x.tolist(), strict=True):
                 if g in x0 and abs(x - x0[g]) > side / 2:
                     jumped.add(g)
-        return jumped
+            m = sim.mechanics
+            if m.n:
+                across = (m.shx[: m.n] != 0) | (m.shy[: m.n] != 0)
+                ridged_seam += int(np.count_nonzero(across & (m.force[: m.n, VPN] > 0)))
+        return jumped, ridged_seam
 
     f, fast = field()
     reference = Simulation(f, cfg, walls=basin_walls(cfg), wind=wind, comm=MPI.COMM_SELF)
-    crossed_ref = run(reference)
+    crossed_ref, ridged_seam = run(reference)
     assert fast in crossed_ref, "the fast floe did not cross the seam"
+    assert ridged_seam > 0, "no contact across the seam ridged"
 
     f, _ = field()
     halo = 2.0 * f.radius.max() + cfg.parallel.halo_skin
@@ -374,6 +384,8 @@ def test_a_periodic_run_is_bitwise_the_one_rank_run(comm, axes, cut):
     d_par, d_ref = sim.diagnostics(), reference.diagnostics()
     assert d_par == d_ref
     assert comm.allreduce(seam_contacts(sim)) > 0 and d_ref["n_ridges"] > 0
+    if ridged == "thickness":  # ridged ice went into the floes: thicker than they started
+        assert reference.floes.h.max() > cfg.ice.thickness
     ridges_p, ridges_r = sim.ridge_table(), reference.ridge_table()
     for k in ridges_r:
         np.testing.assert_array_equal(ridges_p[k], ridges_r[k], err_msg=k)
