@@ -105,7 +105,7 @@ class PeriodicPairs:
     def _points(self, f: FloeSet, owned: np.ndarray) -> tuple[int, int]:
         n = f.n
         rmax = float(f.radius[:n].max()) if n else 0.0
-        reach = 2.0 * (rmax + self.grow)
+        reach = 2.0 * (rmax + 2.0 * self.grow)
         x0, y0, x1, y1 = self.region
         cap = 2 * n + 16
         while True:

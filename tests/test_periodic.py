@@ -442,3 +442,42 @@ def test_bonds_breaking_across_the_seam_are_bitwise_the_one_rank_run(comm, cut):
     xb = f.x[np.searchsorted(f.gid, net.gid_b[ids_r])]
     assert np.count_nonzero(np.abs(xa - xb) > cfg.domain.size[0] / 2) > 0, \
         "no bond broke across the seam"
+
+
+# ---- runs, output and checkpoints ------------------------------------------------------------
+def test_a_periodic_run_writes_wrapped_positions_and_restarts_bit_for_bit(tmp_path):
+    """pdem.experiments.run with domain.periodic: the cover is frozen across the seam,
+    snapshots and ridges lie in the basin, and a run continued from a checkpoint
+    equals the uninterrupted one (the periodic pair and bond state is in the
+    checkpoint like any other)."""
+    import pdem
+    from pdem.checkpoint import _checkpoints, read_checkpoint
+    from pdem.experiments import run
+
+    def small(*sets):
+        return config.apply_overrides(config.preset("shear"), [
+            "domain.n_floes=100", "domain.size=[30e3,30e3]", "bond.sigma_n=3e3",
+            "domain.walls=[]", "domain.periodic=[x]", "output.snapshot_interval=20",
+            "time.diagnostics_interval=5", *sets])
+
+    ref = tmp_path / "ref.h5"
+    records = run(small("time.t_end=90"), output=ref)
+    assert records[-1]["n_broken_bonds"] > 0 and records[-1]["n_contacts"] > 0
+    d = pdem.open_output(ref)
+    assert float(d["x"].min()) >= 0.0 and float(d["x"].max()) < 30e3
+    ridges = pdem.open_table(ref, "ridge")
+    if ridges["x"].size:
+        assert float(ridges["x"].min()) >= 0.0 and float(ridges["x"].max()) < 30e3
+    out = tmp_path / "run.h5"
+    run(small("time.t_end=50", "output.checkpoint_interval=30"), output=out)
+    first = _checkpoints(out)[0]
+    ck = read_checkpoint(first)
+    bonds = ck.tables["bond_state"]
+    xa = ck.floes.x[np.searchsorted(ck.floes.gid, bonds["key_a"])]
+    xb = ck.floes.x[np.searchsorted(ck.floes.gid, bonds["key_b"])]
+    assert np.count_nonzero(np.abs(xa - xb) > 15e3) > 3  # bonds across the seam
+    continued = run(small("time.t_end=90"), output=out, restart=first)
+    assert continued[-1] == records[-1]
+    a, b = pdem.open_output(ref), pdem.open_output(out)
+    for k in STATE:
+        np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)

@@ -64,8 +64,9 @@ def image_points(n, x, y, r, gid, owned, lx, ly, x0, y0, x1, y1, reach, grow_r,
     First every floe's own centre (an owned floe always, any other within reach (m)
     of the region), in floe order, then the images (x + sx lx, y + sy ly),
     (sx, sy) != (0, 0) along the periodic axes, within reach of the region. Each
-    point: centre px, py, radius pr = r + grow_r (m; a margin so that the canonical
-    test of canonical_pairs decides), id pid = 9 gid + 3 (sx + 1) + sy + 1 (the Verlet
+    point: centre px, py, radius pr (m): r for an own centre (two own centres touch
+    as two floes do), r + 2 grow_r for an image (a margin, so that the canonical test
+    of canonical_pairs decides), id pid = 9 gid + 3 (sx + 1) + sy + 1 (the Verlet
     list checks ids), floe prow and shift psx, psy. Returns (points, own points);
     with outputs shorter than the count only the count is returned (call again with
     longer ones).
@@ -78,7 +79,7 @@ def image_points(n, x, y, r, gid, owned, lx, ly, x0, y0, x1, y1, reach, grow_r,
             if k < cap:
                 px[k] = x[i]
                 py[k] = y[i]
-                pr[k] = r[i] + grow_r
+                pr[k] = r[i]
                 pid[k] = 9 * gid[i] + 4
                 prow[k] = i
                 psx[k] = 0
@@ -99,7 +100,7 @@ def image_points(n, x, y, r, gid, owned, lx, ly, x0, y0, x1, y1, reach, grow_r,
                 if k < cap:
                     px[k] = qx
                     py[k] = qy
-                    pr[k] = r[i] + grow_r
+                    pr[k] = r[i] + 2.0 * grow_r
                     pid[k] = 9 * gid[i] + 3 * (sx + 1) + sy + 1
                     prow[k] = i
                     psx[k] = sx
@@ -117,10 +118,10 @@ def canonical_pairs(pp, pq, m, nreal, prow, psx, psy, gid, x, y, r, owned, lx, l
     (x_A - (x_B + sx))² + (y_A - (y_B + sy))² <= (r_A + r_B)², the test of a pair of
     plain floes when the shift is zero.
 
-    Pairs of two own points (unshifted) go to a1, b1 in the order found, which is
-    sorted by (gid A, gid B) (points in floe order); all others (images) go to a2, b2,
-    sx2, sy2, unsorted and possibly twice (through the image of A and of B).
-    Returns (n1, n2)."""
+    Pairs of two own points (unshifted, already tested by the broad phase with this
+    arithmetic) go to a1, b1 in the order found, which is sorted by (gid A, gid B)
+    (points in floe order); all others (images) go to a2, b2, sx2, sy2, unsorted and
+    possibly twice (through the image of A and of B). Returns (n1, n2)."""
     n1 = 0
     n2 = 0
     for k in range(m):
@@ -129,6 +130,11 @@ def canonical_pairs(pp, pq, m, nreal, prow, psx, psy, gid, x, y, r, owned, lx, l
         i = prow[p]
         j = prow[q]
         if i == j or (owned[i] == 0 and owned[j] == 0):
+            continue
+        if p < nreal and q < nreal:  # i < j: floes in gid order
+            a1[n1] = i
+            b1[n1] = j
+            n1 += 1
             continue
         if gid[i] < gid[j]:
             a = i
@@ -149,16 +155,11 @@ def canonical_pairs(pp, pq, m, nreal, prow, psx, psy, gid, x, y, r, owned, lx, l
         rr = r[a] + r[b]
         if ddx * ddx + ddy * ddy > rr * rr:
             continue
-        if p < nreal and q < nreal:
-            a1[n1] = a
-            b1[n1] = b
-            n1 += 1
-        else:
-            a2[n2] = a
-            b2[n2] = b
-            sx2[n2] = sx
-            sy2[n2] = sy
-            n2 += 1
+        a2[n2] = a
+        b2[n2] = b
+        sx2[n2] = sx
+        sy2[n2] = sy
+        n2 += 1
     return n1, n2
 
 
