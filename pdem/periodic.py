@@ -25,6 +25,7 @@ from pdem.kernels.periodic import (
     image_points,
     merge_pairs,
     minimum_image,
+    wrap_into,
     wrap_positions,
 )
 from pdem.workspace import Workspace
@@ -53,8 +54,6 @@ def wrap(v: np.ndarray, length: float) -> np.ndarray:
     unchanged)."""
     v = np.array(v, dtype=np.float64)
     if length:
-        from pdem.kernels.periodic import wrap_into
-
         wrap_into(v, v.size, float(length))
     return v
 

@@ -190,8 +190,8 @@ def test_a_cover_drifting_across_the_seam_moves_as_in_a_wider_basin(bonded):
     assert np.all((per.floes.x >= 0) & (per.floes.x < lx))
     a, b = per.floes, ref.floes
     x_ref = np.where(b.x >= lx, b.x - lx, b.x)
-    np.testing.assert_allclose(a.x, x_ref, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(a.x, x_ref, rtol=0, atol=1e-9)  # seen: 1e-11 m
+    np.testing.assert_allclose(a.y, b.y, rtol=0, atol=1e-9)
     for name in ("theta", "u", "v", "omega"):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0,
                                    atol=1e-8 * np.abs(getattr(b, name)).max(), err_msg=name)
