@@ -18,8 +18,8 @@ from pathlib import Path
 
 __all__ = [
     "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
-    "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict", "load",
-    "loads",
+    "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict",
+    "load", "loads",
     "preset", "reference", "save", "to_dict", "validate",
 ]
 
@@ -173,7 +173,8 @@ class Domain:
     """Basin and initial floe field; the basin is [0, Lx] x [0, Ly]."""
 
     size: tuple[float, float] = _pos((100e3, 100e3), "m", "basin size (Lx, Ly)")
-    layout: str = _f("voronoi", "-", "initial floe field", choices=("voronoi", "two_squares"))
+    layout: str = _f("voronoi", "-", "initial floe field; file: the polygons of floe_file",
+                     choices=("voronoi", "two_squares", "file"))
     n_floes: int = _f(1000, "1", "number of floes", 1)
     mean_floe_area: float = _pos(10e6, "m^2", "nominal mean floe area")
     floe_size: float = _pos(20e3, "m", "side of each square (two_squares)")
@@ -181,12 +182,46 @@ class Domain:
     seed: int = _f(1, "1", "random seed of the floe field", 0)
     shrink: float = _f(0.0, "1", "each Voronoi floe scaled by (1 - shrink) about its centroid",
                        0.0, 1.0, hi_open=True)
+    floe_file: str = _f("", "-", "file: GeoJSON, shapefile or GeoPackage of floe polygons "
+                        "(docs/geo.md)", empty_ok=True)
+    floe_crs: str = _f("", "-", "file: CRS of floe_file's coordinates; empty: the file's "
+                       "(GeoJSON without one: lon/lat, RFC 7946); model: model-plane metres",
+                       empty_ok=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
     periodic: tuple[str, ...] = _f((), "-", "periodic axes: a floe leaving the basin across "
                                    "x = Lx comes back at x = 0 (and y), contacts and bonds "
                                    "act across the seam; no wall on a periodic side",
                                    choices=("x", "y"))
+    wall_velocity_left: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
+                                                 "left wall (docs/model.md §4, Moving walls)")
+    wall_velocity_right: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of "
+                                                  "the right wall")
+    wall_velocity_bottom: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of "
+                                                   "the bottom wall")
+    wall_velocity_top: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
+                                                "top wall")
+
+    def wall_velocities(self) -> dict[str, tuple[float, float]]:
+        """(u, v) (m/s) of every side with a moving wall."""
+        out = {}
+        for side in ("left", "right", "bottom", "top"):
+            vel = tuple(float(c) for c in getattr(self, f"wall_velocity_{side}"))
+            if vel != (0.0, 0.0):
+                out[side] = vel
+        return out
+
+
+@dataclass(frozen=True)
+class Land:
+    """Coastlines and islands: immovable land polygons read from a file (docs/geo.md)."""
+
+    path: str = _f("", "-", "GeoJSON, shapefile or GeoPackage of land polygons; empty: no "
+                   "land", empty_ok=True)
+    crs: str = _f("", "-", "CRS of the land file's coordinates; empty: the file's (GeoJSON "
+                  "without one: lon/lat, RFC 7946); model: model-plane metres", empty_ok=True)
+    max_piece_size: float = _pos(5000.0, "m", "largest bounding radius of a convex land piece "
+                                 "(pdem.land)")
 
 
 @dataclass(frozen=True)
@@ -204,10 +239,11 @@ class Time:
     fault_overlap_fraction: float = _pos(0.5, "1", "stop when two floes overlap over more than "
                                          "this fraction of the smaller floe's area (a floe "
                                          "in a wall: of its own area)")
-    integrator: str = _f("leapfrog", "-", "leapfrog: kick dt(n) (the bits of pdem <= 0.1); "
-                         "verlet: kick (dt(n-1) + dt(n))/2 and the approach bound held "
-                         "through a contact, second order for a varying step "
-                         "(docs/model.md §5)", choices=("leapfrog", "verlet"))
+    integrator: str = _f("verlet", "-", "verlet: kick (dt(n-1) + dt(n))/2 and the approach "
+                         "bound held through a contact, second order for a varying step, "
+                         "elastic contacts conserve energy to 1e-4 at the default step; "
+                         "leapfrog: kick dt(n) (the bits of pdem <= 0.1; the field presets "
+                         "keep it) (docs/model.md §5)", choices=("leapfrog", "verlet"))
     allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
                                  "n_unstable_steps) when a fixed time.dt exceeds the "
                                  "stability bound of the contacts or bonds; false: stop")
@@ -259,6 +295,7 @@ class Config:
     current: Flow = field(default_factory=Flow, metadata=_md("ocean current field"))
     geo: Geo = field(default_factory=Geo, metadata=_md("geographic placement and start date"))
     domain: Domain = field(default_factory=Domain, metadata=_md("basin and floe field"))
+    land: Land = field(default_factory=Land, metadata=_md("coastlines and islands"))
     time: Time = field(default_factory=Time, metadata=_md("time stepping"))
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
@@ -287,6 +324,12 @@ def _collision():
 #: (docs/model.md §2, contact.elastic), and the presets keep their bits.
 FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4, elastic="energy")
 
+#: The field presets keep the integrator they were calibrated with (and their bits):
+#: their statistics agree within the ensembles' standard errors with either
+#: integrator (docs/model.md §5, "The field check"); `--set time.integrator=verlet`
+#: runs them with the second-order varying step.
+FIELD_TIME = dict(integrator="leapfrog")
+
 
 #: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the
 #: start under a 5 m/s wind, so the ridging pressure k_r h (1 kPa for 1 m ice) must lie
@@ -298,7 +341,7 @@ def _ridging():
     return Config(name="ridging", contact=Contact(**RIDGING_CONTACT),
                   wind=Flow(kind="uniform", speed=5.0, direction_deg=270.0),
                   domain=Domain(shrink=0.0),
-                  time=Time(t_end=14000.0), output=Output(path="output/ridging.h5"))
+                  time=Time(t_end=14000.0, **FIELD_TIME), output=Output(path="output/ridging.h5"))
 
 
 def _shear():
@@ -308,7 +351,7 @@ def _shear():
                   domain=Domain(walls=("left", "right")),
                   # half the stability limit: the statistics are those of 0.1-0.2
                   # (docs/model.md §5), at 2-4 times fewer steps
-                  time=Time(t_end=10000.0, dt_safety=0.5),
+                  time=Time(t_end=10000.0, dt_safety=0.5, **FIELD_TIME),
                   output=Output(path="output/shear.h5"))
 
 
@@ -322,7 +365,7 @@ def _reanalysis():
                                 shrink=0.5, walls=()),
                   drag=Drag(coriolis=True, latitude_deg=78.0),
                   time=Time(t_end=21600.0, dt_max=5.0, output_interval=3600.0,
-                            diagnostics_interval=600.0),
+                            diagnostics_interval=600.0, **FIELD_TIME),
                   output=Output(path="output/reanalysis.h5", snapshot_interval=3600.0))
 
 
@@ -539,8 +582,41 @@ def _cross_checks(cfg, source):
                 f"side: a periodic side has no wall; drop {', '.join(on)} from domain.walls "
                 f"or {axis} from domain.periodic", key="domain.walls", value=d.walls,
                 source=source)
+    for side, (wu, wv) in d.wall_velocities().items():
+        if side not in d.walls:
+            fail("domain", f"wall_velocity_{side}", f"(0, 0): there is no {side} wall "
+                 f"(domain.walls = {list(d.walls)})")
+        if not (math.isfinite(wu) and math.isfinite(wv)):
+            fail("domain", f"wall_velocity_{side}", "finite")
+    vel = d.wall_velocities()
+    for lo, hi, axis, length in (("left", "right", 0, lx), ("bottom", "top", 1, ly)):
+        if lo in d.walls and hi in d.walls:
+            closing = vel.get(lo, (0.0, 0.0))[axis] - vel.get(hi, (0.0, 0.0))[axis]
+            if closing * cfg.time.t_end >= length:
+                fail("domain", f"wall_velocity_{hi if hi in vel else lo}",
+                     f"walls that stay apart until time.t_end = {_num(cfg.time.t_end)} s "
+                     f"(the {lo} and {hi} walls close at {_num(closing)} m/s over "
+                     f"{_num(length)} m)")
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
+    for sec, name in (("domain", "floe_crs"), ("land", "crs")):
+        spec = getattr(getattr(cfg, sec), name)
+        if spec and spec != "model":
+            from pyproj import CRS
+            from pyproj.exceptions import CRSError
+
+            try:
+                CRS.from_user_input(spec)
+            except (CRSError, TypeError, ValueError):  # ValueError: UnicodeEncodeError
+                fail(sec, name, 'empty, "model" or a CRS pyproj knows (e.g. "EPSG:4326")')
+    if d.layout == "file" and not d.floe_file:
+        fail("domain", "floe_file", 'non-empty when domain.layout = "file"')
+    if d.layout == "file" and c.allowed_overlap is not None and c.design_floe_size is None:
+        raise ConfigError(f'{source}: contact.allowed_overlap = {_show(c.allowed_overlap)} '
+                          f'with domain.layout = "file" needs contact.design_floe_size (m, '
+                          f'the typical floe size of the stiffness rule; the domain does '
+                          f'not give one for floes from a file)',
+                          key="contact.design_floe_size", value=None, source=source)
     for sec in ("wind", "current"):
         if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
             fail(sec, "path", f'non-empty when {sec}.kind = "file"')
@@ -552,6 +628,9 @@ def _cross_checks(cfg, source):
         fail("geo", "start_date", "an ISO 8601 date and time, e.g. 2024-03-01T00:00:00")
     if not -90.0 <= cfg.geo.origin_lonlat[1] <= 90.0:
         fail("geo", "origin_lonlat", "latitude in [-90, 90]")
+    if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
+        fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
+             'and a floe is not cut against land)')
 
 # --------------------------------------------------------------------- dict and TOML
 

@@ -18,6 +18,7 @@ import numpy as np
 from pdem.kernels.exactsum import new_partials, weighted_square, weighted_squares
 from pdem.mechanics import ContactMechanics
 from pdem.ridging import volume_sums
+from pdem.walls import SIDES
 
 if TYPE_CHECKING:
     from pdem.simulation import Simulation
@@ -32,6 +33,7 @@ UNITS = {
     "kinetic_energy_rotational": "J",
     "n_contacts": "1",
     "n_wall_contacts": "1",
+    "n_land_contacts": "1",
     "n_ridges": "1",
     "n_yielding": "1",
     "normal_force": "N",
@@ -51,6 +53,11 @@ UNITS = {
     "ridged_overlap_volume": "m3",
 }
 
+#: The force the floes exert on the wall of each side (N, x and y; 0 where there is
+#: no wall), pdem.mechanics.ContactMechanics.wall_partials.
+WALL_FORCES = tuple(f"wall_force_{c}_{side}" for side in SIDES for c in ("x", "y"))
+UNITS.update(dict.fromkeys(WALL_FORCES, "N"))
+
 
 #: Units of the per-snapshot ridge table (pdem.mechanics.ContactMechanics.ridges).
 RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": "1",
@@ -59,7 +66,7 @@ RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": 
 
 #: The float sums of the record, in the row order of exact_sums.
 SUMS = ("kinetic_energy_translational", "kinetic_energy_rotational", *ContactMechanics.SUMS,
-        "bond_energy", "ice_volume", "ridged_overlap_volume")
+        "bond_energy", "ice_volume", "ridged_overlap_volume", *WALL_FORCES)
 
 _NO_MASK = np.zeros(0, dtype=np.int8)
 
@@ -82,13 +89,15 @@ def sum_over_ranks(p: np.ndarray, cnt: np.ndarray, comm=None) -> list[float]:
 
 
 def exact_sums(sim: Simulation) -> dict[str, float]:
-    """The float sums of the record (SUMS: J, J, N, N, N, W, m, J) over every rank."""
+    """The float sums of the record (SUMS: J, J, N, N, N, W, m, J, m3, m3, N...) over
+    every rank."""
     p, cnt = new_partials(len(SUMS))
     _kinetic_partials(sim.owned_floes, p, cnt)
     sim.mechanics.partials(p, cnt, 2)
     if sim.bonds is not None:
         sim.bonds.partials(p, cnt, SUMS.index("bond_energy"))
     volume_sums(sim, p, cnt, SUMS.index("ice_volume"))
+    sim.mechanics.wall_partials(p, cnt, SUMS.index(WALL_FORCES[0]))
     return dict(zip(SUMS, sum_over_ranks(p, cnt, sim.comm), strict=True))
 
 
@@ -144,7 +153,10 @@ def record(sim: Simulation) -> dict[str, float | int]:
     st = sim.contact_stats
     bs = sim.bond_stats
     sums = exact_sums(sim)
+    land = getattr(sim, "land", None) is not None
     counts = [st.n_contacts, st.n_wall_contacts, st.n_ridges, st.n_yielding, bs.n_bonds]
+    if land:
+        counts.append(st.n_land_contacts)
     counts = sim.reduce_sum(counts)
     ratio = bs.max_stress_ratio
     if sim.comm is not None and sim.comm.Get_size() > 1:
@@ -155,7 +167,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
     n_leads, lead_length = (lead_statistics(sim.bonds.network, ids) if sim.bonds is not None
                             else (0, 0.0))
     n_segments = lead_segments(sim.bonds.network, ids) if sim.bonds is not None else 0
-    return {
+    rec = {
         "time": sim.time,
         "step": sim.iteration,
         "dt": sim.dt,
@@ -187,4 +199,8 @@ def record(sim: Simulation) -> dict[str, float | int]:
         # first the floes' mass over rho_i at every step (pdem.ridging)
         "ice_volume": sums["ice_volume"],
         "ridged_overlap_volume": sums["ridged_overlap_volume"],
+        **{k: sums[k] for k in WALL_FORCES},
     }
+    if land:  # only in a run with land: the records of other runs keep their names
+        rec["n_land_contacts"] = int(counts[5])
+    return rec

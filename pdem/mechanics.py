@@ -3,7 +3,8 @@
 Pipeline per step (kernels in pdem.kernels, no physics here beyond the order):
 world vertices → broad phase → orient pairs by global id → GJK + clipping →
 keep overlapping pairs → carry pair state by key → force law → the same for
-walls → per-floe sums in partner-id order.
+walls → the same for land (pdem.landcontact, when given) → per-floe sums in
+partner-id order.
 """
 
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ from pdem.kernels.forces import (
     contact_partials,
     plane_strain_modulus,
     summarize,
+    wall_force_partials,
 )
 from pdem.kernels.pairtable import (
     compact_contacts,
@@ -36,6 +38,8 @@ from pdem.kernels.pairtable import (
 )
 from pdem.kernels.periodic import compact_shifts
 from pdem.kernels.polygon import csr_to_world
+from pdem.land import COMPONENTS, LAND_KEY, Land
+from pdem.landcontact import LandContacts
 from pdem.pairs import DSX, DSY, ONSET, VP, VRC, ContactTable
 from pdem.periodic import PeriodicPairs, periods, wrap
 from pdem.stiffness import resolve as resolve_stiffness
@@ -50,6 +54,7 @@ class ContactStats:
 
     n_contacts: int = 0
     n_wall_contacts: int = 0
+    n_land_contacts: int = 0
     n_ridges: int = 0
     n_yielding: int = 0
     dt_critical: float = np.inf
@@ -58,9 +63,10 @@ class ContactStats:
 
 
 class ContactMechanics:
-    """Floe–floe and floe–wall contacts with persistent state (paper §2.2–2.3)."""
+    """Floe–floe, floe–wall and floe–land contacts with persistent state (paper
+    §2.2–2.3). land: the pieces this rank holds (pdem.land.Land.select; None: no land)."""
 
-    def __init__(self, config: Config, walls: Walls) -> None:
+    def __init__(self, config: Config, walls: Walls, land: Land | None = None) -> None:
         config = resolve_stiffness(config)  # contact.allowed_overlap: the field rule
         c = config.contact
         # time.integrator = verlet: pairs in contact hold their closing speed in the
@@ -85,6 +91,11 @@ class ContactMechanics:
         self.buf = Workspace()
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
+        self.land = None if land is None else LandContacts(land)
+
+    def set_land(self, land: Land) -> None:
+        """Hold these land pieces from now on (after a re-cut of the basin)."""
+        self.land.set_land(land)
 
     def forces(self, floes: FloeSet, dt: float, fx: np.ndarray, fy: np.ndarray,
                mz: np.ndarray, owned: np.ndarray | None = None,
@@ -147,34 +158,52 @@ class ContactMechanics:
         nwc = 0
         wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
         wcnt = self.buf.get("wcnt", max(nf * wl.n, 1), dtype=np.int64)
+        ww = self.buf.get("ww", max(nf * wl.n, 1), dtype=np.int64)
         if wl.n:
-            ww = self.buf.get("ww", nf * wl.n, dtype=np.int64)
             nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
                                   wf, ww)
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
-                          wl.nx, wl.ny, wf, ww, nwc, wgeom, wcnt)
+                          wl.nx, wl.ny, wl.u, wl.v, wf, ww, nwc, wgeom, wcnt)
             self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._table(
                 "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
-                                      self.wib, f, fx, fy, mz, wstats, owned)
+                                      self.wib, f, fx, fy, mz, wstats, owned, self.wgb)
             stats.n_wall_contacts = wstats.counted
             for name in ("n_ridges", "n_yielding"):
                 setattr(stats, name, getattr(stats, name) + getattr(wstats, name))
             stats.dt_critical = min(stats.dt_critical, wstats.dt_critical)
+        if self.land is not None:
+            self.land.forces(self, f, verts, owned, fx, fy, mz, stats)
         stats.dt_contacts = stats.dt_critical
         k_ne, _k_np, k_r, _eta, m, _mu, kappa, k_s, ridging, ell, law, modulus = self.params
         # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
         # contact rows and table rows are the touching candidates in candidate order.
         wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
-        dt_app = approach_time_step(pi, pj, npair, wf, nwc, cnt, wcnt, self.force, wforce,
+        dt_app = approach_time_step(pi, pj, npair, wf, ww, nwc, wl.u, wl.v, cnt, wcnt,
+                                    self.force, wforce,
                                     self.pairs.state[:, ONSET], wtable.state[:, ONSET],
                                     self.hold, f.h,
                                     f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
                                     m, kappa, k_s, ridging, ell, law, modulus,
                                     float(reach_dt))
         stats.dt_critical = min(stats.dt_critical, dt_app)
+        lc = self.land
+        if lc is not None and lc.na:  # floes near land, as the walls' part of the bound
+            af, at = lc.approach
+            # land does not move: every floe near it takes partner 0 of a still "wall"
+            lw = self.buf.get("land_ww", lc.na, dtype=np.int64)
+            lw[:] = 0
+            still = self.buf.get("land_still", 1)
+            still[:] = 0.0
+            dt_land = approach_time_step(pi, pj, 0, af, lw, lc.na, still, still, cnt, at,
+                                         self.force, lc.force,
+                                         self.pairs.state[:, ONSET], lc.pairs.state[:, ONSET],
+                                         self.hold, f.h, f.mass, f.inertia, f.radius, f.u, f.v,
+                                         f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell, law,
+                                         modulus, float(reach_dt))
+            stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
 
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
@@ -189,15 +218,22 @@ class ContactMechanics:
         table.update(ga, gb, n)
         return n, cgeom, ia, ib, gb
 
-    def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned):
+    def _apply(self, tag, table, n, geom, ia, ib, f, fx, fy, mz, stats, owned, wall=None):
+        """Forces of the n contacts of table (wall: the wall index of each row, for
+        floe–wall contacts, whose walls may move)."""
         out = self.buf.get(tag + "force", n, cols=NFCOL)
+        fixed_u = self.buf.get(tag + "fixed_u", max(n, 1))
+        fixed_v = self.buf.get(tag + "fixed_v", max(n, 1))
+        if wall is not None:
+            np.take(self.walls.u, wall[:n], out=fixed_u[:n])
+            np.take(self.walls.v, wall[:n], out=fixed_v[:n])
         st = table.state
         k_ne, k_np, k_r, eta, m, mu, kappa, k_s, ridging, ell, law, modulus = self.params
         shx, shy = (self.shx, self.shy) if tag == "p" else (None, None)
         contact_forces(geom, n, ia, ib, f.x, f.y, f.u, f.v, f.omega, f.mass, f.inertia,
                        st[:, VP], st[:, DSX], st[:, DSY], st[:, VRC], k_ne, k_np, k_r, eta, m,
                        mu, kappa, k_s, ridging, ell, law, modulus, *self._steps,
-                       self.yield_weight, out, shx, shy)
+                       self.yield_weight, fixed_u, fixed_v, out, shx, shy)
         nfl = f.n
         count = self.buf.get("count", nfl, dtype=np.int64)
         start = self.buf.get("start", nfl + 1, dtype=np.int64)
@@ -209,9 +245,9 @@ class ContactMechanics:
         return out
 
     def stiffest(self, gid: np.ndarray) -> tuple[int, int, float]:
-        """(gid A, gid B or -1 - wall index, critical step s) of the contact of the last
-        step with the smallest critical step ((-1, -1, inf) without contacts); gid: the
-        global ids of the floes the step was computed on."""
+        """(gid A, gid B or -1 - wall index or LAND_KEY - land body, critical step s) of
+        the contact of the last step with the smallest critical step ((-1, -1, inf)
+        without contacts); gid: the global ids of the floes the step was computed on."""
         best = (-1, -1, np.inf)
         if self.n:
             k = int(np.argmin(self.force[: self.n, DTC]))
@@ -221,6 +257,11 @@ class ContactMechanics:
             if self.wforce[k, DTC] < best[2]:
                 best = (int(gid[self.wia[k]]), -1 - int(self.wgb[k]),
                         float(self.wforce[k, DTC]))
+        lc = self.land
+        if lc is not None and lc.n:
+            k = int(np.argmin(lc.force[: lc.n, DTC]))
+            if lc.force[k, DTC] < best[2]:
+                best = (int(gid[lc.ia[k]]), lc.partner(k), float(lc.force[k, DTC]))
         return best
 
     #: The sums of partials(), in row order (units N, N, N, W, m).
@@ -229,8 +270,8 @@ class ContactMechanics:
 
     def partials(self, p: np.ndarray, cnt: np.ndarray, q0: int = 0) -> None:
         """Add the last step's contact sums (SUMS: ΣF_n, ΣF_ve, ΣF_rg in N, the contact
-        power in W, the ridge length Σ L_r in m; floe–floe and floe–wall contacts whose
-        floe A this rank owns) as exact expansions to rows q0.. of p
+        power in W, the ridge length Σ L_r in m; floe–floe, floe–wall and floe–land
+        contacts whose floe A this rank owns) as exact expansions to rows q0.. of p
         (pdem.kernels.exactsum), so their global sum is independent of the ranks."""
         rows = p[q0:q0 + len(self.SUMS)]
         counts = cnt[q0:q0 + len(self.SUMS)]
@@ -240,17 +281,32 @@ class ContactMechanics:
         if self.nw:
             contact_partials(self.wforce, self.wgeom, self.nw,
                              self.wia, self._owned, rows, counts)
+        lc = self.land
+        if lc is not None and lc.n:
+            contact_partials(lc.force, lc.geom, lc.n, lc.ia, self._owned, rows, counts)
+
+    def wall_partials(self, p: np.ndarray, cnt: np.ndarray, q0: int = 0) -> None:
+        """Add the force the floes exert on each wall in the last step (N; x and y per
+        side of pdem.walls.SIDES, rows q0.. q0 + 7; floe A owned) as exact expansions,
+        so that the global sums do not depend on the ranks."""
+        if self.nw:
+            wall_force_partials(self.wforce, self.nw, self.wia, self.wgb, self.walls.slot(),
+                                self._owned, p, cnt, q0)
 
     def ridges(self, gid: np.ndarray, owned: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """This step's ridges (contacts with a ridged volume, floe A owned), paper §3.2:
         position (m), unit normal, length L_r = |S_n|/h and width W_r = V_c/(h L_r) (m),
-        the floe pair (gid_b = -1 - wall index for a wall)."""
+        the floe pair (gid_b = -1 - wall index for a wall, LAND_KEY - body for land)."""
         parts = []
+        lc = self.land
         for n, geom, ia, ib, force, wall in (
                 (self.n, getattr(self, "geom", None), getattr(self, "ia", None),
                  getattr(self, "ib", None), getattr(self, "force", None), False),
                 (self.nw, getattr(self, "wgeom", None), getattr(self, "wia", None),
-                 getattr(self, "wgb", None), getattr(self, "wforce", None), True)):
+                 getattr(self, "wgb", None), getattr(self, "wforce", None), True),
+                (lc.n if lc is not None else 0, getattr(lc, "geom", None),
+                 getattr(lc, "ia", None), getattr(lc, "kb", None), getattr(lc, "force", None),
+                 "land")):
             if not n:
                 continue
             g = geom[:n]
@@ -261,7 +317,10 @@ class ContactMechanics:
             g = g[m]
             s = np.hypot(g[:, SX], g[:, SY])
             h = g[:, VOL] / g[:, AREA]
-            gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
+            if wall == "land":
+                gb = LAND_KEY - ib[:n][m] // COMPONENTS
+            else:
+                gb = (-1 - ib[:n][m]) if wall else gid[ib[:n][m]]
             cx, cy = g[:, CPX], g[:, CPY]
             if self.periodic is not None:  # the ridge where it is in the basin
                 cx, cy = wrap(cx, self.periodic.lx), wrap(cy, self.periodic.ly)
