@@ -6,6 +6,7 @@ from pdem.config import Config
 from pdem.floes import FloeSet
 from pdem.geometry import field_from_polygons, voronoi_field
 from pdem.land import Land
+from pdem.periodic import periodic_land, periods
 from pdem.walls import Walls, box
 
 
@@ -105,10 +106,13 @@ def land_polygons(cfg: Config) -> tuple[list, dict]:
 
 def land_from_config(cfg: Config) -> tuple[Land | None, list, dict]:
     """(pdem.land.Land of land.path in pieces of land.max_piece_size, its polygons, the
-    reader's report); (None, [], {}) without land.path."""
+    reader's report); (None, [], {}) without land.path. Along a periodic axis
+    (domain.periodic) the land is continued across the seam (pdem.periodic.
+    periodic_land), and so are the polygons returned."""
     if not cfg.land.path:
         return None, [], {}
     polygons, report = land_polygons(cfg)
+    polygons = periodic_land(polygons, periods(cfg))
     land = Land.from_polygons(polygons, cfg.land.max_piece_size, source=cfg.land.path)
     return land, polygons, report
 

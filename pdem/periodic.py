@@ -30,7 +30,7 @@ from pdem.kernels.periodic import (
 )
 from pdem.workspace import Workspace
 
-__all__ = ["PeriodicPairs", "check_length", "periods", "wrap", "wrap_floes"]
+__all__ = ["PeriodicPairs", "check_length", "periodic_land", "periods", "wrap", "wrap_floes"]
 
 
 def periods(cfg: Config) -> tuple[float, float]:
@@ -56,6 +56,31 @@ def wrap(v: np.ndarray, length: float) -> np.ndarray:
     if length:
         wrap_into(v, v.size, float(length))
     return v
+
+
+def periodic_land(polygons: list, lengths: tuple[float, float]) -> list:
+    """The land polygons of a basin (shapely, model plane, m; clipped to it) continued
+    across its periodic sides: the union of the land and its copies one period away
+    along each periodic axis ((Lx, Ly) m, 0: not periodic), cut to a quarter period
+    beyond each periodic side, one polygon per connected body. Land cut by a seam is
+    one body again, so a floe on the seam meets one coast (no joint there), and a
+    floe near a side meets the land across the seam (a floe's bounding radius is
+    below a quarter period, check_length)."""
+    import shapely
+    from shapely.affinity import translate
+
+    lx, ly = (float(v) for v in lengths)
+    if not polygons or not (lx or ly):
+        return list(polygons)
+    land = shapely.union_all(list(polygons))
+    copies = [translate(land, sx * lx, sy * ly)
+              for sx in ((-1, 0, 1) if lx else (0,)) for sy in ((-1, 0, 1) if ly else (0,))]
+    whole = shapely.union_all(copies)
+    x0, y0, x1, y1 = land.bounds
+    box = shapely.box(-0.25 * lx if lx else x0, -0.25 * ly if ly else y0,
+                      1.25 * lx if lx else x1, 1.25 * ly if ly else y1)
+    return [g for g in shapely.get_parts(shapely.intersection(whole, box))
+            if g.geom_type == "Polygon" and g.area > 0.0]
 
 
 def check_length(cfg: Config, r_max: float) -> None:

@@ -481,3 +481,81 @@ def test_a_periodic_run_writes_wrapped_positions_and_restarts_bit_for_bit(tmp_pa
     a, b = pdem.open_output(ref), pdem.open_output(out)
     for k in STATE:
         np.testing.assert_array_equal(a[k].values, b[k].values, err_msg=k)
+
+
+# ---- land across the seam --------------------------------------------------------------------
+def _island_case(offset, *, periodic=True):
+    """A 30 m x 40 m island centred at x = offset (m) of a 300 m basin periodic in x,
+    clipped to the basin (at offset 0 it is cut by the seam into two halves), and five
+    floes around it, pressed into it (two across the seam at offset 0)."""
+    import shapely
+
+    from pdem.geometry import field_from_polygons
+    from pdem.land import Land
+    from pdem.periodic import periodic_land
+
+    lx, ly = 300.0, 200.0
+    island = shapely.box(offset - 15.0, 80.0, offset + 15.0, 120.0)
+    basin = shapely.box(0.0, 0.0, lx, ly)
+    cut = [shapely.intersection(shapely.affinity.translate(island, s * lx, 0.0), basin)
+           for s in (-1, 0, 1)]
+    polygons = [g for g in cut if g.area > 0]
+    if periodic:
+        polygons = periodic_land(polygons, (lx, 0.0))
+    land = Land.from_polygons(polygons, 10.0)
+    ang = np.linspace(0.0, 2 * np.pi, 7)[:-1]
+    hexagon = np.stack([np.cos(ang), np.sin(ang)], axis=1) * 12.0
+    centres = [(0.0, 71.0), (-5.0, 129.0), (-26.0, 100.0), (26.5, 95.0), (19.5, 129.5)]
+    field = field_from_polygons([hexagon + np.array([cx + offset, cy]) for cx, cy in centres])
+    floes = FloeSet.from_field(field)
+    rng = np.random.default_rng(1)
+    floes.u[:] = rng.normal(0.0, 0.2, floes.n)
+    floes.v[:] = rng.normal(0.0, 0.2, floes.n)
+    return floes, land, (lx, ly)
+
+
+def test_land_cut_by_the_seam_acts_as_one_coast():
+    """An island cut in two by the seam is one body again (pdem.periodic.periodic_land):
+    the floes pressed into it from both sides of the seam feel the forces they feel
+    against the same island in the middle of the basin, to 1e-12; without the
+    continuation a floe across the seam misses the half beyond it."""
+    cfg = periodic_cfg((300.0, 200.0), "x", "drag.enabled=false", "domain.walls=[]")
+    out = []
+    for offset, periodic in ((0.0, True), (150.0, True), (0.0, False)):
+        floes, land, _ = _island_case(offset, periodic=periodic)
+        wrap_floes(floes, periods(cfg))
+        sim = Simulation(floes, cfg, land=land)
+        fx, fy, mz, stats, _ = sim._forces(1e-3)
+        out.append((fx.copy(), fy.copy(), mz.copy(), stats))
+    seam, middle, cut = out
+    assert seam[3].n_land_contacts == middle[3].n_land_contacts == 5
+    for k in range(3):
+        scale = np.abs(middle[k]).max()
+        np.testing.assert_allclose(seam[k], middle[k], rtol=0, atol=1e-12 * scale)
+    assert np.abs(cut[1] - middle[1]).max() > 0.1 * np.abs(middle[1]).max()
+
+
+@pytest.mark.mpi
+def test_floes_on_land_across_the_seam_are_bitwise_the_one_rank_run(comm):
+    """The island cut by the seam, five floes pressed into it, on 1 and P ranks (slabs
+    along x: the land is held by each rank near its region, across the seam too)."""
+    cfg = periodic_cfg((300.0, 200.0), "x", "drag.enabled=false", "domain.walls=[]",
+                       "parallel.debug=true")
+    floes, land, (lx, ly) = _island_case(0.0)
+    wrap_floes(floes, periods(cfg))
+    reference = Simulation(floes.copy(), cfg, land=land, comm=MPI.COMM_SELF)
+    halo = 2.0 * floes.radius.max() + cfg.parallel.halo_skin
+    size = comm.Get_size()
+    dec = Decomposition.uniform((0.0, 0.0, lx, ly), (size, 1), periodic=(True, False))
+    exchange = FloeExchange(comm, dec, halo, n_total=floes.n)
+    sim = Simulation(exchange.scatter_initial(floes), cfg, land=land, comm=comm,
+                     exchange=exchange)
+    for _ in range(150):
+        reference.step()
+        sim.step()
+    idx = np.searchsorted(reference.floes.gid, sim.floes.gid)
+    for name in STATE:
+        np.testing.assert_array_equal(getattr(sim.floes, name),
+                                      getattr(reference.floes, name)[idx], err_msg=name)
+    d_par, d_ref = sim.diagnostics(), reference.diagnostics()
+    assert d_par == d_ref and d_ref["n_land_contacts"] > 0
