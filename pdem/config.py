@@ -189,6 +189,10 @@ class Domain:
                        empty_ok=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
+    periodic: tuple[str, ...] = _f((), "-", "periodic axes: a floe leaving the basin across "
+                                   "x = Lx comes back at x = 0 (and y), contacts and bonds "
+                                   "act across the seam; no wall on a periodic side",
+                                   choices=("x", "y"))
     wall_velocity_left: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
                                                  "left wall (docs/model.md §4, Moving walls)")
     wall_velocity_right: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of "
@@ -569,6 +573,15 @@ def _cross_checks(cfg, source):
             fail("domain", "n_floes", '2 when domain.layout = "two_squares"')
         if 2 * d.floe_size > lx or d.floe_size > ly:
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
+    for axis, sides in (("x", ("left", "right")), ("y", ("bottom", "top"))):
+        on = [w for w in d.walls if w in sides]
+        if axis in d.periodic and on:
+            raise ConfigError(
+                f"{source}: domain.periodic = {_show(d.periodic)} makes {axis} periodic, but "
+                f"domain.walls = {_show(d.walls)} puts a wall on its {' and '.join(on)} "
+                f"side: a periodic side has no wall; drop {', '.join(on)} from domain.walls "
+                f"or {axis} from domain.periodic", key="domain.walls", value=d.walls,
+                source=source)
     for side, (wu, wv) in d.wall_velocities().items():
         if side not in d.walls:
             fail("domain", f"wall_velocity_{side}", f"(0, 0): there is no {side} wall "
