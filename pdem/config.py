@@ -383,15 +383,42 @@ def _reanalysis_soft():
                    output=replace(base.output, path="output/reanalysis_soft.h5"))
 
 
+#: The channel of Subzero.jl's tutorial (drivers/channel.py, docs/model.md, "The channel"): its
+#: 200 km x 100 km basin, periodic in x with walls in y, its two triangular islands
+#: (land/channel_islands.geojson, model-plane metres), its 5 m/s wind along the
+#: channel and a 0.35 m/s current (Subzero's largest speed; pdem's shear: -0.35 m/s at
+#: the lower wall to +0.35 m/s at the upper one), steps of at most Subzero's 10 s
+#: through the field stiffness rule (typical floes closing at 0.5 m/s stop within 1 %
+#: of their size), 3.5 days (Subzero's 30,000 steps of 10 s). The driver cuts the
+#: Voronoi cells back from the islands (pdem refuses initial floes on land).
+CHANNEL_CONTACT = FIELD_CONTACT | dict(allowed_overlap=0.01, design_speed=0.5)
+
+
+def _channel():
+    n, shrink, size = 300, 0.3, (200e3, 100e3)
+    return Config(name="channel", contact=Contact(**CHANNEL_CONTACT),
+                  wind=Flow(kind="uniform", speed=5.0, direction_deg=0.0),
+                  current=Flow(kind="shear", speed=0.35, direction_deg=0.0),
+                  domain=Domain(size=size, n_floes=n, shrink=shrink,
+                                mean_floe_area=size[0] * size[1] * (1 - shrink) ** 2 / n,
+                                walls=("bottom", "top"), periodic=("x",)),
+                  land=Land(path="land/channel_islands.geojson", crs="model"),
+                  time=Time(t_end=300000.0, dt_max=10.0, output_interval=21600.0,
+                            diagnostics_interval=600.0),
+                  output=Output(path="output/channel.h5", snapshot_interval=3600.0))
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
-            "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft}
+            "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft,
+            "channel": _channel}
 PRESETS = tuple(_PRESETS)
 
 
 def preset(name: str, source: str = "preset") -> Config:
     """The named experiment: ``collision`` (3.1), ``ridging`` (3.2), ``shear`` (3.3),
-    ``reanalysis`` (gridded forcing) and ``reanalysis_soft`` (the same with the field
-    stiffness rule, steps of seconds)."""
+    ``reanalysis`` (gridded forcing), ``reanalysis_soft`` (the same with the field
+    stiffness rule, steps of seconds) and ``channel`` (Subzero.jl's tutorial channel,
+    drivers/channel.py)."""
     if not isinstance(name, str) or name not in _PRESETS:
         close = difflib.get_close_matches(str(name), PRESETS, n=1)
         hint = f"did you mean {close[0]!r}? " if close else ""

@@ -132,3 +132,76 @@ def test_bond_stress_driver_reports_the_need_of_an_intact_cover(tmp_path, capsys
             values = [float(v) for v in line.split()[-5:]]
             assert all(0.0 <= v <= 1.0 for v in values)
             assert values == sorted(values, reverse=True)
+
+
+def test_the_channel_floes_are_convex_clear_of_the_islands_and_cut_along_them():
+    """drivers/channel.py's field: the preset's Voronoi cells, those on an island cut
+    back along one island side (convex, outside the island, shrink D / 2 from it)."""
+    import shapely
+
+    from pdem import config
+    from pdem.cases import land_polygons
+
+    channel = load_driver("channel")
+    cfg = channel.resolve_land(config.preset("channel"))
+    polys, thickness = channel.channel_floes(cfg)
+    floes = [shapely.Polygon(p) for p in polys]
+    islands = shapely.union_all(land_polygons(cfg)[0])
+    d = cfg.domain
+    spacing = np.sqrt(d.size[0] * d.size[1] / d.n_floes)
+    gap = 0.5 * d.shrink * spacing
+    assert all(f.is_valid and f.exterior.is_ccw for f in floes)
+    assert all(abs(f.convex_hull.area - f.area) <= 1e-9 * f.area for f in floes)
+    assert max(shapely.intersection(f, islands).area for f in floes) == 0.0
+    distance = np.array([islands.distance(f) for f in floes])
+    cut = np.isclose(distance, gap, rtol=1e-6)
+    assert 5 <= cut.sum() < 0.2 * len(floes)  # floes along the coasts, at the gap
+    assert distance.min() >= gap * (1 - 1e-6)
+    assert d.n_floes - 20 < len(floes) < d.n_floes  # a few cells on the islands dropped
+    ocean = d.size[0] * d.size[1] - islands.area
+    assert abs(sum(f.area for f in floes) / ocean - (1 - d.shrink) ** 2) < 0.03
+    h = cfg.ice.thickness
+    assert thickness.min() >= 0.75 * h and thickness.max() <= 1.25 * h
+    assert thickness.std() > 0.1 * h  # spread over the range (uniform: 0.144 h)
+
+
+@pytest.mark.mpi
+def test_channel_driver_wraps_floes_across_the_seam_onto_the_islands(mpi_tmp_path, comm,
+                                                                      capsys):
+    """Subzero.jl's tutorial channel for an hour, driven harder than the preset so
+    that things happen within 650 steps (a current of 1 m/s at the walls, a 15 m/s
+    wind, floes 400 m apart and from the coast: domain.shrink = 0.1): the driver
+    writes its files, floes cross the seam (their x wraps), floes touch an island,
+    and the run on P ranks has the diagnostics of the one-rank run."""
+    from mpi4py import MPI
+
+    from pdem import cli, config, experiments
+
+    channel = load_driver("channel")
+    out = mpi_tmp_path / "ch.h5"
+    sets = ["current.speed=1.0", "wind.speed=15", "domain.shrink=0.1",
+            "contact.design_speed=1.0", "output.snapshot_interval=250",
+            "time.diagnostics_interval=100"]
+    argv = ["--t-end", "3600", "--output", str(out), "--quiet",
+            *[a for s in sets for a in ("--set", s)]]
+    assert channel.main(argv) == 0
+    comm.Barrier()
+    printed = capsys.readouterr().out
+    for name in ("ch.h5", "ch_channel.png", "ch_floes.geojson"):
+        assert (mpi_tmp_path / name).stat().st_size > 0
+    lx = 200e3
+    x = pdem.open_output(out)["x"].values
+    assert np.all((x >= 0) & (x < lx))  # positions kept wrapped
+    crossed = channel.seam_crossings(x, lx)[-1]
+    assert crossed.sum() >= 1
+    records = cli.records_of(out)
+    assert max(r["n_land_contacts"] for r in records) >= 1
+    if comm.Get_rank() == 0:
+        assert f"{int(np.count_nonzero(crossed))} floes crossed the seam" in printed
+        assert "island contacts (n_land_contacts): at most" in printed
+    # the same case on one rank: the same diagnostics, record by record
+    cfg = config.apply_overrides(config.preset("channel"), [*sets, "time.t_end=3600"])
+    reference = experiments.run(channel.case(cfg, out, write=False), comm=MPI.COMM_SELF)
+    assert len(reference) == len(records)
+    for ref, rec in zip(reference, records, strict=True):
+        assert {k: rec[k] for k in ref} == ref
