@@ -20,10 +20,12 @@ Where it departs from the tutorial:
   (about 0.08 m/s of free drift) pushes along +x;
 - the floes fill the whole channel at (1 - shrink)^2 = 49 % (the tutorial: 30 floes,
   its left half at 50 %, its right half empty): 300 Voronoi cells shrunk by 30 %,
-  each cell that overlaps an island cut back along one island side (channel_floes);
+  each cell on or near an island cut back along one island side (channel_floes);
 - pdem's contact law (the field calibration of docs/model.md §7 with the field
   stiffness rule, pdem.stiffness: typical floes closing at 0.5 m/s stop within 1 % of
   their size), no fracture, no Coriolis, pdem's drag (Table 1).
+
+docs/model.md §11 has the default run's numbers.
 
 Writes ``<output>.h5``, the initial floes ``<output>_floes.geojson`` (model-plane
 metres, a ``thickness`` per floe; the run reads them with ``domain.layout = "file"``)
