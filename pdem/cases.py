@@ -1,10 +1,14 @@
 """Initial floe fields of the paper's experiments, built from a configuration."""
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
-from pdem.config import Config
+from pdem.config import Config, ConfigError
 from pdem.floes import FloeSet
-from pdem.geometry import field_from_polygons, voronoi_field
+from pdem.geometry import FloeField, field_from_polygons, voronoi_field
+from pdem.seeding import basin_ocean, lognormal_thickness, ocean_field
 from pdem.walls import Walls, box
 
 
@@ -24,14 +28,70 @@ def two_squares(cfg: Config) -> FloeSet:
     return floes
 
 
-def initial_floes(cfg: Config) -> FloeSet:
-    """The floe field named by domain.layout."""
+def initial_floes(cfg: Config, land: Sequence[Any] | None = None) -> FloeSet:
+    """The floe field named by domain.layout.
+
+    voronoi: with domain.concentration unset and no land, voronoi_field's cover of
+    the basin (n_floes cells, shrink); else pdem.seeding.ocean_field in the ocean,
+    the basin [0, Lx] x [0, Ly] minus ``land`` (shapely polygons in the model
+    plane), at domain.concentration with domain.size_law. The thickness follows
+    ice.thickness_law (floe_thickness)."""
     d = cfg.domain
     if d.layout == "two_squares":
+        if land:
+            raise ConfigError('domain.layout = "two_squares" takes no land',
+                              key="domain.layout", value=d.layout)
         return two_squares(cfg)
-    field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
-                          seed=d.seed, shrink=d.shrink)
+    if d.concentration is None and not land:
+        field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
+                              seed=d.seed, shrink=d.shrink)
+    else:
+        field = seeded_field(cfg, land)
+    if cfg.ice.thickness_law != "constant":
+        p = field.mass_properties()
+        field.thickness = floe_thickness(cfg, p["cx"], p["cy"])
     return FloeSet.from_field(field, density=cfg.ice.rho_i)
+
+
+def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
+    """pdem.seeding.ocean_field in the basin minus ``land`` at domain.concentration:
+    domain.size_law "uniform" with domain.n_floes floes, or "power_law" with
+    domain.fsd_exponent, min_floe_area and max_floe_area (docs/seeding.md)."""
+    d = cfg.domain
+    if d.concentration is None:
+        raise ConfigError("domain.concentration is unset: a basin with land needs it (the "
+                          "ice concentration of the ocean, in (0, 1))",
+                          key="domain.concentration", value=None)
+    lx, ly = d.size
+    bounds = (0.0, 0.0, float(lx), float(ly))
+    ocean = basin_ocean(bounds, land)
+    if d.size_law == "power_law":
+        return ocean_field(ocean, d.concentration, size_law="power_law",
+                           exponent=d.fsd_exponent, min_area=d.min_floe_area,
+                           max_area=d.max_floe_area, seed=d.seed, thickness=cfg.ice.thickness,
+                           bounds=bounds)
+    return ocean_field(ocean, d.concentration, size_law="uniform", n_floes=d.n_floes,
+                       seed=d.seed, thickness=cfg.ice.thickness, bounds=bounds)
+
+
+def floe_thickness(cfg: Config, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Thickness (m) of the floes whose centroids are (x, y) (m) by ice.thickness_law:
+    constant (ice.thickness); lognormal (mean ice.thickness, standard deviation
+    ice.thickness_std, from the seed domain.seed, pdem.seeding.lognormal_thickness);
+    file (ice.thickness_file sampled at the centroids, placed by [geo],
+    pdem.forcing.scalar.sample_scalar; a ForcingError naming the file when it does
+    not cover a floe)."""
+    ice = cfg.ice
+    n = len(x)
+    if ice.thickness_law == "constant":
+        return np.full(n, float(ice.thickness))
+    if ice.thickness_law == "lognormal":
+        return lognormal_thickness(n, ice.thickness, ice.thickness_std, cfg.domain.seed)
+    from pdem.forcing.scalar import sample_scalar
+
+    g = cfg.geo
+    return sample_scalar(ice.thickness_file, ice.thickness_variable, x, y, crs=g.crs,
+                         origin_lonlat=tuple(g.origin_lonlat), start_date=g.start_date)
 
 
 def basin_walls(cfg: Config) -> Walls:

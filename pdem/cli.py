@@ -190,12 +190,13 @@ def input_errors() -> tuple[type[BaseException], ...]:
     """The exceptions that mean bad input met when a run starts (status 2)."""
     from pdem.checkpoint import CheckpointError
     from pdem.forcing import ForcingError
+    from pdem.fsd import SeedingError
     from pdem.memory import MemoryLimitError
     from pdem.parallel.decomposition import DecompositionError
     from pdem.runfiles import OutputBusyError, OutputPathError
 
     return (CheckpointError, ForcingError, ConfigError, DecompositionError, MemoryLimitError,
-            OutputBusyError, OutputPathError, FileExistsError)
+            OutputBusyError, OutputPathError, FileExistsError, SeedingError)
 
 
 def guarded(fn, *, prog: str, comm=None):

@@ -55,6 +55,16 @@ class Ice:
     thickness: float = _pos(1.0, "m", "floe thickness h")
     youngs_modulus: float = _pos(1e9, "Pa", "Young's modulus E")
     poisson_ratio: float = _f(0.3, "1", "Poisson ratio nu", -1.0, 0.5, lo_open=True, hi_open=True)
+    thickness_law: str = _f("constant", "-", "floe thickness: constant (ice.thickness), "
+                            "lognormal (mean ice.thickness, standard deviation "
+                            "thickness_std, seeded by domain.seed) or file (thickness_file "
+                            "at the floe centroids); docs/seeding.md",
+                            choices=("constant", "lognormal", "file"))
+    thickness_std: float = _nonneg(0.0, "m", "lognormal: standard deviation of the thickness")
+    thickness_file: str = _f("", "-", "file: netCDF file of a gridded thickness field (placed "
+                             "by [geo])", empty_ok=True)
+    thickness_variable: str = _f("", "-", "file: its variable; empty: standard_name "
+                                 "sea_ice_thickness or a common name", empty_ok=True)
 
 
 @dataclass(frozen=True)
@@ -183,6 +193,16 @@ class Domain:
                        0.0, 1.0, hi_open=True)
     walls: tuple[str, ...] = _f(("left", "right", "bottom", "top"), "-", "fixed boundaries",
                                choices=("left", "right", "bottom", "top"))
+    concentration: float | None = _f(None, "1", "voronoi: ice concentration (floe area / "
+                                     "ocean area) of a field seeded in the ocean by "
+                                     "pdem.seeding; unset = the plain Voronoi field",
+                                     0.0, 1.0, lo_open=True, hi_open=True)
+    size_law: str = _f("uniform", "-", "with concentration: floe areas of uniform sites "
+                       "(n_floes cells) or a power law", choices=("uniform", "power_law"))
+    fsd_exponent: float = _pos(1.75, "1", "power_law: alpha of n(A) ~ A^-alpha, the number "
+                               "density of floe areas")
+    min_floe_area: float | None = _pos(None, "m^2", "power_law: smallest floe area")
+    max_floe_area: float | None = _pos(None, "m^2", "power_law: largest floe area")
 
 
 @dataclass(frozen=True)
@@ -528,6 +548,7 @@ def _cross_checks(cfg, source):
             fail("domain", "floe_size", f"<= min(Lx / 2, Ly) = {_num(min(lx / 2, ly))}")
     if b.enabled and d.shrink > 0:
         fail("domain", "shrink", "0 when bond.enabled = true (a frozen cover starts closed)")
+    _seeding_checks(cfg, source, fail)
     for sec in ("wind", "current"):
         if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
             fail(sec, "path", f'non-empty when {sec}.kind = "file"')
@@ -539,6 +560,41 @@ def _cross_checks(cfg, source):
         fail("geo", "start_date", "an ISO 8601 date and time, e.g. 2024-03-01T00:00:00")
     if not -90.0 <= cfg.geo.origin_lonlat[1] <= 90.0:
         fail("geo", "origin_lonlat", "latitude in [-90, 90]")
+
+def _seeding_checks(cfg, source, fail):
+    """The rules of the seeded fields and thickness laws (docs/seeding.md)."""
+    d, ice = cfg.domain, cfg.ice
+
+    def need(name, why):
+        if getattr(d, name) is None:
+            md = _fields("domain")[name].metadata
+            raise ConfigError(f"{source}: domain.{name} is unset: it must be set {why} "
+                              f"({md['doc']}, {md['units']})", key=f"domain.{name}",
+                              value=None, source=source)
+
+    if d.concentration is not None:
+        if d.layout != "voronoi":
+            fail("domain", "concentration", 'unset when domain.layout = "two_squares"')
+        if d.shrink > 0:
+            fail("domain", "shrink", "0 when domain.concentration is set (the concentration "
+                                     "sets how far each floe is shrunk)")
+        if cfg.bond.enabled:
+            fail("domain", "concentration", "unset when bond.enabled = true (a frozen cover "
+                                            "starts closed)")
+    if d.size_law == "power_law":
+        for name in ("concentration", "min_floe_area", "max_floe_area"):
+            need(name, 'when domain.size_law = "power_law"')
+        if d.max_floe_area <= d.min_floe_area:
+            fail("domain", "max_floe_area", f"> domain.min_floe_area = {_num(d.min_floe_area)}")
+        ice_area = d.concentration * d.size[0] * d.size[1]
+        if d.max_floe_area > ice_area:
+            fail("domain", "max_floe_area", f"<= concentration x Lx x Ly = {_num(ice_area)}")
+    if ice.thickness_law != "constant" and d.layout != "voronoi":
+        fail("ice", "thickness_law", '"constant" when domain.layout = "two_squares"')
+    if ice.thickness_law == "lognormal" and not ice.thickness_std > 0:
+        fail("ice", "thickness_std", '> 0 when ice.thickness_law = "lognormal"')
+    if ice.thickness_law == "file" and not ice.thickness_file:
+        fail("ice", "thickness_file", 'non-empty when ice.thickness_law = "file"')
 
 # --------------------------------------------------------------------- dict and TOML
 

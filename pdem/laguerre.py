@@ -109,8 +109,8 @@ class Dry:
 
     def __init__(self, dry: Any, box, tile: float) -> None:
         x0, y0, x1, y1 = box
-        nx = max(int(math.ceil((x1 - x0) / tile)), 1)
-        ny = max(int(math.ceil((y1 - y0) / tile)), 1)
+        nx = max(math.ceil((x1 - x0) / tile), 1)
+        ny = max(math.ceil((y1 - y0) / tile), 1)
         xs = x0 + (x1 - x0) * np.arange(nx + 1) / nx
         ys = y0 + (y1 - y0) * np.arange(ny + 1) / ny
         gx, gy = np.meshgrid(np.arange(nx), np.arange(ny))

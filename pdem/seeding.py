@@ -165,8 +165,8 @@ def _raster(ocean: Any, box, spacing: float, cap: float):
     capped at cap (-1 off the ocean); its spacing (at least `spacing`), nx, ny."""
     x0, y0, x1, y1 = box
     s = max(spacing, math.sqrt((x1 - x0) * (y1 - y0) / MAX_RASTER))
-    nx = max(int(math.ceil((x1 - x0) / s)), 1)
-    ny = max(int(math.ceil((y1 - y0) / s)), 1)
+    nx = max(math.ceil((x1 - x0) / s), 1)
+    ny = max(math.ceil((y1 - y0) / s), 1)
     roff, rverts = _rings_csr(ocean)
     inside = np.empty(nx * ny, dtype=np.bool_)
     ks.raster_inside(roff, rverts, x0, y0, s, nx, ny, inside)

@@ -386,8 +386,8 @@ def raster_inside(ring_off, ring_verts, gx0, gy0, s, nx, ny, inside):
         for i in range(nx):
             inside[j * nx + i] = False
         for p in range(0, m - 1, 2):
-            ia = max(int(math.ceil((xr[p] - gx0) / s - 0.5)), 0)
-            ib = min(int(math.ceil((xr[p + 1] - gx0) / s - 0.5)), nx)
+            ia = max(math.ceil((xr[p] - gx0) / s - 0.5), 0)
+            ib = min(math.ceil((xr[p + 1] - gx0) / s - 0.5), nx)
             for i in range(ia, ib):
                 inside[j * nx + i] = True
 
