@@ -132,7 +132,7 @@ def test_uniform_law_has_the_asked_mean_area_and_concentration():
 
 
 def test_bad_parameters_are_errors_naming_them():
-    with pytest.raises(SeedingError, match="concentration = 1.2"):
+    with pytest.raises(SeedingError, match=r"concentration = 1\.2"):
         ocean_field(OCEAN, 1.2, n_floes=10)
     with pytest.raises(SeedingError, match="min_area and max_area"):
         ocean_field(OCEAN, 0.5, size_law="power_law")
@@ -315,12 +315,12 @@ def test_initial_floes_seed_the_ocean_around_land():
         "domain.seed=2"])
     floes = cases.initial_floes(cfg, land=LAND)
     assert floes.area.sum() / OCEAN.area == pytest.approx(0.8, rel=0.01)
-    polys = shapely.polygons([shapely.linearrings(floes.body_verts[floes.offsets[i]:
-                                                                   floes.offsets[i + 1]]
-                                                  + [floes.x[i], floes.y[i]])
-                              for i in range(floes.n)])
+    counts = np.diff(floes.offsets)
+    world = floes.body_verts + np.repeat(np.stack([floes.x, floes.y], axis=1), counts, axis=0)
+    polys = shapely.polygons(shapely.linearrings(world, indices=np.repeat(np.arange(floes.n),
+                                                                          counts)))
     assert not shapely.intersects(DRY, polys).any()
-    with pytest.raises(config.ConfigError, match="domain.concentration is unset"):
+    with pytest.raises(config.ConfigError, match=r"domain\.concentration is unset"):
         cases.initial_floes(config.Config(), land=LAND)
     with pytest.raises(SeedingError, match="covers the whole basin"):
         cases.initial_floes(cfg, land=[shapely.box(-1, -1, 3e5, 3e5)])
