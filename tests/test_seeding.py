@@ -291,7 +291,7 @@ def test_a_thickness_file_that_does_not_cover_the_floes_is_an_error_naming_it(tm
         cases.initial_floes(file_cfg(holey))
     with pytest.raises(ForcingError, match=r"holey\.nc: variable 'hi' \(ice.thickness_variable"):
         cases.initial_floes(file_cfg(holey, "ice.thickness_variable=hi"))
-    with pytest.raises(ForcingError, match=r"nope\.nc: no such"):
+    with pytest.raises(ForcingError, match=r"nope\.nc: no such thickness file"):
         cases.initial_floes(file_cfg(tmp_path / "nope.nc"))
 
 

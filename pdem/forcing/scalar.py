@@ -70,7 +70,11 @@ def open_scalar(path, variable: str = "", *, start_date: str) -> FieldFiles:
     components are that variable (in m). Raises ForcingError naming the file."""
     import xarray as xr
 
-    paths = expand_paths(str(path))
+    try:
+        paths = expand_paths(str(path))
+    except ForcingError as e:
+        raise ForcingError(f"{e.path}: no such thickness file (ice.thickness_file)",
+                           path=e.path) from None
     if len(paths) != 1:
         raise ForcingError(f"{path}: names {len(paths)} files; a thickness field is one file",
                            path=str(path))
