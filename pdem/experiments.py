@@ -204,7 +204,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         polygons = []
         if land is None and cfg.land.path:
             land, polygons, _ = cases.land_from_config(cfg)
-        floes = cases.initial_floes(cfg)
+        # a seeded field (domain.concentration) fills the ocean only; any other field
+        # must already lie clear of the land
+        seeded = cfg.domain.concentration is not None and cfg.domain.layout == "voronoi"
+        floes = cases.initial_floes(cfg, land=polygons if seeded else None)
         wrap_floes(floes, periods(cfg))  # domain.periodic: centroids in [0, L)
         cases.check_clear_of_land(floes, polygons, cfg.land.path)
         b = cfg.bond
