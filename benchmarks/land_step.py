@@ -13,6 +13,11 @@ land pieces, the (floe, piece) candidates and the land contacts per step.
 
     python benchmarks/land_step.py [--floes 1000] [--size 100e3] [--steps 400]
         [--piece 5000] [--set KEY=VALUE ...]
+
+``--case fram_strait`` times the ``fram_strait`` preset's field instead (drivers/
+fram_strait.py: the GSHHS coasts, the seeded floes, the wide sample forcing) against
+the same floes and forcing with no land at all (open sides), after ``--spin-up``
+untimed seconds of model time, so that the floes have reached the coast.
 """
 
 import argparse
@@ -84,6 +89,40 @@ def timed(sims: list[Simulation], steps: int, warm: int) -> list[float]:
     return [w / steps for w in wall]
 
 
+def fram_strait(a) -> None:
+    """The fram_strait field with and without its land (see the module docstring)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "drivers"))
+    from fram_strait import resolve_paths
+
+    cfg = resolve_paths(config.apply_overrides(config.preset("fram_strait"), a.set))
+    land, polygons, _ = cases.land_from_config(cfg)
+    floes = cases.initial_floes(cfg, land=polygons)
+    flows = {k: flow_from_config(getattr(cfg, k), cfg.domain.size, cfg.geo, k)
+             for k in ("wind", "current")}
+    with_land = Simulation(floes.copy(), cfg, walls=cases.basin_walls(cfg), land=land,
+                           **flows)
+    without = Simulation(floes.copy(), cfg, walls=cases.basin_walls(cfg), **flows)
+    spin = max(int(a.spin_up / with_land.dt), a.warm)
+    for _ in range(spin):
+        with_land.step()
+        without.step()
+    st = land_watch(with_land)
+    t_land, t_none = timed([with_land, without], a.steps, 0)
+    print(f"fram_strait: {floes.n} floes, {land.n} land pieces (land.max_piece_size "
+          f"{cfg.land.max_piece_size:g} m), {a.steps} steps after {spin} "
+          f"({spin * with_land.dt:g} s of model time)")
+    print(f"step with land    {1e3 * t_land:8.3f} ms")
+    print(f"step without land {1e3 * t_none:8.3f} ms (no land, open sides)")
+    print(f"ratio             {t_land / t_none:8.3f}  (aim <= 1.2)")
+    print(f"land contacts     {1e3 * st['land_s'] / a.steps:8.3f} ms a step, "
+          f"{st['land_s'] / (t_land * a.steps):.1%} of the step; "
+          f"{st['candidates'] / a.steps:.0f} (floe, piece) candidates and "
+          f"{st['contacts'] / a.steps:.1f} contacts a step")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--floes", type=int, default=1000)
@@ -92,7 +131,13 @@ def main(argv=None) -> None:
     ap.add_argument("--warm", type=int, default=50)
     ap.add_argument("--piece", type=float, default=5000.0, help="land.max_piece_size (m)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--case", choices=("islands", "fram_strait"), default="islands")
+    ap.add_argument("--spin-up", type=float, default=3600.0,
+                    help="fram_strait: untimed model time first (s)")
     a = ap.parse_args(argv)
+    if a.case == "fram_strait":
+        fram_strait(a)
+        return
     cfg, land, floes = field(a.floes, a.size, a.piece, a.set)
     wind = flow_from_config(cfg.wind, cfg.domain.size)
     with_land = Simulation(floes.copy(), cfg, walls=cases.basin_walls(cfg), wind=wind,

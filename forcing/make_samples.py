@@ -106,11 +106,13 @@ def _write(ds, name):
 
 
 # --------------------------------------------------------------------------- 1: ERA5
-def era5_wind():
-    lat = np.linspace(84.0, 74.0, 41)  # descending, 0.25 deg
-    lon = np.concatenate([np.arange(340.0, 360.0, 0.25), np.arange(0.0, 20.0 + 1e-9, 0.25)])
-    nt = 48
-    hours = np.arange(nt, dtype=float)
+def era5_wind(region=(LON_W, LON_E, LAT_S, LAT_N), every_hours=1, filename="era5_wind_fram.nc",
+              title="ERA5-like hourly 10 m wind, Fram Strait (synthetic)"):
+    lon_w, lon_e, lat_s, lat_n = region
+    lat = np.linspace(lat_n, lat_s, round((lat_n - lat_s) / 0.25) + 1)  # descending, 0.25 deg
+    lon = np.concatenate([np.arange(360.0 + lon_w, 360.0, 0.25),
+                          np.arange(0.0, lon_e + 1e-9, 0.25)])
+    hours = np.arange(0, 48, every_hours, dtype=float)
     u, v = synoptic_wind(lon[None, None, :], lat[None, :, None], hours[:, None, None])
     assert np.all(np.abs(u) < 25) and np.all(np.abs(v) < 25)
     dims = ("valid_time", "latitude", "longitude")
@@ -137,22 +139,24 @@ def era5_wind():
             "Conventions": "CF-1.8",
             "institution": "European Centre for Medium-Range Weather Forecasts",
             "source": "synthetic ERA5-like sample made by forcing/make_samples.py",
-            "title": "ERA5-like hourly 10 m wind, Fram Strait (synthetic)",
+            "title": title,
             "comment": "Analytic field: a cyclonic low moving east along 78N plus an 8 m/s "
-                       "northerly jet; 0.25 deg grid, longitudes 340..359.75 then 0..20.",
+                       f"northerly jet; 0.25 deg grid, longitudes {360 + lon_w:g}..359.75 "
+                       f"then 0..{lon_e:g}.",
         },
     )
     _no_fill(ds, ["valid_time", "latitude", "longitude"])
     for name, data in (("u10", u), ("v10", v)):
         ds[name].encoding.update(_pack_int16(data))
         ds[name].encoding["chunksizes"] = (1, lat.size, lon.size)
-    return _write(ds, "era5_wind_fram.nc")
+    return _write(ds, filename)
 
 
 # --------------------------------------------------------------------------- 2: CMEMS
-def cmems_current():
-    lat = np.linspace(74.0, 84.0, 21)  # ascending, 0.5 deg
-    lon = np.linspace(-20.0, 20.0, 81)  # -180..180 convention
+def cmems_current(region=(LON_W, LON_E, LAT_S, LAT_N), filename="cmems_current_fram.nc"):
+    lon_w, lon_e, lat_s, lat_n = region
+    lat = np.linspace(lat_s, lat_n, round((lat_n - lat_s) / 0.5) + 1)  # ascending, 0.5 deg
+    lon = np.linspace(lon_w, lon_e, round((lon_e - lon_w) / 0.5) + 1)  # -180..180
     depth = np.array([0.494, 5.078, 10.0])  # m
     days = np.arange(3, dtype=float)
     la, lo = lat[None, None, :, None], lon[None, None, None, :]
@@ -209,7 +213,7 @@ def cmems_current():
     for name in ("uo", "vo"):
         ds[name].encoding.update({"dtype": "float32", "_FillValue": np.float32(np.nan),
                                   **COMPRESS})
-    return _write(ds, "cmems_current_fram.nc")
+    return _write(ds, filename)
 
 
 # --------------------------------------------------------------------------- 3, 4: EPSG:3413
@@ -336,8 +340,16 @@ def uniform_wind():
     return _write(ds, "uniform_wind_3413.nc")
 
 
+#: The wider region of the `fram_strait` case (drivers/fram_strait.py): both coasts of
+#: the strait, NE Greenland west of 20 W and all of Svalbard, 3-hourly wind.
+WIDE = (-35.0, 35.0, 72.0, 86.0)
+
+
 def main():
-    paths = [era5_wind(), cmems_current(), projected_wind(), uniform_wind()]
+    paths = [era5_wind(), cmems_current(), projected_wind(), uniform_wind(),
+             era5_wind(WIDE, 3, "era5_wind_fram_wide.nc",
+                       "ERA5-like 3-hourly 10 m wind, Fram Strait wide (synthetic)"),
+             cmems_current(WIDE, "cmems_current_fram_wide.nc")]
     total = 0
     for p in paths:
         size = p.stat().st_size

@@ -404,8 +404,40 @@ def _reanalysis_soft():
                    output=replace(base.output, path="output/reanalysis_soft.h5"))
 
 
+#: The fram_strait case's model plane: polar stereographic on the Greenwich meridian
+#: (true scale at 70 N), so that x runs east and y north across the strait.
+FRAM_CRS = "+proj=stere +lat_0=90 +lat_ts=70 +lon_0=0 +datum=WGS84"
+
+
+def _fram_strait():
+    """Fram Strait between NE Greenland and Svalbard (issue 16, drivers/fram_strait.py):
+    a 860 km x 600 km basin from (-560, -1450) km to (300, -850) km on FRAM_CRS (its
+    lower-left corner at 21.12 W, 75.72 N), the GSHHS coasts, open sides, floes at 85 %
+    concentration with areas of n(A) ~ A^-1.75 on [6, 1000] km^2, the wide sample
+    forcing, Coriolis at 79 N, one day at steps of 10 s (the field stiffness rule)."""
+    base = _reanalysis_soft()
+    return replace(
+        base, name="fram_strait",
+        # the stiffness rule's typical floe: the square root of the law's mean area,
+        # 47.7 km^2 (pdem.fsd.power_law_mean)
+        contact=replace(base.contact, design_floe_size=6900.0),
+        wind=replace(base.wind, path="forcing/era5_wind_fram_wide.nc"),
+        current=replace(base.current, path="forcing/cmems_current_fram_wide.nc"),
+        geo=Geo(crs=FRAM_CRS, origin_lonlat=(-21.116904664463398, 75.72242884161268),
+                start_date="2024-03-01T00:00:00"),
+        domain=Domain(size=(860e3, 600e3), walls=(), concentration=0.85,
+                      size_law="power_law", fsd_exponent=1.75, min_floe_area=6e6,
+                      max_floe_area=1e9),
+        land=Land(path="land/fram_strait_gshhs_i.geojson", max_piece_size=10e3),
+        drag=Drag(coriolis=True, latitude_deg=79.0),
+        time=replace(base.time, t_end=86400.0, output_interval=3600.0,
+                     diagnostics_interval=1800.0),
+        output=Output(path="output/fram_strait.h5", snapshot_interval=3600.0))
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
-            "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft}
+            "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft,
+            "fram_strait": _fram_strait}
 PRESETS = tuple(_PRESETS)
 
 

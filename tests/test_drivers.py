@@ -132,3 +132,23 @@ def test_bond_stress_driver_reports_the_need_of_an_intact_cover(tmp_path, capsys
             values = [float(v) for v in line.split()[-5:]]
             assert all(0.0 <= v <= 1.0 for v in values)
             assert values == sorted(values, reverse=True)
+
+
+def test_fram_strait_driver_seeds_the_ocean_between_real_coasts(tmp_path, capsys):
+    """The Greenland corner of the fram_strait case, with fewer, larger floes: the
+    floes lie in the ocean (pdem refuses floes on land), touch the coast, and the
+    driver reports the gate flux and draws its three figures."""
+    drv = load_driver("fram_strait")
+    out = tmp_path / "f.h5"
+    argv = ["--t-end", "1800", "--output", str(out), "--set", "domain.size=[350e3,400e3]",
+            "--set", "domain.min_floe_area=2e7", "--set", "domain.max_floe_area=5e8",
+            "--set", "output.snapshot_interval=600", "--set", "time.diagnostics_interval=600"]
+    assert drv.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("f.h5", "f_floes.png", "f_gate.png", "f_ridges.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "area through the 79 N gate" in printed
+    recs = pdem.output.open_diagnostics(out)
+    assert int(recs["n_land_contacts"].max()) > 0
+    land = pdem.output.open_land(out)
+    assert land is not None and land.n > 10
