@@ -105,7 +105,7 @@ def figures(cfg, path: Path, output: Path) -> list[Path]:
     picks = sorted({round(q * (len(times) - 1)) for q in (0, 1 / 3, 2 / 3, 1)})
 
     def frame(ax):
-        draw_land(ax, land)
+        draw_land(ax, land, 1e-3)
         ax.plot([ax0 / 1e3, ax1 / 1e3], [ay0 / 1e3, ay1 / 1e3], "r-", lw=1.2)
         ax.set_xlim(0, lx / 1e3)
         ax.set_ylim(0, ly / 1e3)
@@ -129,7 +129,7 @@ def figures(cfg, path: Path, output: Path) -> list[Path]:
     fig.suptitle(f"Fram Strait from {cfg.geo.start_date} (GSHHS coasts, gate along 79 N "
                  f"in red)", fontsize=10)
     p1 = figure_path(output, "floes")
-    fig.savefig(p1, dpi=120)
+    fig.savefig(p1, dpi=90)
 
     gf = flux_through_gate(cfg, path)
     fig = Figure(figsize=(6.0, 4.2), layout="constrained")

@@ -20,14 +20,16 @@ __all__ = ["cover_segments", "draw_land", "floe_polygons", "plot_cover", "plot_s
 LAND_COLOR = "0.55"
 
 
-def draw_land(ax, land) -> Any:
+def draw_land(ax, land, scale: float = 1.0) -> Any:
     """Fill the pieces of a pdem.land.Land grey on a matplotlib Axes (edges in the face
-    colour, so the joints do not show); returns the collection, None without land."""
+    colour, so the joints do not show), coordinates times ``scale`` (1e-3: axes in
+    km); returns the collection, None without land."""
     from matplotlib.collections import PolyCollection
 
     if land is None or land.n == 0:
         return None
-    pc = PolyCollection(land.polygons(), facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
+    polys = land.polygons() if scale == 1.0 else [p * scale for p in land.polygons()]
+    pc = PolyCollection(polys, facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
                         linewidths=0.3, zorder=0.5)
     ax.add_collection(pc)
     return pc
