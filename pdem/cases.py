@@ -177,6 +177,55 @@ def land_from_config(cfg: Config) -> tuple[Land | None, list, dict]:
     return land, polygons, report
 
 
+#: Parts of a clipped floe smaller than this fraction of the floe are dropped (slivers
+#: along the coast that would set a tiny time step).
+CLIP_KEEP_FRACTION = 1e-3
+
+
+def clip_to_ocean(floes: FloeSet, polygons: list, source: str) -> tuple[FloeSet, dict]:
+    """The floes with the land polygons cut out of them (land.initial_floes = "clip"):
+    a floe clear of land stays as it is, a floe on land becomes the convex pieces of
+    its ocean part (pdem.geometry.field_from_polygons; parts below CLIP_KEEP_FRACTION
+    of the floe dropped), each with the floe's thickness and velocity, at rest in
+    rotation; floe ids and gids are renumbered in order. Returns (floes, report: the
+    floes clipped and removed, the area removed in m^2)."""
+    import shapely
+
+    from pdem.geometry import field_from_polygons
+
+    report = {"clipped": 0, "removed": 0, "area_removed": 0.0}
+    if not polygons or floes.n == 0:
+        return floes, report
+    land = shapely.union_all(polygons)
+    shapely.prepare(land)
+    verts = floes.world_vertices()
+    shapes = [shapely.Polygon(verts[floes.offsets[i]:floes.offsets[i + 1]])
+              for i in range(floes.n)]
+    hit = shapely.intersects(land, shapes)
+    parts, owner = [], []
+    for i, poly in enumerate(shapes):
+        if not hit[i] or shapely.area(shapely.intersection(land, poly)) <= 0.0:
+            parts.append(poly)
+            owner.append(i)
+            continue
+        ocean = shapely.difference(poly, land)
+        kept = [g for g in getattr(ocean, "geoms", [ocean]) if isinstance(g, shapely.Polygon)
+                and g.area > CLIP_KEEP_FRACTION * poly.area]
+        report["clipped"] += 1
+        report["removed"] += not kept
+        report["area_removed"] += poly.area - sum(g.area for g in kept)
+        for g in kept:
+            parts.append(shapely.Polygon(g.exterior))  # a floe holding an islet: filled
+            owner.append(i)
+    owner = np.asarray(owner, dtype=np.int64)
+    field = field_from_polygons(parts, thickness=floes.h[owner], source=source)
+    out = FloeSet.from_field(field, density=floes.density)
+    src = owner[field.floe_id]  # floe_id: the input polygon of each convex piece
+    out.u[:] = floes.u[src]
+    out.v[:] = floes.v[src]
+    return out, report
+
+
 def check_clear_of_land(floes: FloeSet, polygons: list, source: str,
                         tolerance: float = 1e-9) -> None:
     """GeometryError naming ``source`` and the first floe whose footprint overlaps the

@@ -243,6 +243,10 @@ class Land:
                   "without one: lon/lat, RFC 7946); model: model-plane metres", empty_ok=True)
     max_piece_size: float = _pos(5000.0, "m", "largest bounding radius of a convex land piece "
                                  "(pdem.land)")
+    initial_floes: str = _f("error", "-", "initial floes that overlap the land: error (stop "
+                            "before the first step, naming the floe) or clip (cut the land out "
+                            "of them, report it); seeded fields never overlap it",
+                            choices=("error", "clip"))
 
 
 @dataclass(frozen=True)

@@ -209,6 +209,13 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         seeded = cfg.domain.concentration is not None and cfg.domain.layout == "voronoi"
         floes = cases.initial_floes(cfg, land=polygons if seeded else None)
         wrap_floes(floes, periods(cfg))  # domain.periodic: centroids in [0, L)
+        if cfg.land.initial_floes == "clip" and polygons:
+            floes, clipped = cases.clip_to_ocean(floes, polygons, cfg.land.path)
+            if clipped["clipped"] and (comm is None or comm.Get_rank() == 0):
+                print(f"{cfg.land.path}: land cut out of {clipped['clipped']} initial floes "
+                      f"({clipped['removed']} removed whole, "
+                      f"{clipped['area_removed'] / 1e6:.4g} km^2 of ice; "
+                      f"land.initial_floes = clip)", flush=True)
         cases.check_clear_of_land(floes, polygons, cfg.land.path)
         b = cfg.bond
         bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,

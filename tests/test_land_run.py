@@ -39,3 +39,32 @@ def test_initial_floes_on_land_are_refused_naming_the_land_file(tmp_path):
         "domain.n_floes=100", f"land.path={island}", "land.crs=model", "time.t_end=10"])
     with pytest.raises(GeometryError, match=r"island\.geojson.*floe .*on land"):
         experiments.run(cfg)
+
+
+def test_initial_floes_on_land_are_clipped_when_the_config_asks(tmp_path, capsys):
+    """land.initial_floes = clip: the land is cut out of the Voronoi floes (shapely
+    oracle: the ice left is the floes' area minus the land's), the rest stays, and the
+    run starts with floes clear of the land."""
+    import numpy as np
+    import shapely
+
+    from pdem import cases
+
+    island = write(tmp_path / "island.geojson", [square(40e3, 40e3, 20e3)])
+    cfg = config.apply_overrides(config.Config(), [
+        "domain.n_floes=100", "domain.shrink=0.2", f"land.path={island}", "land.crs=model",
+        "land.initial_floes=clip"])
+    floes = cases.initial_floes(cfg)
+    _, polygons, _ = cases.land_from_config(cfg)
+    clipped, report = cases.clip_to_ocean(floes, polygons, island)
+    land = shapely.box(40e3, 40e3, 60e3, 60e3)
+    before = shapely.union_all([shapely.Polygon(floes.polygon(i)) for i in range(floes.n)])
+    expect = shapely.area(shapely.difference(before, land))
+    assert clipped.area.sum() == pytest.approx(expect, rel=1e-9)
+    assert report["clipped"] > 0
+    assert report["area_removed"] == pytest.approx(before.area - expect, rel=1e-6)
+    cases.check_clear_of_land(clipped, polygons, island)  # raises if any floe is on land
+    assert np.all(clipped.area > 0)
+    recs = experiments.run(config.apply_overrides(cfg, ["time.t_end=20"]))
+    assert "land cut out of" in capsys.readouterr().out
+    assert recs[-1]["time"] == 20.0
