@@ -86,7 +86,18 @@ class MemoryLimitError(ValueError):
 
 
 def _n_floes(cfg: Config) -> int:
-    return 2 if cfg.domain.layout == "two_squares" else int(cfg.domain.n_floes)
+    """The floes the config will build: two squares, n_floes Voronoi cells, or for a
+    power-law seeded field (pdem.seeding) the ice area C Lx Ly over the law's mean
+    area (an upper bound: land takes part of the basin)."""
+    d = cfg.domain
+    if d.layout == "two_squares":
+        return 2
+    if d.concentration is not None and d.size_law == "power_law":
+        from pdem.fsd import power_law_mean
+
+        mean = power_law_mean(d.fsd_exponent, d.min_floe_area, d.max_floe_area)
+        return max(1, math.ceil(d.concentration * d.size[0] * d.size[1] / mean))
+    return int(d.n_floes)
 
 
 def _ghosts(cfg: Config, n: int, n_ranks: int) -> float:

@@ -74,13 +74,18 @@ class SoftStiffness:
 
 def floe_size(cfg: Config) -> float:
     """Typical floe size D (m): contact.design_floe_size, else from the domain: the side
-    of the squares (two_squares), or of a Voronoi cell scaled by (1 - shrink),
-    sqrt(Lx Ly / n_floes) (1 - shrink)."""
+    of the squares (two_squares), the square root of the mean area of a power-law
+    seeded field (pdem.fsd.power_law_mean), or the side of a Voronoi cell scaled by
+    (1 - shrink), sqrt(Lx Ly / n_floes) (1 - shrink)."""
     c, d = cfg.contact, cfg.domain
     if c.design_floe_size is not None:
         return float(c.design_floe_size)
     if d.layout == "two_squares":
         return float(d.floe_size)
+    if d.concentration is not None and d.size_law == "power_law":
+        from pdem.fsd import power_law_mean
+
+        return math.sqrt(power_law_mean(d.fsd_exponent, d.min_floe_area, d.max_floe_area))
     lx, ly = d.size
     return math.sqrt(lx * ly / d.n_floes) * (1.0 - d.shrink)
 
