@@ -6,9 +6,9 @@ periodic along x (PeriodicBoundary east and west), walls at y = 0 and 100 km
 (CollisionBoundary north and south), the tutorial's two triangular islands
 (``land/channel_islands.geojson``, model-plane metres, ``land.crs = "model"``: its
 corners shifted by +100 km in x, as the tutorial's grid starts at x = -100 km), its
-uniform 5 m/s wind along +x, floes of 1 m +- 0.25 m (uniform, per floe, from
-domain.seed) covering 49 % of the channel, steps of at most its 10 s, for its
-30,000 steps of 10 s (3.5 days).
+uniform 5 m/s wind along +x, its ice concentration of 50 %, floes 1 m thick with
+the spread of its 1 +- 0.25 m, steps of at most its 10 s, for its 30,000 steps of
+10 s (3.5 days).
 
 Where it departs from the tutorial:
 
@@ -18,30 +18,28 @@ Where it departs from the tutorial:
   two halves of the channel drift in opposite directions, so floes cross the seam both
   ways; the islands lie across the weak middle of the current, which the wind
   (about 0.08 m/s of free drift) pushes along +x;
-- the floes fill the whole channel at (1 - shrink)^2 = 49 % (the tutorial: 30 floes,
-  its left half at 50 %, its right half empty): 300 Voronoi cells shrunk by 30 %,
-  each cell on or near an island cut back along one island side (channel_floes);
+- the floes fill the whole channel's ocean at 50 % (the tutorial: 30 floes, its left
+  half at 50 %, its right half empty): 300 floes seeded by pdem.seeding (the uniform
+  law: Voronoi cells of sites in the ocean, cut straight along the islands, shrunk to
+  the concentration); thickness lognormal with mean 1 m and standard deviation
+  0.144 m (the tutorial's is uniform in 1 +- 0.25 m, of that standard deviation);
 - pdem's contact law (the field calibration of docs/model.md §7 with the field
   stiffness rule, pdem.stiffness: typical floes closing at 0.5 m/s stop within 1 % of
   their size), no fracture, no Coriolis, pdem's drag (Table 1).
 
-docs/model.md §11 has the default run's numbers.
+docs/model.md §12 has the default run's numbers.
 
-Writes ``<output>.h5``, the initial floes ``<output>_floes.geojson`` (model-plane
-metres, a ``thickness`` per floe; the run reads them with ``domain.layout = "file"``)
-and the figure ``<output>_channel.png`` (floes coloured by speed over the islands and
-the current at four times; floes that have crossed the seam outlined in red, floes on
-the seam drawn on both sides), and prints a summary: floes, steps, wall time,
-floe-steps/s, mean drift, island contacts (the ``n_land_contacts`` diagnostic) and
-the floes that crossed the seam.
+Writes ``<output>.h5`` and the figure ``<output>_channel.png`` (floes coloured by
+speed over the islands and the current at four times; floes that have crossed the
+seam outlined in red, the periodic images beyond the seam pale), and prints a
+summary: floes, steps, wall time, floe-steps/s, mean drift, island contacts (the
+``n_land_contacts`` diagnostic) and the floes that crossed the seam.
 
     mpirun -n 2 python -m mpi4py drivers/channel.py [--t-end 300000] [--set ...]
         [--output output/channel.h5] [--quiet] [--overwrite] [--restart latest]
 """
 
 import dataclasses
-import json
-import math
 import sys
 from pathlib import Path
 
@@ -53,11 +51,6 @@ from pdem import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: Half-range of the floe thickness as a fraction of ice.thickness (the tutorial's
-#: hmean = 1 m, delta h = 0.25 m): thickness uniform in h (1 +- 0.25).
-THICKNESS_SPREAD = 0.25
-#: A cut floe smaller than this fraction of the mean floe area is dropped.
-MIN_AREA_FRACTION = 0.1
 #: The figure shows this fraction of Lx beyond each end of the channel (the images).
 MARGIN = 0.04
 
@@ -73,155 +66,8 @@ def resolve_land(cfg):
     return cfg
 
 
-def figure_path(output: Path, fig: str, suffix: str = ".png") -> Path:
-    return output.with_name(f"{output.stem}_{fig}{suffix}")
-
-
-def _clear(cell, land, gap: float) -> bool:
-    """Whether the shapely polygon `cell` lies at least `gap` m from the land (gap 0:
-    does not overlap it)."""
-    if gap > 0.0:
-        return land.distance(cell) >= gap * (1.0 - 1e-9)
-    return cell.intersection(land).area <= 1e-9 * cell.area
-
-
-def _cut_from_land(cell, land, gap: float):
-    """The largest part of the convex shapely polygon `cell` that lies beyond one edge
-    of the land's exteriors (the half-plane at least `gap` m outside the edge's line)
-    and `gap` m clear of all land (_clear): convex again; None when no edge gives
-    one."""
-    import shapely
-    from shapely.geometry.polygon import orient
-
-    x0, y0, x1, y1 = cell.bounds
-    reach = 4.0 * (math.hypot(x1 - x0, y1 - y0) + gap)
-    best, best_area = None, 0.0
-    near = cell.buffer(gap + 1e-6 * reach)
-    for g in shapely.get_parts(land):
-        if not g.intersects(near):
-            continue
-        ring = np.asarray(orient(g, 1.0).exterior.coords)
-        a, b = ring[:-1], ring[1:]
-        edges = shapely.linestrings(np.stack([a, b], axis=1))
-        for k in np.flatnonzero(shapely.intersects(edges, near)):
-            d = b[k] - a[k]
-            t = d / np.hypot(*d)
-            n = np.array([t[1], -t[0]])  # outward: the exterior is counter-clockwise
-            p = a[k] + gap * n
-            half = shapely.Polygon([p - reach * t, p + reach * t, p + reach * (t + n),
-                                    p + reach * (n - t)])
-            piece = cell.intersection(half)
-            if piece.geom_type != "Polygon" or piece.area <= best_area:
-                continue
-            if not _clear(piece, land, gap):
-                continue
-            best, best_area = piece, piece.area
-    return best
-
-
-def channel_floes(cfg) -> tuple[list[np.ndarray], np.ndarray]:
-    """The initial floes of the channel: (polygons, m, counter-clockwise, not closed;
-    thicknesses, m). A Voronoi field of domain.n_floes cells of the basin shrunk by
-    domain.shrink (pdem.geometry.voronoi_field, from domain.seed). A cell closer to
-    the land (land.path, continued across the periodic seam) than gap = shrink D / 2
-    (D = sqrt(Lx Ly / n): about what shrinking takes off each side of a cell), or on
-    it, is cut back to the half-plane gap beyond the one island side that keeps most
-    of it, so that it stays convex; cut floes under MIN_AREA_FRACTION of the mean
-    floe area (1 - shrink)^2 D^2 are dropped. Thickness uniform in
-    ice.thickness (1 +- THICKNESS_SPREAD), from domain.seed. (The one place the field
-    is made: ocean seeding at a target concentration can replace it.)"""
-    import shapely
-
-    from pdem.cases import land_polygons
-    from pdem.geometry import voronoi_field
-    from pdem.periodic import periodic_land, periods
-
-    d = cfg.domain
-    lx, ly = d.size
-    field = voronoi_field(domain=d.size, n_floes=d.n_floes, seed=d.seed, shrink=d.shrink)
-    cells = [shapely.Polygon(field.polygon(i)) for i in range(field.n)]
-    spacing = math.sqrt(lx * ly / d.n_floes)
-    polygons = periodic_land(land_polygons(cfg)[0], periods(cfg)) if cfg.land.path else []
-    if polygons:
-        land = shapely.union_all(polygons)
-        shapely.prepare(land)
-        gap = 0.5 * d.shrink * spacing
-        min_area = MIN_AREA_FRACTION * ((1.0 - d.shrink) * spacing) ** 2
-        kept = []
-        for c in cells:
-            if _clear(c, land, gap):
-                kept.append(c)
-                continue
-            piece = _cut_from_land(c, land, gap)
-            if piece is not None and piece.area >= min_area:
-                kept.append(piece)
-        cells = kept
-    polys = [np.asarray(shapely.geometry.polygon.orient(c, 1.0).exterior.coords)[:-1]
-             for c in cells]
-    rng = np.random.default_rng((d.seed, 16))
-    h = cfg.ice.thickness
-    thickness = rng.uniform(h * (1 - THICKNESS_SPREAD), h * (1 + THICKNESS_SPREAD), len(polys))
-    return polys, thickness
-
-
-def write_floes(path: Path, polys: list[np.ndarray], thickness: np.ndarray) -> Path:
-    """A GeoJSON FeatureCollection of the floes in model-plane metres (read with
-    domain.floe_crs = "model"), a ``thickness`` (m) per feature; floats written by
-    repr, so the file gives back the same bits."""
-    feats = [{"type": "Feature", "properties": {"thickness": float(h)},
-              "geometry": {"type": "Polygon",
-                           "coordinates": [[[float(x), float(y)] for x, y in
-                                            np.vstack([p, p[:1]])]]}}
-             for p, h in zip(polys, thickness, strict=True)]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps({"type": "FeatureCollection", "name": "channel floes",
-                               "features": feats}))
-    tmp.replace(path)
-    return path
-
-
-def case(cfg, output: Path, *, write: bool = True):
-    """The configuration the channel runs: land.path resolved (resolve_land) and, for
-    domain.layout = "voronoi", the field of channel_floes in ``<output>_floes.geojson``
-    (written when `write`), read back with domain.layout = "file" (and the stiffness
-    rule's contact.design_floe_size kept at the Voronoi field's). Other layouts run as
-    they are."""
-    from pdem import config, stiffness
-
-    cfg = resolve_land(cfg)
-    if cfg.domain.layout != "voronoi":
-        return cfg
-    path = figure_path(output, "floes", ".geojson")
-    if write:
-        write_floes(path, *channel_floes(cfg))
-    contact = cfg.contact
-    if contact.allowed_overlap is not None and contact.design_floe_size is None:
-        contact = dataclasses.replace(contact, design_floe_size=stiffness.floe_size(cfg))
-    domain = dataclasses.replace(cfg.domain, layout="file", floe_file=str(path),
-                                 floe_crs="model")
-    return config.validate(dataclasses.replace(cfg, domain=domain, contact=contact),
-                           "channel")
-
-
-def prepare(cfg, output: Path, restart, comm):
-    """case() on every rank, the floe file written by rank 0 (not on a restart: the
-    floes come from the checkpoint); returns (cfg, exit status): bad input (a land
-    file, an unwritable floe file) is one error line from rank 0 and status 2 on
-    every rank."""
-    error, run_cfg = None, None
-    if comm.Get_rank() == 0:
-        try:
-            run_cfg = case(cfg, output, write=not restart)
-        except (*cli.input_errors(), OSError) as e:
-            error = " ".join(str(e).split())
-            sys.stderr.write(f"channel: error: {error}\n")
-            sys.stderr.flush()
-    if comm.bcast(error, root=0) is not None:
-        return None, cli.EXIT_BAD_INPUT
-    if comm.Get_rank() != 0:
-        run_cfg = case(cfg, output, write=False)
-    return run_cfg, 0
+def figure_path(output: Path, fig: str) -> Path:
+    return output.with_name(f"{output.stem}_{fig}.png")
 
 
 def unwrapped_x(x: np.ndarray, lx: float) -> np.ndarray:
@@ -259,18 +105,6 @@ def _draw_current(ax, cfg, t: float) -> None:
                   zorder=5, alpha=0.7)
 
 
-def _draw_land(ax, land) -> None:
-    """The land pieces in km, grey (pdem.plotting.LAND_COLOR)."""
-    from matplotlib.collections import PolyCollection
-
-    from pdem.plotting import LAND_COLOR
-
-    if land is not None and land.n:
-        ax.add_collection(PolyCollection([p / 1e3 for p in land.polygons()],
-                                         facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
-                                         linewidths=0.3, zorder=1))
-
-
 def figure(cfg, path: Path, output: Path) -> Path:
     """Floes coloured by speed over the islands and the current at four snapshots
     (rank 0), with MARGIN x Lx of the periodic images beyond each end (pale); floes
@@ -281,7 +115,7 @@ def figure(cfg, path: Path, output: Path) -> Path:
 
     from pdem import open_output
     from pdem.output import open_land
-    from pdem.plotting import floe_polygons
+    from pdem.plotting import draw_land, floe_polygons
 
     ds = open_output(path)
     lx, ly = cfg.domain.size
@@ -297,7 +131,7 @@ def figure(cfg, path: Path, output: Path) -> Path:
     pc = None
     for ax, k in zip(axes, picks, strict=True):
         _draw_current(ax, cfg, float(times[k]))
-        _draw_land(ax, land)
+        draw_land(ax, land, 1e-3)
         ok = np.flatnonzero(np.isfinite(x[k]))
         polys, colors, edges, widths = [], [], [], []
         for j, p in zip(ok, floe_polygons(ds, k), strict=True):
@@ -393,16 +227,17 @@ def progress_fields(rec: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Build the channel's floes, run it, draw the figure, print the summary."""
+    """Run the channel, draw the figure, print the summary."""
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="channel", argv=argv)
     comm = MPI.COMM_WORLD
     rank0 = comm.Get_rank() == 0
-    cfg, status = prepare(cfg, args.output, args.restart, comm)
-    if status:
-        return status
+    cfg = resolve_land(cfg)
     if rank0 and not args.quiet:
-        print(f"channel: {cfg.domain.floe_file} on {comm.Get_size()} rank(s), t_end "
-              f"{cfg.time.t_end:g} s -> {args.output}", flush=True)
+        d = cfg.domain
+        field = (f"{d.n_floes} floes" if d.layout == "voronoi" else d.layout) + \
+            (f" at {d.concentration:g} of the ocean" if d.concentration else "")
+        print(f"channel: {field} on {comm.Get_size()} rank(s), t_end {cfg.time.t_end:g} s "
+              f"-> {args.output}", flush=True)
     rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="channel",
                                      comm=comm, label="channel", fields=progress_fields,
                                      quiet=args.quiet or not rank0)

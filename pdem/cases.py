@@ -1,12 +1,16 @@
 """Initial floe fields of the paper's experiments, built from a configuration."""
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 
-from pdem.config import Config
+from pdem.config import Config, ConfigError
 from pdem.floes import FloeSet
-from pdem.geometry import field_from_polygons, voronoi_field
+from pdem.geometry import FloeField, field_from_polygons, voronoi_field
 from pdem.land import Land
 from pdem.periodic import periodic_land, periods
+from pdem.seeding import basin_ocean, lognormal_thickness, ocean_field
 from pdem.walls import Walls, box
 
 
@@ -41,16 +45,72 @@ def file_floes(cfg: Config) -> FloeSet:
     return ff.floes(density=cfg.ice.rho_i)
 
 
-def initial_floes(cfg: Config) -> FloeSet:
-    """The floe field named by domain.layout."""
+def initial_floes(cfg: Config, land: Sequence[Any] | None = None) -> FloeSet:
+    """The floe field named by domain.layout.
+
+    voronoi: with domain.concentration unset and no land, voronoi_field's cover of
+    the basin (n_floes cells, shrink); else pdem.seeding.ocean_field in the ocean,
+    the basin [0, Lx] x [0, Ly] minus ``land`` (shapely polygons in the model
+    plane), at domain.concentration with domain.size_law. The thickness follows
+    ice.thickness_law (floe_thickness)."""
     d = cfg.domain
     if d.layout == "two_squares":
+        if land:
+            raise ConfigError('domain.layout = "two_squares" takes no land',
+                              key="domain.layout", value=d.layout)
         return two_squares(cfg)
     if d.layout == "file":
         return file_floes(cfg)
-    field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
-                          seed=d.seed, shrink=d.shrink)
+    if d.concentration is None and not land:
+        field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
+                              seed=d.seed, shrink=d.shrink)
+    else:
+        field = seeded_field(cfg, land)
+    if cfg.ice.thickness_law != "constant":
+        p = field.mass_properties()
+        field.thickness = floe_thickness(cfg, p["cx"], p["cy"])
     return FloeSet.from_field(field, density=cfg.ice.rho_i)
+
+
+def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
+    """pdem.seeding.ocean_field in the basin minus ``land`` at domain.concentration:
+    domain.size_law "uniform" with domain.n_floes floes, or "power_law" with
+    domain.fsd_exponent, min_floe_area and max_floe_area (docs/seeding.md)."""
+    d = cfg.domain
+    if d.concentration is None:
+        raise ConfigError("domain.concentration is unset: a basin with land needs it (the "
+                          "ice concentration of the ocean, in (0, 1))",
+                          key="domain.concentration", value=None)
+    lx, ly = d.size
+    bounds = (0.0, 0.0, float(lx), float(ly))
+    ocean = basin_ocean(bounds, land)
+    if d.size_law == "power_law":
+        return ocean_field(ocean, d.concentration, size_law="power_law",
+                           exponent=d.fsd_exponent, min_area=d.min_floe_area,
+                           max_area=d.max_floe_area, seed=d.seed, thickness=cfg.ice.thickness,
+                           bounds=bounds)
+    return ocean_field(ocean, d.concentration, size_law="uniform", n_floes=d.n_floes,
+                       seed=d.seed, thickness=cfg.ice.thickness, bounds=bounds)
+
+
+def floe_thickness(cfg: Config, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Thickness (m) of the floes whose centroids are (x, y) (m) by ice.thickness_law:
+    constant (ice.thickness); lognormal (mean ice.thickness, standard deviation
+    ice.thickness_std, from the seed domain.seed, pdem.seeding.lognormal_thickness);
+    file (ice.thickness_file sampled at the centroids, placed by [geo],
+    pdem.forcing.scalar.sample_scalar; a ForcingError naming the file when it does
+    not cover a floe)."""
+    ice = cfg.ice
+    n = len(x)
+    if ice.thickness_law == "constant":
+        return np.full(n, float(ice.thickness))
+    if ice.thickness_law == "lognormal":
+        return lognormal_thickness(n, ice.thickness, ice.thickness_std, cfg.domain.seed)
+    from pdem.forcing.scalar import sample_scalar
+
+    g = cfg.geo
+    return sample_scalar(ice.thickness_file, ice.thickness_variable, x, y, crs=g.crs,
+                         origin_lonlat=tuple(g.origin_lonlat), start_date=g.start_date)
 
 
 def basin_walls(cfg: Config) -> Walls:
@@ -115,6 +175,55 @@ def land_from_config(cfg: Config) -> tuple[Land | None, list, dict]:
     polygons = periodic_land(polygons, periods(cfg))
     land = Land.from_polygons(polygons, cfg.land.max_piece_size, source=cfg.land.path)
     return land, polygons, report
+
+
+#: Parts of a clipped floe smaller than this fraction of the floe are dropped (slivers
+#: along the coast that would set a tiny time step).
+CLIP_KEEP_FRACTION = 1e-3
+
+
+def clip_to_ocean(floes: FloeSet, polygons: list, source: str) -> tuple[FloeSet, dict]:
+    """The floes with the land polygons cut out of them (land.initial_floes = "clip"):
+    a floe clear of land stays as it is, a floe on land becomes the convex pieces of
+    its ocean part (pdem.geometry.field_from_polygons; parts below CLIP_KEEP_FRACTION
+    of the floe dropped), each with the floe's thickness and velocity, at rest in
+    rotation; floe ids and gids are renumbered in order. Returns (floes, report: the
+    floes clipped and removed, the area removed in m^2)."""
+    import shapely
+
+    from pdem.geometry import field_from_polygons
+
+    report = {"clipped": 0, "removed": 0, "area_removed": 0.0}
+    if not polygons or floes.n == 0:
+        return floes, report
+    land = shapely.union_all(polygons)
+    shapely.prepare(land)
+    verts = floes.world_vertices()
+    shapes = [shapely.Polygon(verts[floes.offsets[i]:floes.offsets[i + 1]])
+              for i in range(floes.n)]
+    hit = shapely.intersects(land, shapes)
+    parts, owner = [], []
+    for i, poly in enumerate(shapes):
+        if not hit[i] or shapely.area(shapely.intersection(land, poly)) <= 0.0:
+            parts.append(poly)
+            owner.append(i)
+            continue
+        ocean = shapely.difference(poly, land)
+        kept = [g for g in getattr(ocean, "geoms", [ocean]) if isinstance(g, shapely.Polygon)
+                and g.area > CLIP_KEEP_FRACTION * poly.area]
+        report["clipped"] += 1
+        report["removed"] += not kept
+        report["area_removed"] += poly.area - sum(g.area for g in kept)
+        for g in kept:
+            parts.append(shapely.Polygon(g.exterior))  # a floe holding an islet: filled
+            owner.append(i)
+    owner = np.asarray(owner, dtype=np.int64)
+    field = field_from_polygons(parts, thickness=floes.h[owner], source=source)
+    out = FloeSet.from_field(field, density=floes.density)
+    src = owner[field.floe_id]  # floe_id: the input polygon of each convex piece
+    out.u[:] = floes.u[src]
+    out.v[:] = floes.v[src]
+    return out, report
 
 
 def check_clear_of_land(floes: FloeSet, polygons: list, source: str,

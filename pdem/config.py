@@ -55,6 +55,16 @@ class Ice:
     thickness: float = _pos(1.0, "m", "floe thickness h")
     youngs_modulus: float = _pos(1e9, "Pa", "Young's modulus E")
     poisson_ratio: float = _f(0.3, "1", "Poisson ratio nu", -1.0, 0.5, lo_open=True, hi_open=True)
+    thickness_law: str = _f("constant", "-", "floe thickness: constant (ice.thickness), "
+                            "lognormal (mean ice.thickness, standard deviation "
+                            "thickness_std, seeded by domain.seed) or file (thickness_file "
+                            "at the floe centroids); docs/seeding.md",
+                            choices=("constant", "lognormal", "file"))
+    thickness_std: float = _nonneg(0.0, "m", "lognormal: standard deviation of the thickness")
+    thickness_file: str = _f("", "-", "file: netCDF file of a gridded thickness field (placed "
+                             "by [geo])", empty_ok=True)
+    thickness_variable: str = _f("", "-", "file: its variable; empty: standard_name "
+                                 "sea_ice_thickness or a common name", empty_ok=True)
 
 
 @dataclass(frozen=True)
@@ -202,6 +212,17 @@ class Domain:
     wall_velocity_top: tuple[float, float] = _f((0.0, 0.0), "m/s", "velocity (u, v) of the "
                                                 "top wall")
 
+    concentration: float | None = _f(None, "1", "voronoi: ice concentration (floe area / "
+                                     "ocean area) of a field seeded in the ocean by "
+                                     "pdem.seeding; unset = the plain Voronoi field",
+                                     0.0, 1.0, lo_open=True, hi_open=True)
+    size_law: str = _f("uniform", "-", "with concentration: floe areas of uniform sites "
+                       "(n_floes cells) or a power law", choices=("uniform", "power_law"))
+    fsd_exponent: float = _pos(1.75, "1", "power_law: alpha of n(A) ~ A^-alpha, the number "
+                               "density of floe areas")
+    min_floe_area: float | None = _pos(None, "m^2", "power_law: smallest floe area")
+    max_floe_area: float | None = _pos(None, "m^2", "power_law: largest floe area")
+
     def wall_velocities(self) -> dict[str, tuple[float, float]]:
         """(u, v) (m/s) of every side with a moving wall."""
         out = {}
@@ -222,6 +243,10 @@ class Land:
                   "without one: lon/lat, RFC 7946); model: model-plane metres", empty_ok=True)
     max_piece_size: float = _pos(5000.0, "m", "largest bounding radius of a convex land piece "
                                  "(pdem.land)")
+    initial_floes: str = _f("error", "-", "initial floes that overlap the land: error (stop "
+                            "before the first step, naming the floe) or clip (cut the land out "
+                            "of them, report it); seeded fields never overlap it",
+                            choices=("error", "clip"))
 
 
 @dataclass(frozen=True)
@@ -383,24 +408,30 @@ def _reanalysis_soft():
                    output=replace(base.output, path="output/reanalysis_soft.h5"))
 
 
-#: The channel of Subzero.jl's tutorial (drivers/channel.py, docs/model.md, "The channel"): its
+#: The channel of Subzero.jl's tutorial (drivers/channel.py, docs/model.md §12): its
 #: 200 km x 100 km basin, periodic in x with walls in y, its two triangular islands
 #: (land/channel_islands.geojson, model-plane metres), its 5 m/s wind along the
 #: channel and a 0.35 m/s current (Subzero's largest speed; pdem's shear: -0.35 m/s at
-#: the lower wall to +0.35 m/s at the upper one), steps of at most Subzero's 10 s
-#: through the field stiffness rule (typical floes closing at 0.5 m/s stop within 1 %
-#: of their size), 3.5 days (Subzero's 30,000 steps of 10 s). The driver cuts the
-#: Voronoi cells back from the islands (pdem refuses initial floes on land).
+#: the lower wall to +0.35 m/s at the upper one), 300 floes seeded in the ocean at its
+#: 50 % concentration, 1 m thick with its spread (lognormal, standard deviation
+#: 0.144 m: that of its uniform 1 +- 0.25 m), steps of at most its 10 s through the
+#: field stiffness rule (typical floes closing at 0.5 m/s stop within 1 % of their
+#: size), 3.5 days (its 30,000 steps of 10 s).
 CHANNEL_CONTACT = FIELD_CONTACT | dict(allowed_overlap=0.01, design_speed=0.5)
 
 
 def _channel():
-    n, shrink, size = 300, 0.3, (200e3, 100e3)
-    return Config(name="channel", contact=Contact(**CHANNEL_CONTACT),
+    n, concentration, size = 300, 0.5, (200e3, 100e3)
+    ocean = size[0] * size[1] - 762.5e6  # the islands: 375 + 387.5 km^2
+    mean_area = concentration * ocean / n  # 32.1 km^2
+    return Config(name="channel",
+                  # the stiffness rule's typical floe: the seeded floes' mean size
+                  contact=Contact(**CHANNEL_CONTACT, design_floe_size=5660.0),
+                  ice=Ice(thickness_law="lognormal", thickness_std=0.144),
                   wind=Flow(kind="uniform", speed=5.0, direction_deg=0.0),
                   current=Flow(kind="shear", speed=0.35, direction_deg=0.0),
-                  domain=Domain(size=size, n_floes=n, shrink=shrink,
-                                mean_floe_area=size[0] * size[1] * (1 - shrink) ** 2 / n,
+                  domain=Domain(size=size, n_floes=n, concentration=concentration,
+                                size_law="uniform", mean_floe_area=mean_area,
                                 walls=("bottom", "top"), periodic=("x",)),
                   land=Land(path="land/channel_islands.geojson", crs="model"),
                   time=Time(t_end=300000.0, dt_max=10.0, output_interval=21600.0,
@@ -408,17 +439,48 @@ def _channel():
                   output=Output(path="output/channel.h5", snapshot_interval=3600.0))
 
 
+#: The fram_strait case's model plane: polar stereographic on the Greenwich meridian
+#: (true scale at 70 N), so that x runs east and y north across the strait.
+FRAM_CRS = "+proj=stere +lat_0=90 +lat_ts=70 +lon_0=0 +datum=WGS84"
+
+
+def _fram_strait():
+    """Fram Strait between NE Greenland and Svalbard (issue 16, drivers/fram_strait.py):
+    a 860 km x 600 km basin from (-560, -1450) km to (300, -850) km on FRAM_CRS (its
+    lower-left corner at 21.12 W, 75.72 N), the GSHHS coasts, open sides, floes at 85 %
+    concentration with areas of n(A) ~ A^-1.75 on [6, 1000] km^2, the wide sample
+    forcing, Coriolis at 79 N, one day at steps of 10 s (the field stiffness rule)."""
+    base = _reanalysis_soft()
+    return replace(
+        base, name="fram_strait",
+        # the stiffness rule's typical floe: the square root of the law's mean area,
+        # 47.7 km^2 (pdem.fsd.power_law_mean)
+        contact=replace(base.contact, design_floe_size=6900.0),
+        wind=replace(base.wind, path="forcing/era5_wind_fram_wide.nc"),
+        current=replace(base.current, path="forcing/cmems_current_fram_wide.nc"),
+        geo=Geo(crs=FRAM_CRS, origin_lonlat=(-21.116904664463398, 75.72242884161268),
+                start_date="2024-03-01T00:00:00"),
+        domain=Domain(size=(860e3, 600e3), walls=(), concentration=0.85,
+                      size_law="power_law", fsd_exponent=1.75, min_floe_area=6e6,
+                      max_floe_area=1e9),
+        land=Land(path="land/fram_strait_gshhs_i.geojson", max_piece_size=10e3),
+        drag=Drag(coriolis=True, latitude_deg=79.0),
+        time=replace(base.time, t_end=86400.0, output_interval=3600.0,
+                     diagnostics_interval=1800.0),
+        output=Output(path="output/fram_strait.h5", snapshot_interval=3600.0))
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
             "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft,
-            "channel": _channel}
+            "fram_strait": _fram_strait, "channel": _channel}
 PRESETS = tuple(_PRESETS)
 
 
 def preset(name: str, source: str = "preset") -> Config:
     """The named experiment: ``collision`` (3.1), ``ridging`` (3.2), ``shear`` (3.3),
     ``reanalysis`` (gridded forcing), ``reanalysis_soft`` (the same with the field
-    stiffness rule, steps of seconds) and ``channel`` (Subzero.jl's tutorial channel,
-    drivers/channel.py)."""
+    stiffness rule, steps of seconds), ``fram_strait`` (coasts, seeded floes) and
+    ``channel`` (Subzero.jl's tutorial channel, drivers/channel.py)."""
     if not isinstance(name, str) or name not in _PRESETS:
         close = difflib.get_close_matches(str(name), PRESETS, n=1)
         hint = f"did you mean {close[0]!r}? " if close else ""
@@ -644,6 +706,7 @@ def _cross_checks(cfg, source):
                           f'the typical floe size of the stiffness rule; the domain does '
                           f'not give one for floes from a file)',
                           key="contact.design_floe_size", value=None, source=source)
+    _seeding_checks(cfg, source, fail)
     for sec in ("wind", "current"):
         if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
             fail(sec, "path", f'non-empty when {sec}.kind = "file"')
@@ -658,6 +721,41 @@ def _cross_checks(cfg, source):
     if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
         fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
              'and a floe is not cut against land)')
+
+def _seeding_checks(cfg, source, fail):
+    """The rules of the seeded fields and thickness laws (docs/seeding.md)."""
+    d, ice = cfg.domain, cfg.ice
+
+    def need(name, why):
+        if getattr(d, name) is None:
+            md = _fields("domain")[name].metadata
+            raise ConfigError(f"{source}: domain.{name} is unset: it must be set {why} "
+                              f"({md['doc']}, {md['units']})", key=f"domain.{name}",
+                              value=None, source=source)
+
+    if d.concentration is not None:
+        if d.layout != "voronoi":
+            fail("domain", "concentration", 'unset when domain.layout = "two_squares"')
+        if d.shrink > 0:
+            fail("domain", "shrink", "0 when domain.concentration is set (the concentration "
+                                     "sets how far each floe is shrunk)")
+        if cfg.bond.enabled:
+            fail("domain", "concentration", "unset when bond.enabled = true (a frozen cover "
+                                            "starts closed)")
+    if d.size_law == "power_law":
+        for name in ("concentration", "min_floe_area", "max_floe_area"):
+            need(name, 'when domain.size_law = "power_law"')
+        if d.max_floe_area <= d.min_floe_area:
+            fail("domain", "max_floe_area", f"> domain.min_floe_area = {_num(d.min_floe_area)}")
+        ice_area = d.concentration * d.size[0] * d.size[1]
+        if d.max_floe_area > ice_area:
+            fail("domain", "max_floe_area", f"<= concentration x Lx x Ly = {_num(ice_area)}")
+    if ice.thickness_law != "constant" and d.layout != "voronoi":
+        fail("ice", "thickness_law", '"constant" when domain.layout = "two_squares"')
+    if ice.thickness_law == "lognormal" and not ice.thickness_std > 0:
+        fail("ice", "thickness_std", '> 0 when ice.thickness_law = "lognormal"')
+    if ice.thickness_law == "file" and not ice.thickness_file:
+        fail("ice", "thickness_file", 'non-empty when ice.thickness_law = "file"')
 
 # --------------------------------------------------------------------- dict and TOML
 

@@ -134,60 +134,76 @@ def test_bond_stress_driver_reports_the_need_of_an_intact_cover(tmp_path, capsys
             assert values == sorted(values, reverse=True)
 
 
-def test_the_channel_floes_are_convex_clear_of_the_islands_and_cut_along_them():
-    """drivers/channel.py's field: the preset's Voronoi cells, those on an island cut
-    back along one island side (convex, outside the island, shrink D / 2 from it)."""
+def test_fram_strait_driver_seeds_the_ocean_between_real_coasts(tmp_path, capsys):
+    """The Greenland corner of the fram_strait case, with fewer, larger floes: the
+    floes lie in the ocean (pdem refuses floes on land), touch the coast, and the
+    driver reports the gate flux and draws its three figures."""
+    drv = load_driver("fram_strait")
+    out = tmp_path / "f.h5"
+    argv = ["--t-end", "1800", "--output", str(out), "--set", "domain.size=[350e3,400e3]",
+            "--set", "domain.min_floe_area=2e7", "--set", "domain.max_floe_area=5e8",
+            "--set", "output.snapshot_interval=600", "--set", "time.diagnostics_interval=600"]
+    assert drv.main(argv) == 0
+    printed = capsys.readouterr().out
+    for name in ("f.h5", "f_floes.png", "f_gate.png", "f_ridges.png"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert "area through the 79 N gate" in printed
+    recs = pdem.output.open_diagnostics(out)
+    assert int(recs["n_land_contacts"].max()) > 0
+    land = pdem.output.open_land(out)
+    assert land is not None and land.n > 10
+
+
+def test_the_channel_preset_seeds_its_floes_in_the_ocean_around_the_islands():
+    """The channel preset's field: the tutorial's islands read from the committed file
+    and continued across the seam, 300 floes seeded in the ocean at its 50 %, none
+    on an island, thickness lognormal with the tutorial's spread."""
     import shapely
 
-    from pdem import config
-    from pdem.cases import land_polygons
+    from pdem import cases, config
 
     channel = load_driver("channel")
     cfg = channel.resolve_land(config.preset("channel"))
-    polys, thickness = channel.channel_floes(cfg)
-    floes = [shapely.Polygon(p) for p in polys]
-    islands = shapely.union_all(land_polygons(cfg)[0])
-    d = cfg.domain
-    spacing = np.sqrt(d.size[0] * d.size[1] / d.n_floes)
-    gap = 0.5 * d.shrink * spacing
-    assert all(f.is_valid and f.exterior.is_ccw for f in floes)
-    assert all(abs(f.convex_hull.area - f.area) <= 1e-9 * f.area for f in floes)
-    assert max(shapely.intersection(f, islands).area for f in floes) == 0.0
-    distance = np.array([islands.distance(f) for f in floes])
-    cut = np.isclose(distance, gap, rtol=1e-6)
-    assert 5 <= cut.sum() < 0.2 * len(floes)  # floes along the coasts, at the gap
-    assert distance.min() >= gap * (1 - 1e-6)
-    assert d.n_floes - 20 < len(floes) < d.n_floes  # a few cells on the islands dropped
-    ocean = d.size[0] * d.size[1] - islands.area
-    assert abs(sum(f.area for f in floes) / ocean - (1 - d.shrink) ** 2) < 0.03
-    h = cfg.ice.thickness
-    assert thickness.min() >= 0.75 * h and thickness.max() <= 1.25 * h
-    assert thickness.std() > 0.1 * h  # spread over the range (uniform: 0.144 h)
+    land, polygons, report = cases.land_from_config(cfg)
+    assert report["polygons"] == 2 and report["land_area"] == pytest.approx(762.5e6)
+    assert land.n_bodies == 4  # each island and its image within a quarter period
+    floes = cases.initial_floes(cfg, land=polygons)
+    verts = floes.world_vertices()
+    polys = [shapely.Polygon(verts[floes.offsets[i]:floes.offsets[i + 1]])
+             for i in range(floes.n)]
+    islands = shapely.union_all(polygons)
+    assert max(shapely.intersection(islands, p).area for p in polys) <= 1e-9 * floes.area.max()
+    assert 290 <= floes.n <= 300
+    ocean = 200e3 * 100e3 - 762.5e6
+    assert floes.area.sum() / ocean == pytest.approx(0.5, rel=0.01)
+    assert floes.h.mean() == pytest.approx(1.0, abs=4 * 0.144 / np.sqrt(floes.n))
+    assert 0.1 < floes.h.std() < 0.2
+    assert np.all((floes.x >= 0) & (floes.x < 200e3) & (floes.y > 0) & (floes.y < 100e3))
 
 
 @pytest.mark.mpi
 def test_channel_driver_wraps_floes_across_the_seam_onto_the_islands(mpi_tmp_path, comm,
                                                                       capsys):
-    """Subzero.jl's tutorial channel for an hour, driven harder than the preset so
-    that things happen within 650 steps (a current of 1 m/s at the walls, a 15 m/s
-    wind, floes 400 m apart and from the coast: domain.shrink = 0.1): the driver
-    writes its files, floes cross the seam (their x wraps), floes touch an island,
-    and the run on P ranks has the diagnostics of the one-rank run."""
+    """Subzero.jl's tutorial channel for 40 minutes, driven harder than the preset so
+    that things happen within 950 steps (a current of 1 m/s at the walls, a 15 m/s
+    wind, 1,000 floes at 80 %): the driver writes its files, floes cross the seam
+    (their x wraps), floes touch an island, and the run on P ranks has the
+    diagnostics of the one-rank run."""
     from mpi4py import MPI
 
     from pdem import cli, config, experiments
 
     channel = load_driver("channel")
     out = mpi_tmp_path / "ch.h5"
-    sets = ["current.speed=1.0", "wind.speed=15", "domain.shrink=0.1",
-            "contact.design_speed=1.0", "output.snapshot_interval=250",
-            "time.diagnostics_interval=100"]
-    argv = ["--t-end", "3600", "--output", str(out), "--quiet",
+    sets = ["current.speed=1.0", "wind.speed=15", "domain.n_floes=1000",
+            "domain.concentration=0.8", "contact.design_speed=1.0",
+            "output.snapshot_interval=200", "time.diagnostics_interval=100"]
+    argv = ["--t-end", "2400", "--output", str(out), "--quiet",
             *[a for s in sets for a in ("--set", s)]]
     assert channel.main(argv) == 0
     comm.Barrier()
     printed = capsys.readouterr().out
-    for name in ("ch.h5", "ch_channel.png", "ch_floes.geojson"):
+    for name in ("ch.h5", "ch_channel.png"):
         assert (mpi_tmp_path / name).stat().st_size > 0
     lx = 200e3
     x = pdem.open_output(out)["x"].values
@@ -200,8 +216,8 @@ def test_channel_driver_wraps_floes_across_the_seam_onto_the_islands(mpi_tmp_pat
         assert f"{int(np.count_nonzero(crossed))} floes crossed the seam" in printed
         assert "island contacts (n_land_contacts): at most" in printed
     # the same case on one rank: the same diagnostics, record by record
-    cfg = config.apply_overrides(config.preset("channel"), [*sets, "time.t_end=3600"])
-    reference = experiments.run(channel.case(cfg, out, write=False), comm=MPI.COMM_SELF)
+    cfg = config.apply_overrides(config.preset("channel"), [*sets, "time.t_end=2400"])
+    reference = experiments.run(channel.resolve_land(cfg), comm=MPI.COMM_SELF)
     assert len(reference) == len(records)
     for ref, rec in zip(reference, records, strict=True):
         assert {k: rec[k] for k in ref} == ref
