@@ -74,8 +74,9 @@ class SoftStiffness:
 
 def floe_size(cfg: Config) -> float:
     """Typical floe size D (m): contact.design_floe_size, else from the domain: the side
-    of the squares (two_squares), the square root of the mean area of a power-law
-    seeded field (pdem.fsd.power_law_mean), or the side of a Voronoi cell scaled by
+    of the squares (two_squares), the square root of the mean area of a seeded field
+    (a power law: pdem.fsd.power_law_mean; uniform: C Lx Ly / n_floes, land
+    neglected), or the side of a Voronoi cell scaled by
     (1 - shrink), sqrt(Lx Ly / n_floes) (1 - shrink)."""
     c, d = cfg.contact, cfg.domain
     if c.design_floe_size is not None:
@@ -87,6 +88,8 @@ def floe_size(cfg: Config) -> float:
 
         return math.sqrt(power_law_mean(d.fsd_exponent, d.min_floe_area, d.max_floe_area))
     lx, ly = d.size
+    if d.concentration is not None:  # uniform seeded: n_floes floes hold C of the basin
+        return math.sqrt(d.concentration * lx * ly / d.n_floes)
     return math.sqrt(lx * ly / d.n_floes) * (1.0 - d.shrink)
 
 
