@@ -89,15 +89,22 @@ def timed(sims: list[Simulation], steps: int, warm: int) -> list[float]:
     return [w / steps for w in wall]
 
 
+def report(t_land: float, t_none: float, st: dict, steps: int, without: str) -> None:
+    """Print the two step times (s), their ratio and the land contacts' share."""
+    print(f"step with land    {1e3 * t_land:8.3f} ms")
+    print(f"step without land {1e3 * t_none:8.3f} ms ({without})")
+    print(f"ratio             {t_land / t_none:8.3f}  (aim <= 1.2)")
+    print(f"land contacts     {1e3 * st['land_s'] / steps:8.3f} ms a step, "
+          f"{st['land_s'] / (t_land * steps):.1%} of the step; "
+          f"{st['candidates'] / steps:.0f} (floe, piece) candidates and "
+          f"{st['contacts'] / steps:.1f} contacts a step")
+
+
 def fram_strait(a) -> None:
     """The fram_strait field with and without its land (see the module docstring)."""
-    import sys
-    from pathlib import Path
+    from pdem.cli import repo_paths
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "drivers"))
-    from fram_strait import resolve_paths
-
-    cfg = resolve_paths(config.apply_overrides(config.preset("fram_strait"), a.set))
+    cfg = repo_paths(config.apply_overrides(config.preset("fram_strait"), a.set))
     land, polygons, _ = cases.land_from_config(cfg)
     floes = cases.initial_floes(cfg, land=polygons)
     flows = {k: flow_from_config(getattr(cfg, k), cfg.domain.size, cfg.geo, k)
@@ -114,13 +121,7 @@ def fram_strait(a) -> None:
     print(f"fram_strait: {floes.n} floes, {land.n} land pieces (land.max_piece_size "
           f"{cfg.land.max_piece_size:g} m), {a.steps} steps after {spin} "
           f"({spin * with_land.dt:g} s of model time)")
-    print(f"step with land    {1e3 * t_land:8.3f} ms")
-    print(f"step without land {1e3 * t_none:8.3f} ms (no land, open sides)")
-    print(f"ratio             {t_land / t_none:8.3f}  (aim <= 1.2)")
-    print(f"land contacts     {1e3 * st['land_s'] / a.steps:8.3f} ms a step, "
-          f"{st['land_s'] / (t_land * a.steps):.1%} of the step; "
-          f"{st['candidates'] / a.steps:.0f} (floe, piece) candidates and "
-          f"{st['contacts'] / a.steps:.1f} contacts a step")
+    report(t_land, t_none, st, a.steps, "no land, open sides")
 
 
 def main(argv=None) -> None:
@@ -152,13 +153,7 @@ def main(argv=None) -> None:
     print(f"field: {floes.n} floes in a {a.size / 1e3:g} km basin (ridging preset), "
           f"{land.n} land pieces (land.max_piece_size {a.piece:g} m, {land.n_bodies} "
           f"bodies), {a.steps} steps after {a.warm}")
-    print(f"step with land    {1e3 * t_land:8.3f} ms")
-    print(f"step without land {1e3 * t_none:8.3f} ms (bottom wall at y = 0)")
-    print(f"ratio             {t_land / t_none:8.3f}  (aim <= 1.2)")
-    print(f"land contacts     {1e3 * st['land_s'] / a.steps:8.3f} ms a step, "
-          f"{st['land_s'] / (t_land * a.steps):.1%} of the step; "
-          f"{st['candidates'] / a.steps:.0f} (floe, piece) candidates and "
-          f"{st['contacts'] / a.steps:.1f} contacts a step")
+    report(t_land, t_none, st, a.steps, "bottom wall at y = 0")
 
 
 if __name__ == "__main__":

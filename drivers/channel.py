@@ -39,7 +39,6 @@ summary: floes, steps, wall time, floe-steps/s, mean drift, island contacts (the
         [--output output/channel.h5] [--quiet] [--overwrite] [--restart latest]
 """
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -49,21 +48,8 @@ from mpi4py import MPI
 import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli
 
-ROOT = Path(__file__).resolve().parents[1]
-
 #: The figure shows this fraction of Lx beyond each end of the channel (the images).
 MARGIN = 0.04
-
-
-def resolve_land(cfg):
-    """cfg with a relative land.path that does not exist from here taken from the
-    repository root (where land/channel_islands.geojson lies)."""
-    path = cfg.land.path
-    if path and not Path(path).is_absolute() and not Path(path).exists() \
-            and (ROOT / path).exists():
-        return dataclasses.replace(cfg, land=dataclasses.replace(cfg.land,
-                                                                 path=str(ROOT / path)))
-    return cfg
 
 
 def figure_path(output: Path, fig: str) -> Path:
@@ -231,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="channel", argv=argv)
     comm = MPI.COMM_WORLD
     rank0 = comm.Get_rank() == 0
-    cfg = resolve_land(cfg)
+    cfg = cli.repo_paths(cfg)
     if rank0 and not args.quiet:
         d = cfg.domain
         field = (f"{d.n_floes} floes" if d.layout == "voronoi" else d.layout) + \

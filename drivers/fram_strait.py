@@ -19,7 +19,6 @@ coast and between floes).
     mpirun -n 2 python drivers/fram_strait.py [--t-end 86400] [--set ...]
 """
 
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -29,29 +28,10 @@ from mpi4py import MPI
 import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli
 
-ROOT = Path(__file__).resolve().parents[1]
-
 #: The gate: along 79 N from 20 W (Greenland) to 12 E (Prins Karls Forland, Svalbard).
 GATE_LONLAT = ((-20.0, 79.0), (12.0, 79.0))
 #: Ridges with gid_b at or below this are against land (pdem.landcontact's key range).
 LAND_KEY = -(2 ** 31)
-
-
-def resolve_paths(cfg):
-    """Forcing and land paths that do not exist from here but do from the repository."""
-    def found(path):
-        here, repo = Path(path), ROOT / path
-        return str(repo) if path and not here.is_absolute() and not here.exists() \
-            and repo.exists() else path
-
-    changes = {}
-    for sec in ("wind", "current"):
-        flow = getattr(cfg, sec)
-        if flow.kind == "file" and found(flow.path) != flow.path:
-            changes[sec] = dataclasses.replace(flow, path=found(flow.path))
-    if found(cfg.land.path) != cfg.land.path:
-        changes["land"] = dataclasses.replace(cfg.land, path=found(cfg.land.path))
-    return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
 def figure_path(output: Path, fig: str) -> Path:
@@ -190,7 +170,7 @@ def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="fram_strait", argv=argv)
-    cfg = resolve_paths(cfg)
+    cfg = cli.repo_paths(cfg)
     comm = MPI.COMM_WORLD
     rank0 = comm.Get_rank() == 0
     if rank0 and not args.quiet:

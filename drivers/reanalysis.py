@@ -23,7 +23,6 @@ of their size) and steps of 10 s instead of 0.03-5 s (docs/model.md §5).
         [--set ...]
 """
 
-import dataclasses
 import math
 import sys
 from pathlib import Path
@@ -33,20 +32,6 @@ from mpi4py import MPI
 
 import pdem.catch_signals  # noqa: F401  (first: hold a stop signal from the start)
 from pdem import cli
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def resolve_forcing(cfg):
-    """Forcing paths that do not exist from here but do from the repository root."""
-    changes = {}
-    for sec in ("wind", "current"):
-        flow = getattr(cfg, sec)
-        if flow.kind == "file" and flow.path and not Path(flow.path).is_absolute():
-            here, repo = Path(flow.path), ROOT / flow.path
-            if not here.exists() and not any(c in flow.path for c in "*?[") and repo.exists():
-                changes[sec] = dataclasses.replace(flow, path=str(repo))
-    return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
 def figure_path(output: Path, fig: str) -> Path:
@@ -168,7 +153,7 @@ def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="reanalysis", argv=argv,
                           presets=("reanalysis_soft",))
-    cfg = resolve_forcing(cfg)
+    cfg = cli.repo_paths(cfg)
     comm = MPI.COMM_WORLD
     rank0 = comm.Get_rank() == 0
     if rank0 and not args.quiet:

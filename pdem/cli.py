@@ -288,6 +288,31 @@ def split_members(members: list, world) -> tuple:
     return world.Split(color, world.Get_rank()), members[color::groups], groups
 
 
+#: The repository root: the drivers' default forcing and land files lie under it.
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def repo_paths(cfg: Config, root: Path = REPO_ROOT) -> Config:
+    """cfg with each relative forcing path (wind/current of kind "file", no glob) and
+    land.path that does not exist from the working directory but does under root
+    taken from there, so that a driver's preset runs from any directory."""
+    def found(path: str) -> str:
+        here = Path(path)
+        if (path and not here.is_absolute() and not here.exists()
+                and not any(c in path for c in "*?[") and (root / path).exists()):
+            return str(root / path)
+        return path
+
+    changes = {}
+    for sec in ("wind", "current"):
+        flow = getattr(cfg, sec)
+        if flow.kind == "file" and found(flow.path) != flow.path:
+            changes[sec] = replace(flow, path=found(flow.path))
+    if found(cfg.land.path) != cfg.land.path:
+        changes["land"] = replace(cfg.land, path=found(cfg.land.path))
+    return replace(cfg, **changes) if changes else cfg
+
+
 def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet: bool,
              restart=None):
     """pdem.experiments.run as every driver runs it: progress lines ``[label] ...`` (see

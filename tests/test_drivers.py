@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import pdem
-from pdem import stop
+from pdem import cli, stop
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -162,8 +162,7 @@ def test_the_channel_preset_seeds_its_floes_in_the_ocean_around_the_islands():
 
     from pdem import cases, config
 
-    channel = load_driver("channel")
-    cfg = channel.resolve_land(config.preset("channel"))
+    cfg = cli.repo_paths(config.preset("channel"))
     land, polygons, report = cases.land_from_config(cfg)
     assert report["polygons"] == 2 and report["land_area"] == pytest.approx(762.5e6)
     assert land.n_bodies == 4  # each island and its image within a quarter period
@@ -217,7 +216,7 @@ def test_channel_driver_wraps_floes_across_the_seam_onto_the_islands(mpi_tmp_pat
         assert "island contacts (n_land_contacts): at most" in printed
     # the same case on one rank: the same diagnostics, record by record
     cfg = config.apply_overrides(config.preset("channel"), [*sets, "time.t_end=2400"])
-    reference = experiments.run(channel.resolve_land(cfg), comm=MPI.COMM_SELF)
+    reference = experiments.run(cli.repo_paths(cfg), comm=MPI.COMM_SELF)
     assert len(reference) == len(records)
     for ref, rec in zip(reference, records, strict=True):
         assert {k: rec[k] for k in ref} == ref

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pyogrio.raw
+import pyproj
 import pytest
 import shapely
 from mpi4py import MPI
@@ -167,9 +168,13 @@ def test_lonlat_floe_areas_are_those_of_pyproj_and_shapely(tmp_path):
     areas = floe_areas(f)
     assert len(areas) == 4
     np.testing.assert_allclose(areas, [q.area for q in oracle], rtol=1e-9, atol=0)
-    # 0.1 deg x 0.05 deg at 77 N: 2.50 km x 5.56 km = 13.9 km^2, times EPSG:3413's areal
-    # scale k^2 = 0.965 there (true scale at 70 N); not the 0.005 m^2 of degrees as metres
-    assert 1.3e7 < areas[0] < 1.4e7
+    # 0.1 deg x 0.05 deg at 77 N: its geodesic area on WGS 84 (pyproj.Geod) times the
+    # plane's areal scale there (pyproj's projection factors; true scale at 70 N), about
+    # 13.5 km^2, not the 0.005 m^2 of degrees read as metres
+    lon, lat = np.asarray(lonlat_floes()[0]["coordinates"][0]).T
+    geodesic = abs(pyproj.Geod(ellps="WGS84").polygon_area_perimeter(lon, lat)[0])
+    scale = pyproj.Proj("EPSG:3413").get_factors(lon[:4].mean(), lat[:4].mean()).areal_scale
+    assert areas[0] == pytest.approx(geodesic * scale, rel=1e-4)
     for k, q in enumerate(oracle):
         w = f.areas()[f.floe_id == k]
         cx = np.sum(f.mass_properties()["cx"][f.floe_id == k] * w) / w.sum()

@@ -254,7 +254,8 @@ def drop_bonded(gid, pi, pj, npairs, key_a, key_b, nbond):
 
 
 @njit(cache=True)
-def _find(parent, i):
+def find_root(parent, i):
+    """Root of i in the union–find forest parent (int64), halving the path on the way."""
     while parent[i] != i:
         parent[i] = parent[parent[i]]
         i = parent[i]
@@ -271,8 +272,8 @@ def count_components(v0, v1, n, parent):
         parent[v1[k]] = v1[k]
     comps = 0
     for k in range(n):
-        ra = _find(parent, v0[k])
-        rb = _find(parent, v1[k])
+        ra = find_root(parent, v0[k])
+        rb = find_root(parent, v1[k])
         if ra != rb:
             parent[max(ra, rb)] = min(ra, rb)
             comps -= 1
@@ -314,8 +315,8 @@ def count_segments(v0, v1, n, degree, first, parent):
             if first[w] < 0:
                 first[w] = k
                 continue
-            ra = _find(parent, k)
-            rb = _find(parent, first[w])
+            ra = find_root(parent, k)
+            rb = find_root(parent, first[w])
             if ra != rb:
                 parent[max(ra, rb)] = min(ra, rb)
                 segments -= 1

@@ -17,6 +17,7 @@ and body by the nearest contact point (docs/model.md §4, "Land").
 import numpy as np
 from numba import njit
 
+from pdem.kernels.bonds import find_root
 from pdem.kernels.clip import clip_convex, overlap_properties
 from pdem.kernels.contact import (
     CPX,
@@ -209,14 +210,6 @@ def _crosses(offsets, verts, f, ox, oy, p0x, p0y, p1x, p1y):
 
 
 @njit(cache=True)
-def _find(parent, i):
-    while parent[i] != i:
-        parent[i] = parent[parent[i]]
-        i = parent[i]
-    return i
-
-
-@njit(cache=True)
 def _sorted_index(a, s, e, v):
     """Index of v in the increasing a[s:e], or -1."""
     lo = s
@@ -272,8 +265,8 @@ def land_contacts(cand_f, cand_p, ncand, raw, hit, pbody, adj_start, adj_piece, 
                 j = _sorted_index(cand_p, s, e, q)
                 if j < 0 or hit[j] == 0:
                     continue
-                ri = _find(parent, i)
-                rj = _find(parent, j)
+                ri = find_root(parent, i)
+                rj = find_root(parent, j)
                 if ri == rj:
                     continue
                 if _crosses(offsets, verts, f, ox, oy, adj_p0[a, 0], adj_p0[a, 1],
@@ -285,7 +278,7 @@ def land_contacts(cand_f, cand_p, ncand, raw, hit, pbody, adj_start, adj_piece, 
         # the components, in order of their first piece (body-major)
         nroot = 0
         for i in range(s, e):
-            if hit[i] != 0 and _find(parent, i) == i:
+            if hit[i] != 0 and find_root(parent, i) == i:
                 comp_root[nroot] = i
                 nroot += 1
         c0 = 0
@@ -306,7 +299,7 @@ def land_contacts(cand_f, cand_p, ncand, raw, hit, pbody, adj_start, adj_piece, 
                 rate = 0.0
                 sabs = 0.0
                 for i in range(root, e):
-                    if hit[i] == 0 or _find(parent, i) != root:
+                    if hit[i] == 0 or find_root(parent, i) != root:
                         continue
                     area += raw[i, 0]
                     sx += raw[i, 1]

@@ -25,24 +25,23 @@ def wrap_positions(n, x, y, lx, ly):
     moved = 0
     for i in range(n):
         if lx > 0.0:
-            if x[i] >= lx:
-                x[i] -= lx
-                moved += 1
-            elif x[i] < 0.0:
-                x[i] += lx
-                if x[i] >= lx:
-                    x[i] = 0.0
-                moved += 1
+            x[i], m = _wrap_one(x[i], lx)
+            moved += m
         if ly > 0.0:
-            if y[i] >= ly:
-                y[i] -= ly
-                moved += 1
-            elif y[i] < 0.0:
-                y[i] += ly
-                if y[i] >= ly:
-                    y[i] = 0.0
-                moved += 1
+            y[i], m = _wrap_one(y[i], ly)
+            moved += m
     return moved
+
+
+@njit(cache=True)
+def _wrap_one(v, length):
+    """(v moved into [0, length), 1 if it moved else 0), for wrap_positions."""
+    if v >= length:
+        return v - length, 1
+    if v < 0.0:
+        v += length
+        return (0.0 if v >= length else v), 1
+    return v, 0
 
 
 @njit(cache=True)
