@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pdem.kernels.broadphase import list_still_valid
 from pdem.kernels.contact import NCOL
 from pdem.kernels.forces import NFCOL, VPN, accumulate, contact_forces, summarize
 from pdem.kernels.land import (
@@ -22,6 +23,7 @@ from pdem.kernels.land import (
     land_candidates,
     land_contacts,
     land_geometry,
+    land_touching,
     set_points,
 )
 from pdem.land import COMPONENTS, LAND_KEY, Land
@@ -79,20 +81,92 @@ class LandIndex:
 
 class LandContacts:
     """Floe–land contacts of the owned floes (pdem.mechanics.ContactMechanics calls
-    forces() after the walls)."""
+    forces() after the walls).
 
-    def __init__(self, land: Land) -> None:
+    The (floe, piece) candidates are kept across steps like the floes' VerletList: the
+    list holds the pairs whose bounding circles come within a skin s of each other
+    (s = skin_fraction × the largest floe radius at the build, m), and stays valid
+    while the owned floes are those of the build (same n, gids and ownership) and none
+    has moved more than s (the land does not move). Each step filters it to exactly the
+    pairs a fresh search gives, in the same order: the same bits for any skin;
+    skin_fraction = 0 searches afresh every step."""
+
+    def __init__(self, land: Land, skin_fraction: float = 0.0) -> None:
+        if not skin_fraction >= 0.0:
+            raise ValueError(f"skin_fraction must be >= 0, got {skin_fraction!r}")
         self.index = LandIndex(land)
         self.pairs = ContactTable(ncol=len(LAND_STATE))
         self.buf = Workspace()
+        self.skin_fraction = float(skin_fraction)
         self.n = 0  # contacts of the last step
         self.nc = 0  # (floe, piece) candidates of the last step
         self.na = 0  # rows of the approach list
+        self.builds = 0  # candidate lists built so far
+        self._list_n = -1  # floes (local view) of the candidate list's build; -1: none
+        self._list_m = 0
 
     def set_land(self, land: Land) -> None:
         """Hold other pieces from now on (after a re-cut of the basin); the contact
         state stays (its keys do not name pieces)."""
         self.index = LandIndex(land)
+        self._list_n = -1
+
+    def _search(self, f, owned: np.ndarray, radius: np.ndarray, prefix: str) -> int:
+        """land_candidates of the owned floes with bounding radii `radius` into the
+        buffers prefix+"f", prefix+"p"; returns their number."""
+        ix = self.index
+        land = ix.land
+        x0, y0, cell, ncx, ncy = ix.grid
+        cap = max(2 * f.n, 16)
+        while True:
+            cf = self.buf.get(prefix + "f", cap, dtype=np.int64)
+            cp = self.buf.get(prefix + "p", cap, dtype=np.int64)
+            nc = land_candidates(f.n, f.x, f.y, radius, owned, x0, y0, cell, ncx, ncy,
+                                 ix.start, ix.items, land.cx, land.cy, land.radius, ix.stamp,
+                                 cf, cp)
+            if nc <= len(cf):
+                return nc
+            cap = nc
+
+    def _list_valid(self, f, owned: np.ndarray) -> bool:
+        n = f.n
+        if n != self._list_n:
+            return False
+        if not np.array_equal(owned[:n], self.buf.get("owned0", n, dtype=owned.dtype)[:n]):
+            return False
+        return list_still_valid(f.x, f.y, f.gid, self.buf.get("x0", n), self.buf.get("y0", n),
+                                self.buf.get("gid0", n, dtype=np.int64), n,
+                                self._skin * (1 - 1e-9))
+
+    def _candidates(self, f, owned: np.ndarray) -> tuple[np.ndarray, ...]:
+        """This step's (floe, piece) candidates: (floes, pieces, their slots in the kept
+        list or -1, number)."""
+        if self.skin_fraction == 0.0:
+            nc = self._search(f, owned, f.radius, "c")
+            cq = self.buf.get("cq", max(nc, 1), dtype=np.int64)
+            cq[:nc] = -1
+            return self.buf.get("cf", nc, dtype=np.int64), self.buf.get(
+                "cp", nc, dtype=np.int64), cq, nc
+        n = f.n
+        if not self._list_valid(f, owned):
+            self._skin = self.skin_fraction * (float(f.radius[:n].max()) if n else 0.0)
+            r_skin = self.buf.get("r_skin", n)[:n]
+            np.add(f.radius[:n], self._skin, out=r_skin)
+            self._list_m = self._search(f, owned, r_skin, "l")
+            self.buf.get("sep", self._list_m, dtype=np.int64)[: self._list_m] = -1
+            self.buf.get("x0", n)[:n] = f.x[:n]
+            self.buf.get("y0", n)[:n] = f.y[:n]
+            self.buf.get("gid0", n, dtype=np.int64)[:n] = f.gid[:n]
+            self.buf.get("owned0", n, dtype=owned.dtype)[:n] = owned[:n]
+            self._list_n = n
+            self.builds += 1
+        m = self._list_m
+        cf, cp, cq = (self.buf.get(k, max(m, 1), dtype=np.int64) for k in ("cf", "cp", "cq"))
+        ix = self.index
+        nc = land_touching(self.buf.get("lf", m, dtype=np.int64),
+                           self.buf.get("lp", m, dtype=np.int64), m, f.x, f.y, f.radius,
+                           ix.land.cx, ix.land.cy, ix.land.radius, cf, cp, cq)
+        return cf, cp, cq, nc
 
     def forces(self, mech, f, verts: np.ndarray, owned: np.ndarray, fx: np.ndarray,
                fy: np.ndarray, mz: np.ndarray, stats) -> None:
@@ -105,22 +179,13 @@ class LandContacts:
         if land.n == 0:
             self.pairs.update(self.pairs.key_a, self.pairs.key_b, 0)
             return
-        x0, y0, cell, ncx, ncy = ix.grid
-        cap = max(2 * f.n, 16)
-        while True:
-            cf = self.buf.get("cf", cap, dtype=np.int64)
-            cp = self.buf.get("cp", cap, dtype=np.int64)
-            nc = land_candidates(f.n, f.x, f.y, f.radius, owned, x0, y0, cell, ncx, ncy,
-                                 ix.start, ix.items, land.cx, land.cy, land.radius, ix.stamp,
-                                 cf, cp)
-            if nc <= len(cf):
-                break
-            cap = nc
+        cf, cp, cq, nc = self._candidates(f, owned)
         self.nc = nc
         raw = self.buf.get("raw", nc, cols=NRAW)
         hit = self.buf.get("hit", nc, dtype=np.int64)
-        land_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, land.offsets,
-                      land.verts, land.cx, land.cy, cf, cp, nc, raw, hit)
+        sep = self.buf.get("sep", 1, dtype=np.int64)  # the kept list's separating edges
+        land_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, f.radius, land.offsets,
+                      land.verts, land.cx, land.cy, cf, cp, cq, sep, nc, raw, hit)
         t = self.pairs
         ia = self.buf.get("ia", nc, dtype=np.int64)
         kb = self.buf.get("kb", nc, dtype=np.int64)

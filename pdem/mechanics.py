@@ -91,7 +91,7 @@ class ContactMechanics:
         self.buf = Workspace()
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
-        self.land = None if land is None else LandContacts(land)
+        self.land = None if land is None else LandContacts(land, c.verlet_skin)
 
     def set_land(self, land: Land) -> None:
         """Hold these land pieces from now on (after a re-cut of the basin)."""

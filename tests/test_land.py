@@ -395,6 +395,66 @@ def test_a_field_with_land_is_bitwise_the_same_on_any_number_of_ranks(comm):
         assert any(r["rebalanced"] for r in sim.rebalance_log)
 
 
+def test_the_separating_axis_tests_before_clipping_agree_with_shapely():
+    """The cheap tests land_geometry runs before clipping (a floe's disc beyond a piece's
+    edge, then every edge of both polygons) reject only pairs that shapely finds apart,
+    and the edge test rejects every pair that is apart by more than its margin (two
+    disjoint convex polygons are separated by an edge of one of them)."""
+    from pdem.kernels.land import _disc_outside_piece, _edge_still_separates, _separating_edge
+
+    rng = np.random.default_rng(16)
+    apart = rejected = 0
+    for _ in range(600):
+        polys = []
+        for _ in range(2):
+            pts = rng.normal(size=(rng.integers(3, 9), 2)) * rng.uniform(50.0, 500.0)
+            hull = shapely.convex_hull(shapely.MultiPoint(pts))
+            hull = shapely.affinity.translate(hull, *rng.uniform(-600.0, 600.0, 2))
+            polys.append(shapely.geometry.polygon.orient(hull, 1.0))
+        a, b = (np.array(p.exterior.coords)[:-1] for p in polys)
+        r = float(np.max(np.hypot(*(a - polys[0].centroid.coords[0]).T)))
+        ax, ay, bx, by = (np.ascontiguousarray(c) for c in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
+        gap = shapely.distance(polys[0], polys[1])
+        code = _separating_edge(ax, ay, len(ax), bx, by, len(bx), r)
+        sat = code >= 0
+        assert not sat or _edge_still_separates(ax, ay, len(ax), bx, by, len(bx), code, r)
+        cx, cy = polys[0].centroid.coords[0]
+        disc = _disc_outside_piece(np.array([0, len(b)]), np.ascontiguousarray(b), 0, cx,
+                                   cy, r) >= 0
+        if sat or disc:
+            rejected += 1
+            assert gap > 0.0
+        if gap > 1e-6:
+            apart += 1
+            assert sat
+    assert apart > 200 and rejected == apart
+
+
+def test_the_land_candidate_list_kept_over_steps_gives_the_bits_of_a_fresh_search():
+    """A skin keeps the (floe, piece) candidates over many steps (rebuilt when a floe
+    has moved more than the skin), filtered each step to a fresh search's pairs."""
+    runs = []
+    for skin in ("0.0", "1e-6", "0.05"):  # 1e-6: a skin of mm, rebuilt every ~16 steps
+        cfg, land = field_with_land(f"contact.verlet_skin={skin}")
+        sim = build(cfg, land)
+        recs = []
+        for k in range(400):
+            sim.step()
+            if k % 50 == 49:
+                recs.append(sim.diagnostics())
+        runs.append((sim, recs))
+    (fresh, ref), *kept = runs
+    assert fresh.mechanics.land.builds == 0
+    assert max(r["n_land_contacts"] for r in ref) > 5
+    assert kept[0][0].mechanics.land.builds > 10
+    assert kept[1][0].mechanics.land.builds < 5
+    for sim, recs in kept:
+        assert recs == ref
+        for name in ("x", "y", "theta", "u", "v", "omega"):
+            np.testing.assert_array_equal(getattr(sim.floes, name),
+                                          getattr(fresh.floes, name), err_msg=name)
+
+
 @pytest.mark.mpi
 def test_the_rank_local_land_holds_every_piece_an_owned_floe_can_touch(comm):
     cfg, land = field_with_land()

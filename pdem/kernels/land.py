@@ -127,12 +127,107 @@ def land_candidates(n, x, y, r, owned, x0, y0, cell, ncx, ncy, start, items, pcx
 
 
 @njit(cache=True)
-def land_geometry(offsets, verts, x, y, u, v, omega, h, loff, lverts, pcx, pcy, cand_f, cand_p,
-                  ncand, raw, hit):
+def land_touching(list_f, list_p, m, x, y, r, pcx, pcy, pr, out_f, out_p, out_q):
+    """Copy to out_f, out_p the pairs of list_f, list_p[:m] (a land_candidates list built
+    with larger radii) whose bounding circles touch now, with land_candidates' arithmetic
+    (so the same pairs, in the same order), and to out_q their index in the list;
+    returns their number."""
+    k = 0
+    for q in range(m):
+        f = list_f[q]
+        p = list_p[q]
+        dx = pcx[p] - x[f]
+        dy = pcy[p] - y[f]
+        rr = pr[p] + r[f]
+        if dx * dx + dy * dy > rr * rr:
+            continue
+        out_f[k] = f
+        out_p[k] = p
+        out_q[k] = q
+        k += 1
+    return k
+
+
+@njit(cache=True)
+def _disc_outside_piece(loff, lverts, p, cx, cy, r):
+    """The first edge of piece p whose line the disc of centre (cx, cy) and radius r (m)
+    lies beyond (a separating axis: the floe inside the disc cannot overlap the piece),
+    or -1; the margin 1e-9 r keeps the test sufficient in floating point."""
+    s = loff[p]
+    n = loff[p + 1] - s
+    rr = r * (1.0 + 1e-9)
+    rr2 = rr * rr
+    for k in range(n):
+        x0 = lverts[s + k, 0]
+        y0 = lverts[s + k, 1]
+        k1 = s + k + 1 if k + 1 < n else s
+        ex = lverts[k1, 0] - x0
+        ey = lverts[k1, 1] - y0
+        d = (cx - x0) * ey - (cy - y0) * ex  # |e| times the distance outward (CCW piece)
+        if d > 0.0 and d * d > rr2 * (ex * ex + ey * ey):
+            return k
+    return -1
+
+
+#: land_geometry's slot value of a pair that overlapped at the last step
+OVERLAPPED = -2
+
+
+@njit(cache=True)
+def _beyond_edge(ax, ay, na, bx, by, nb, k, scale):
+    """True when every vertex of polygon A lies beyond the line of edge k of the CCW
+    polygon B by more than 1e-9 (|edge| + scale) (m): a separating axis, so A and B do
+    not overlap. Both polygons relative to one origin (m)."""
+    k1 = k + 1 if k + 1 < nb else 0
+    ex = bx[k1] - bx[k]
+    ey = by[k1] - by[k]
+    dmin = 1e300
+    for i in range(na):
+        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex  # |e| times the distance out
+        if d <= 0.0:
+            return False
+        dmin = min(dmin, d)
+    e = np.sqrt(ex * ex + ey * ey)
+    return dmin > 1e-9 * e * (e + scale)
+
+
+@njit(cache=True)
+def _separating_edge(ax, ay, na, bx, by, nb, scale):
+    """An edge that separates polygons A and B (both CCW, one origin, m), coded k for
+    edge k of B and nb + k for edge k of A, or -1 when none does (they overlap or touch:
+    two disjoint convex polygons are separated by an edge of one of them)."""
+    for k in range(nb):
+        if _beyond_edge(ax, ay, na, bx, by, nb, k, scale):
+            return k
+    for k in range(na):
+        if _beyond_edge(bx, by, nb, ax, ay, na, k, scale):
+            return nb + k
+    return -1
+
+
+@njit(cache=True)
+def _edge_still_separates(ax, ay, na, bx, by, nb, code, scale):
+    """True when edge `code` (of _separating_edge) separates A and B now."""
+    if code < nb:
+        return _beyond_edge(ax, ay, na, bx, by, nb, code, scale)
+    return _beyond_edge(bx, by, nb, ax, ay, na, code - nb, scale)
+
+
+@njit(cache=True)
+def land_geometry(offsets, verts, x, y, u, v, omega, h, radius, loff, lverts, pcx, pcy, cand_f,
+                  cand_p, cand_q, sep, ncand, raw, hit):
     """Per candidate k (floe cand_f[k], piece cand_p[k]): raw[k] = the NRAW quantities
     of their overlap about the floe's centroid (the land does not move), hit[k] = 1
     when they overlap with positive area, else 0 and a zero row. offsets, verts: CSR
-    world vertices of the floes (m); loff, lverts: the pieces'. Returns the number hit."""
+    world vertices of the floes (m), radius their bounding radii (m); loff, lverts: the
+    pieces'. Returns the number hit.
+
+    Temporal coherence: sep[cand_q[k]] holds the edge (coded as in _separating_edge)
+    that separated the pair at an earlier step, OVERLAPPED when they overlapped at the
+    last step, or -1; that edge is tried first (an overlapping pair goes straight to
+    clipping), and the pair's slot gets what holds now (-1 when no edge is known).
+    cand_q[k] < 0: no slot. A pair is skipped only on a separating axis, so the
+    results do not depend on what the slots hold."""
     nmax = max_vertex_count(offsets)
     lmax = max_vertex_count(loff)
     ax = np.empty(nmax)
@@ -151,30 +246,50 @@ def land_geometry(offsets, verts, x, y, u, v, omega, h, loff, lverts, pcx, pcy, 
         p = cand_p[k]
         ox = x[f]
         oy = y[f]
+        q = cand_q[k]
+        code = sep[q] if q >= 0 else -1
         if f != last:
             na = _load(offsets, verts, f, ox, oy, ax, ay)
             last = f
         nb = _load(loff, lverts, p, ox, oy, bx, by)
-        if _apart_along_centres(ax, ay, na, bx, by, nb, pcx[p] - ox, pcy[p] - oy):
+        if code >= 0 and _edge_still_separates(ax, ay, na, bx, by, nb, code, radius[f]):
             continue
-        m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
-        if m == 0:
-            continue
-        area, sx, sy, g, cenx, ceny, rate = overlap_properties(
-            px, py, pt, m, na, h[f], u[f], v[f], omega[f], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        if area <= 0.0:
-            continue
-        raw[k, RA] = area
-        raw[k, RSX] = sx
-        raw[k, RSY] = sy
-        raw[k, RG] = g
-        raw[k, RAX] = area * cenx
-        raw[k, RAY] = area * ceny
-        raw[k, RRATE] = rate
-        raw[k, RABS] = abs(sx) + abs(sy)
-        hit[k] = 1
-        nhit += 1
+        if code != OVERLAPPED:  # pairs that overlapped at the last step go to clipping
+            code = _disc_outside_piece(loff, lverts, p, ox, oy, radius[f])
+            if code < 0 and not _apart_along_centres(ax, ay, na, bx, by, nb, pcx[p] - ox,
+                                                     pcy[p] - oy):
+                # the full separating-axis test (both polygons' edges) before clipping
+                code = _separating_edge(ax, ay, na, bx, by, nb, radius[f])
+                if code < 0:
+                    code = OVERLAPPED
+        if code == OVERLAPPED:
+            m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
+            if m > 0:
+                _put_raw(raw, hit, k, px, py, pt, m, na, h[f], u[f], v[f], omega[f])
+                nhit += hit[k]
+            code = OVERLAPPED if hit[k] else -1
+        if q >= 0:
+            sep[q] = code
     return nhit
+
+
+@njit(cache=True)
+def _put_raw(raw, hit, k, px, py, pt, m, na, h, u, v, omega):
+    """raw[k] and hit[k] from the overlap polygon (px, py, pt)[:m] of a floe (na vertices,
+    thickness h m, velocity u, v m/s, omega rad/s) and a piece of land."""
+    area, sx, sy, g, cenx, ceny, rate = overlap_properties(
+        px, py, pt, m, na, h, u, v, omega, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    if area <= 0.0:
+        return
+    raw[k, RA] = area
+    raw[k, RSX] = sx
+    raw[k, RSY] = sy
+    raw[k, RG] = g
+    raw[k, RAX] = area * cenx
+    raw[k, RAY] = area * ceny
+    raw[k, RRATE] = rate
+    raw[k, RABS] = abs(sx) + abs(sy)
+    hit[k] = 1
 
 
 @njit(cache=True)
