@@ -303,6 +303,27 @@ class Output:
     checkpoint_steps: int = _f(0, "1", "steps between checkpoints; 0: none", 0)
 
 
+#: Names of the gridded fields (pdem.gridding.FIELDS, in its order).
+GRID_FIELDS = ("concentration", "thickness", "volume_per_area", "ice_volume", "u", "v",
+               "divergence", "shear", "vorticity", "ridge_density", "lead_fraction")
+
+
+@dataclass(frozen=True)
+class Gridded:
+    """Gridded (Eulerian) fields written while the model runs (docs/gridding.md)."""
+
+    enabled: bool = _f(False, "-", "grid the owned floes of every rank every grid.interval "
+                       "into a CF netCDF file while the run goes (after a run: pdem grid)")
+    dx: float = _pos(10e3, "m", "cell size of the grid over the basin: round(L / dx) cells "
+                     "of L / n along each axis (also pdem grid's default)")
+    interval: float = _pos(3600.0, "s", "simulated time between gridded records")
+    target: str = _f("", "-", "netCDF file of a target grid (1-D projected x/y and a CF "
+                     "grid_mapping); empty: the basin at grid.dx", empty_ok=True)
+    path: str = _f("", "-", "netCDF file of the run-time fields; empty: <output stem>"
+                   "_grid.nc beside the output file", empty_ok=True)
+    fields: tuple[str, ...] = _f((), "-", "fields to write; empty: all", choices=GRID_FIELDS)
+
+
 def _md(doc):
     return dict(doc=doc, units="-")
 
@@ -324,6 +345,7 @@ class Config:
     time: Time = field(default_factory=Time, metadata=_md("time stepping"))
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
+    grid: Gridded = field(default_factory=Gridded, metadata=_md("gridded fields"))
 
 
 _SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}

@@ -245,6 +245,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
     if output is None:
         sim.add_callback(lambda s: records.append(s.diagnostics()), every)
         sim.add_callback(report, every)
+        _attach_grid(sim, cfg, None, overwrite, ckpt)
         if ckpt is not None:
             sim.restore(ckpt)
         sim.run(progress=progress)
@@ -266,6 +267,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),
                        diagnostics=every, keep=records, static=ckpt is None)
         sim.add_callback(report, every)
+        _attach_grid(sim, cfg, output, overwrite, ckpt)
         if ckpt is not None:
             sim.restore(ckpt)
         sim.run(progress=progress)
@@ -275,3 +277,12 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         for old in foreign_checkpoints(output, run_id) if run_id else []:
             old.unlink(missing_ok=True)
     return records
+
+
+def _attach_grid(sim: Simulation, cfg: Config, output, overwrite: bool, ckpt) -> None:
+    """With grid.enabled, grid the floes while the run goes (pdem.gridding.attach)."""
+    if cfg.grid.enabled:
+        from pdem.gridding import attach
+
+        attach(sim, cfg, output, overwrite=overwrite,
+               resume_at=None if ckpt is None else ckpt.time)
