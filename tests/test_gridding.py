@@ -307,10 +307,10 @@ def test_a_broken_bond_opens_its_face_length_times_the_normal_opening():
 # -- a run: the run-time path, its file and the post-processing of its output -------------------
 
 
-def bonded_run(tmp, comm=None, name="run"):
+def bonded_run(tmp, comm=None, name="run", t_end=40):
     cfg = config.apply_overrides(config.preset("shear"), [
-        "domain.n_floes=30", "domain.size=[15e3, 15e3]", "bond.sigma_n=300",
-        "time.t_end=40", "output.snapshot_interval=20", "time.diagnostics_interval=20",
+        "domain.n_floes=60", "domain.size=[15e3, 15e3]", "bond.sigma_n=300",
+        f"time.t_end={t_end}", "output.snapshot_interval=20", "time.diagnostics_interval=20",
         "grid.enabled=true", "grid.dx=3e3", "grid.interval=20",
         "geo.start_date=2024-03-01T06:00:00"])
     out = tmp / f"{name}.h5"
@@ -331,8 +331,8 @@ def test_the_file_reads_with_xarray_and_netcdf4_as_cf(run):
         seconds = np.asarray(nc["time"][:])
     assert seconds[0] == 0.0 and seconds[-1] == 40.0 and len(seconds) == 3
     start = np.datetime64("2024-03-01T06:00:00", "ns")
-    np.testing.assert_array_equal(
-        ds.time.values, start + np.round(seconds * 1e9).astype("timedelta64[ns]"))
+    late = ds.time.values - (start + np.round(seconds * 1e9).astype("timedelta64[ns]"))
+    assert np.abs(late.astype(np.int64)).max() <= 1000  # decoded to the microsecond
     assert ds.lon.dims == ("y", "x") and ds.lat.dims == ("y", "x")
     assert ds.lon.attrs["standard_name"] == "longitude" and ds.lat.attrs["units"] == \
         "degrees_north"
@@ -436,11 +436,12 @@ def test_one_and_two_ranks_give_the_same_bits(comm, voronoi):
 
 @pytest.mark.mpi
 def test_the_run_time_grid_is_the_same_on_any_number_of_ranks(comm, mpi_tmp_path):
-    *_, path, _ = bonded_run(mpi_tmp_path, comm, "par")
+    *_, path, recs = bonded_run(mpi_tmp_path, comm, "par", t_end=20)
+    assert recs[-1]["n_broken_bonds"] > 0
     if comm.Get_rank() == 0:
-        *_, ref, _ = bonded_run(mpi_tmp_path, MPI.COMM_SELF, "ref")
+        *_, ref, _ = bonded_run(mpi_tmp_path, MPI.COMM_SELF, "ref", t_end=20)
         a, b = xr.open_dataset(path), xr.open_dataset(ref)
-        assert a.sizes["time"] == 3
+        assert a.sizes["time"] == 2 and float(a.lead_fraction[-1].max()) > 0
         for name in FIELDS:
             np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     comm.Barrier()
