@@ -867,7 +867,7 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as e:
         print(f"pdem grid: error: {e}", file=sys.stderr)
         return 2
-    print(f"pdem grid: wrote {path}")
+    log.info("pdem grid: wrote %s", path)
     return 0
 
 

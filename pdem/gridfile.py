@@ -261,5 +261,4 @@ class GridFile:
         with netCDF4.Dataset(source, "r") as src:
             for k in range(n):
                 self.append(float(src["time"][k]),
-                            {name: np.asarray(src[name][k].filled(np.nan))
-                             for name in self.names})
+                            {name: np.ma.filled(src[name][k], np.nan) for name in self.names})

@@ -39,7 +39,7 @@ from pdem.gridding import (
     main,
 )
 from pdem.kernels import bonds as kb
-from pdem.kernels.raster import keyed_partials, keyed_sums
+from pdem.kernels.raster import keyed_partials, keyed_sums, strain_rates
 
 A, VOL, MU, MV, MX, MY, LEAD, RIDGE = range(len(SUMS))
 
@@ -190,7 +190,18 @@ def test_a_periodic_axis_keeps_the_ice_that_crosses_the_seam():
     np.testing.assert_allclose(s[A], ref, rtol=0, atol=1e-9 * grid.cell_area.max())
     fl = fields_from_sums(grid, s)
     np.testing.assert_allclose(fl["u"][fl["concentration"] > 0], 0.2, rtol=1e-15)
-    assert np.isfinite(fl["vorticity"][:, 0]).any()  # the seam cells have neighbours
+    seam = np.isfinite(fl["vorticity"][:, [0, -1]])
+    assert seam.sum() >= 8  # the cells at the seam have their neighbours across it
+    # Green's theorem across the seam: u = γ y (the same at x and x + Lx) has vorticity -γ
+    gamma, ny, nx = 1e-5, *grid.shape
+    u = gamma * grid.centre_y
+    div, shear, vort = (np.empty(grid.shape) for _ in range(3))
+    strain_rates(grid.centre_x, grid.centre_y, u, np.zeros_like(u), np.ones(grid.shape, np.int8),
+                 grid.centre_x, grid.centre_y, ny, nx, True, False, 20e3, 0.0, 0.25, div,
+                 shear, vort)
+    np.testing.assert_allclose(vort[1:-1], -gamma, rtol=1e-9)
+    np.testing.assert_allclose(shear[1:-1], gamma, rtol=1e-9)
+    assert np.abs(div[1:-1]).max() < 1e-9 * gamma
 
 
 # -- a target grid: EPSG:3413 on a plane of another polar stereographic projection --------
@@ -428,6 +439,8 @@ def test_one_and_two_ranks_give_the_same_bits(comm, voronoi):
         part.ridge_x, part.ridge_y = whole.ridge_x, whole.ridge_y
     got = cell_sums(grid, part, comm)
     np.testing.assert_array_equal(got, ref)
+    hist, _, _ = np.histogram2d(whole.ridge_y, whole.ridge_x, [grid.y_edges, grid.x_edges])
+    np.testing.assert_array_equal(ref[RIDGE], hist)  # each ridge counted in its cell
     assert ref[RIDGE].sum() == 25
     a, b = fields_from_sums(grid, got), fields_from_sums(grid, ref)
     for name in FIELDS:
