@@ -280,9 +280,9 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
 
 
 def _attach_grid(sim: Simulation, cfg: Config, output, overwrite: bool, ckpt) -> None:
-    """With grid.enabled, grid the floes while the run goes (pdem.gridding.attach)."""
+    """With grid.enabled, grid the floes while the run goes (pdem.gridsource.attach)."""
     if cfg.grid.enabled:
-        from pdem.gridding import attach
+        from pdem.gridsource import attach
 
         attach(sim, cfg, output, overwrite=overwrite,
                resume_at=None if ckpt is None else ckpt.time)

@@ -387,11 +387,11 @@ def test_gridding_the_output_file_gives_the_run_time_grid(run, tmp_path):
 
 
 def test_the_output_file_gives_back_the_bond_anchors_of_floe_b(run):
-    from pdem.gridding import _RunFile
+    from pdem.gridsource import RunFile
 
     cfg, out, _, _ = run
     network = freeze(cases.initial_floes(cfg), cfg.bond.freeze_tolerance)
-    f = _RunFile(out)
+    f = RunFile(out)
     try:
         np.testing.assert_allclose(f.anchors_b((0.0, 0.0)), network.rows[:, kb.BX0:kb.BY1 + 1],
                                    rtol=0, atol=1e-9)
@@ -403,7 +403,8 @@ def test_a_restart_keeps_the_records_up_to_its_checkpoint(run, tmp_path):
     import shutil
 
     from pdem.geo import ModelPlane
-    from pdem.gridding import GridFile, _prepare
+    from pdem.gridfile import GridFile
+    from pdem.gridsource import _prepare
 
     cfg, _, path, _ = run
     copy = tmp_path / "g.nc"
