@@ -12,8 +12,8 @@ and intact_bonds (bonds of the floe failed / holding by that snapshot) and ridge
 (ridges of the floe at that snapshot). The land (static) goes into a second file,
 ``<out>_land.vtkhdf``: one polygon per convex piece, cell data body and piece.
 
-Everything is read with h5py, one snapshot at a time, and written with h5py; no
-VTK is needed to convert.
+Everything is read with h5py, one snapshot at a time (pdem.snapshots), and written
+with h5py; no VTK is needed to convert.
 """
 
 from __future__ import annotations
@@ -27,6 +27,8 @@ from typing import Any
 import h5py
 import numpy as np
 
+from pdem.snapshots import Snapshots
+
 __all__ = ["convert", "land_path", "main"]
 
 #: VTK cell type of a wedge (triangular prism).
@@ -37,118 +39,6 @@ TOPOLOGIES = ("Vertices", "Lines", "Polygons", "Strips")
 VERSION_POLYGONS = (2, 0)   # temporal PolyData
 VERSION_PRISMS = (2, 0)     # temporal UnstructuredGrid
 VERSION_STATIC = (2, 0)     # the land
-
-
-class _Run:
-    """A pdem output file opened for reading, one snapshot at a time."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        if not path.exists():
-            raise FileNotFoundError(f"{path}: no such file")
-        if not h5py.is_hdf5(path):
-            raise ValueError(f"{path} is not a pdem output: not an HDF5 file")
-        self.f = f = h5py.File(path, "r", locking=False)
-        try:
-            self._check()
-        except Exception:
-            f.close()
-            raise
-        g = f["floe"]
-        self.offsets = g["vertex_offset"][()].astype(np.int64)
-        if "vertex_xy" in g:
-            xy = g["vertex_xy"][()]
-            self.vx, self.vy = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-        else:
-            self.vx, self.vy = g["vertex_x"][()], g["vertex_y"][()]
-        self.n = len(self.offsets) - 1
-        self.counts = np.diff(self.offsets)
-        self.owner = np.repeat(np.arange(self.n), self.counts)
-        self.local = np.arange(len(self.owner)) - self.offsets[self.owner]
-        self.thickness = g["thickness"][()]
-        self.area = g["area"][()]
-        self.floe_id = g["floe_id"][()].astype(np.int64)
-        s = f["snapshot"]
-        self.snap = s
-        self.time = s["time"][()]
-        self.bond_ab = ((f["bond/gid_a"][()], f["bond/gid_b"][()]) if "bond/gid_a" in f
-                        else None)
-        self.bonds_of = (np.bincount(np.concatenate(self.bond_ab), minlength=self.n)
-                         if self.bond_ab is not None else None)
-        self.broken = self._table("broken_bond", ("bond",)) if self.bond_ab is not None else None
-        self.ridge = self._table("ridge", ("gid_a", "gid_b"))
-
-    def _check(self) -> None:
-        f, path = self.f, self.path
-        if not str(_text(f.attrs.get("format", ""))).startswith("pdem-output"):
-            raise ValueError(f"{path} is not a pdem output: missing root attribute "
-                             f"format = 'pdem-output-*'")
-        need = ["snapshot/time", "snapshot/x", "snapshot/y", "snapshot/theta", "snapshot/u",
-                "snapshot/v", "snapshot/omega", "floe/vertex_offset", "floe/thickness",
-                "floe/area", "floe/floe_id"]
-        missing = [f"/{n}" for n in need if not isinstance(f.get(n), h5py.Dataset)]
-        if not any(isinstance(f.get(f"floe/{n}"), h5py.Dataset)
-                   for n in ("vertex_xy", "vertex_x")):
-            missing.append("/floe/vertex_xy")
-        if missing:
-            raise ValueError(f"{path} is not a pdem output: missing {', '.join(missing)}")
-        if f["snapshot/time"].shape[0] == 0:
-            raise ValueError(f"{path}: no snapshots (/snapshot/time is empty): nothing to "
-                             f"convert")
-
-    def _table(self, name: str, cols: tuple[str, ...]) -> dict[str, np.ndarray] | None:
-        g = self.f.get(name)
-        if g is None or "row_size" not in g:
-            return None
-        out = {c: g[c][()] for c in cols}
-        out["time"] = g["time"][()]
-        out["start"] = np.concatenate([[0], np.cumsum(g["row_size"][()])]).astype(np.int64)
-        return out
-
-    def _rows(self, table: dict[str, np.ndarray], name: str, k: int) -> dict[str, np.ndarray]:
-        """The rows of a ragged table written with snapshot k (matched by its time)."""
-        t = self.time[k]
-        hit = np.flatnonzero(table["time"] == t)
-        if not len(hit):
-            raise ValueError(f"{self.path}: /{name} has no rows for the snapshot at t = {t!r} s "
-                             f"(snapshot {k})")
-        a, b = table["start"][hit[0]], table["start"][hit[0] + 1]
-        return {c: v[a:b] for c, v in table.items() if c not in ("time", "start")}
-
-    def state(self, k: int) -> dict[str, np.ndarray]:
-        """Snapshot k: per-floe arrays (N,) of the state and the derived cell data."""
-        s = self.snap
-        st = {n: s[n][k] for n in ("x", "y", "theta", "u", "v", "omega")}
-        for n in ("shift_x", "shift_y"):
-            st[n] = s[n][k] if n in s else np.zeros(self.n)
-        st["thickness"] = s["ice_thickness"][k] if "ice_thickness" in s else self.thickness
-        st["area"] = s["ice_area"][k] if "ice_area" in s else self.area
-        if self.broken is not None:
-            ids = self._rows(self.broken, "broken_bond", k)["bond"]
-            a, b = self.bond_ab
-            st["broken_bonds"] = np.bincount(np.concatenate([a[ids], b[ids]]),
-                                             minlength=self.n)
-            st["intact_bonds"] = self.bonds_of - st["broken_bonds"]
-        if self.ridge is not None:
-            r = self._rows(self.ridge, "ridge", k)
-            gb = r["gid_b"]
-            st["ridges"] = np.bincount(np.concatenate([r["gid_a"], gb[gb >= 0]]),
-                                       minlength=self.n)
-        return st
-
-    def land(self) -> Any:
-        if "land" not in self.f:
-            return None
-        from pdem.output import read_land
-
-        return read_land(self.f["land"])
-
-    def close(self) -> None:
-        self.f.close()
-
-
-def _text(v: Any) -> str:
-    return v.decode() if isinstance(v, bytes) else str(v)
 
 
 class _Appender:
@@ -193,30 +83,16 @@ CELL_DATA = {
 
 
 def _cell_values(st: dict[str, np.ndarray], keep: np.ndarray) -> dict[str, np.ndarray]:
-    u, v = st["u"][keep], st["v"][keep]
-    out = {
-        "thickness": st["thickness"][keep], "area": st["area"][keep],
-        "velocity": np.stack([u, v, np.zeros_like(u)], axis=1), "speed": np.hypot(u, v),
-        "omega": st["omega"][keep], "theta": st["theta"][keep],
-        "gid": keep.astype(np.int64),
-    }
-    for name in ("broken_bonds", "intact_bonds", "ridges"):
+    u = st["u"][keep]
+    out = {"velocity": np.stack([u, st["v"][keep], np.zeros_like(u)], axis=1)}
+    for name in CELL_DATA:
         if name in st:
-            out[name] = st[name][keep].astype(np.int64)
+            out[name] = st[name][keep]
     return out
 
 
-def _world(run: _Run, st: dict[str, np.ndarray], keep_v: np.ndarray) -> tuple[np.ndarray, ...]:
-    """World x, y (m) of the kept vertices: x + R(theta) (vertex - shift)."""
-    o = run.owner[keep_v]
-    bx = run.vx[keep_v] - st["shift_x"][o]
-    by = run.vy[keep_v] - st["shift_y"][o]
-    c, s = np.cos(st["theta"][o]), np.sin(st["theta"][o])
-    return st["x"][o] + c * bx - s * by, st["y"][o] + s * bx + c * by
-
-
-def _polygons_step(out: _Appender, run: _Run, st, keep, keep_v, starts) -> None:
-    wx, wy = _world(run, st, keep_v)
+def _polygons_step(out: _Appender, run: Snapshots, st, keep, keep_v, starts) -> None:
+    wx, wy = run.world(st, keep_v)
     nv, nc = len(wx), len(keep)
     out.add("NumberOfPoints", [nv], "i8")
     out.add("Points", np.stack([wx, wy, np.zeros(nv)], axis=1), "f8")
@@ -228,10 +104,10 @@ def _polygons_step(out: _Appender, run: _Run, st, keep, keep_v, starts) -> None:
         out.add(f"{topo}/Connectivity", np.arange(nv) if poly else [], "i8")
 
 
-def _prisms_step(out: _Appender, run: _Run, st, keep, keep_v, starts) -> np.ndarray:
+def _prisms_step(out: _Appender, run: Snapshots, st, keep, keep_v, starts) -> np.ndarray:
     """Each floe's prism cut into n - 2 wedges fanned from its first vertex; returns the
     floe (0..len(keep)-1) of every wedge."""
-    wx, wy = _world(run, st, keep_v)
+    wx, wy = run.world(st, keep_v)
     nv, nc = len(wx), len(keep)
     n = run.counts[keep]
     loc = run.local[keep_v]                       # vertex index within its floe
@@ -312,12 +188,12 @@ def _convert(run_path, out_path, every, prisms) -> tuple[Path, Path | None]:
     if out.resolve() == run_path.resolve():
         raise ValueError(f"{out}: the VTKHDF file would replace the run's own file "
                          f"{run_path}; give another output path")
-    run = _Run(run_path)
+    run = Snapshots(run_path)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         attrs = {"source": str(run_path),
-                 "run_id": _text(run.f.attrs.get("run_id", "")),
-                 "pdem_version": _text(run.f.attrs.get("pdem_version", ""))}
+                 "run_id": str(run.attrs.get("run_id", "")),
+                 "pdem_version": str(run.attrs.get("pdem_version", ""))}
         _write_floes(run, out, range(0, len(run.time), every), prisms, attrs)
         land, written = run.land(), None
         if land is not None and land.n:
@@ -328,7 +204,7 @@ def _convert(run_path, out_path, every, prisms) -> tuple[Path, Path | None]:
     return out, written
 
 
-def _write_floes(run: _Run, out: Path, steps: range, prisms: bool,
+def _write_floes(run: Snapshots, out: Path, steps: range, prisms: bool,
                  attrs: dict[str, Any]) -> None:
     tmp = out.with_name(out.name + ".partial")
     with h5py.File(tmp, "w", libver=("earliest", "v108")) as f:
@@ -342,14 +218,13 @@ def _write_floes(run: _Run, out: Path, steps: range, prisms: bool,
         app, cells = _Appender(g), _Appender(cd)
         tally = np.zeros((len(steps) + 1, 3), dtype=np.int64)  # points, cells, conn. ids
         for i, k in enumerate(steps):
-            st = run.state(k)
-            present = (np.isfinite(st["x"]) & np.isfinite(st["y"]) & np.isfinite(st["theta"]))
+            st = run.fields(k)
+            present = run.present(st)
             keep = np.flatnonzero(present)
             keep_v = present[run.owner]
             starts = np.concatenate([[0], np.cumsum(run.counts[keep])[:-1]]).astype(np.int64)
             nv = int(keep_v.sum())
             values = _cell_values(st, keep)
-            values["floe_id"] = run.floe_id[keep]
             if prisms:
                 floe = _prisms_step(app, run, st, keep, keep_v, starts)
                 values = {name: v[floe] for name, v in values.items()}
