@@ -3,8 +3,9 @@
 VTKHDF is VTK's HDF5 format (ParaView >= 5.12, vtk >= 9.3: ``vtkHDFReader``). The
 floes become one temporal dataset, one time step per snapshot (``Steps/Values`` =
 ``/snapshot/time``, s): each floe is one cell, a polygon at z = 0 (PolyData,
-VTKHDF 2.0) or, with ``prisms``, a prism from z = 0 to its thickness (UnstructuredGrid
-of VTK_POLYHEDRON cells, VTKHDF 2.5). Points are the world vertices
+VTKHDF 2.0), or, with ``prisms``, a prism from z = 0 to its thickness, cut into the
+n - 2 wedges fanned from its first vertex (UnstructuredGrid of VTK_WEDGE cells, VTKHDF
+2.0: polyhedra crash the readers of vtk 9.3-9.5). Points are the world vertices
 x + R(theta) (vertex - shift) of the snapshot, in the model plane (m). Cell data
 per floe: thickness (m), area (m2), velocity (u, v, 0) and speed (m s-1), omega
 (rad s-1), theta (rad), gid and floe_id, and, where the run has them, broken_bonds
@@ -19,8 +20,10 @@ with h5py; no VTK is needed to convert.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -51,7 +54,7 @@ class _Appender:
         v = np.asarray(values, dtype=dtype)
         if name not in self.g:
             shape = (0, *v.shape[1:])
-            chunk = (max(1, min(1 << 16, 4 * len(v))), *v.shape[1:])
+            chunk = (min(1 << 16, max(1024, 4 * len(v))), *v.shape[1:])
             self.g.create_dataset(name, shape=shape, maxshape=(None, *v.shape[1:]),
                                   dtype=v.dtype, chunks=chunk)
         d = self.g[name]
@@ -66,7 +69,7 @@ def _header(g: h5py.Group, kind: str, version: tuple[int, int]) -> None:
     g.attrs["Type"] = np.bytes_(kind)  # fixed-length ASCII, as VTK's writer has it
 
 
-#: Cell data written per floe: name -> (state key, units, long name).
+#: Cell data written per floe: name -> (units, long name).
 CELL_DATA = {
     "thickness": ("m", "floe thickness (the ridged ice's where the run writes it)"),
     "area": ("m2", "floe footprint area"),
@@ -139,12 +142,26 @@ def land_path(out_path: str | os.PathLike) -> Path:
     return out.with_name(f"{out.stem}_land{out.suffix}")
 
 
+@contextlib.contextmanager
+def _partial(path: Path) -> Iterator[h5py.File]:
+    """An HDF5 file written as ``<path>.partial``, moved onto path when complete and
+    removed if writing fails."""
+    tmp = path.with_name(path.name + ".partial")
+    try:
+        with h5py.File(tmp, "w", libver=("earliest", "v108")) as f:
+            yield f
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    os.replace(tmp, path)
+
+
 def _write_land(land: Any, path: Path, attrs: dict[str, Any]) -> None:
     xy = np.asarray(land.verts, dtype=np.float64)
     off = np.asarray(land.offsets, dtype=np.int64)
     nv, nc = len(xy), len(off) - 1
-    tmp = path.with_name(path.name + ".partial")
-    with h5py.File(tmp, "w", libver=("earliest", "v108")) as f:
+    with _partial(path) as f:
         f.attrs.update(attrs)
         g = f.create_group("VTKHDF")
         _header(g, "PolyData", VERSION_STATIC)
@@ -162,7 +179,6 @@ def _write_land(land: Any, path: Path, attrs: dict[str, Any]) -> None:
         cd["piece"] = np.arange(nc, dtype=np.int64)
         g.create_group("PointData")
         g.create_group("FieldData")
-    os.replace(tmp, path)
 
 
 def convert(run_path: str | os.PathLike, out_path: str | os.PathLike | None = None, *,
@@ -172,7 +188,7 @@ def convert(run_path: str | os.PathLike, out_path: str | os.PathLike | None = No
     out_path: default the run's path with suffix ``.vtkhdf``; an existing file there
     is replaced (written as ``<out>.partial`` and renamed when complete). every: take
     every N-th snapshot (the first always; N >= 1). prisms: floes as prisms of their
-    thickness (VTK_POLYHEDRON cells) instead of polygons at z = 0. With land, the
+    thickness (n - 2 VTK_WEDGE cells each) instead of polygons at z = 0. With land, the
     land is written beside it (land_path(out)). Layout: module docstring,
     docs/visualisation.md.
     """
@@ -206,8 +222,7 @@ def _convert(run_path, out_path, every, prisms) -> tuple[Path, Path | None]:
 
 def _write_floes(run: Snapshots, out: Path, steps: range, prisms: bool,
                  attrs: dict[str, Any]) -> None:
-    tmp = out.with_name(out.name + ".partial")
-    with h5py.File(tmp, "w", libver=("earliest", "v108")) as f:
+    with _partial(out) as f:
         f.attrs.update(attrs)
         g = f.create_group("VTKHDF")
         _header(g, "UnstructuredGrid" if prisms else "PolyData",
@@ -237,7 +252,6 @@ def _write_floes(run: Snapshots, out: Path, steps: range, prisms: bool,
         for name in cd:
             cd[name].attrs.update(units=CELL_DATA[name][0], long_name=CELL_DATA[name][1])
         _steps(g, run.time[list(steps)], tally, prisms, list(cd))
-    os.replace(tmp, out)
 
 
 def _steps(g: h5py.Group, times: np.ndarray, tally: np.ndarray, prisms: bool,

@@ -208,3 +208,17 @@ def test_bad_input_is_refused_naming_the_file(land_run, tmp_path, capsys):
     assert vtkhdf.main([str(other)]) == 2
     assert "other.h5 is not a pdem output" in capsys.readouterr().err
     assert not list(tmp_path.glob("*.vtkhdf*"))
+
+
+def test_a_failed_conversion_leaves_the_earlier_file_and_no_partial(land_run, tmp_path):
+    out = vtkhdf.convert(land_run, tmp_path / "run.vtkhdf")
+    before = out.read_bytes()
+    bad = tmp_path / "bad.h5"
+    shutil.copy(land_run, bad)
+    with h5py.File(bad, "r+") as f:
+        f["broken_bond/time"][2] += 1.0  # the table no longer matches snapshot 2
+    with pytest.raises(ValueError, match=r"bad\.h5: /broken_bond has no rows for the "
+                                         r"snapshot at t = .* \(snapshot 2\)"):
+        vtkhdf.convert(bad, out)
+    assert out.read_bytes() == before
+    assert not list(tmp_path.glob("*.partial"))
