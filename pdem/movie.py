@@ -160,6 +160,8 @@ def make_movie(run_path: str | os.PathLike, out_path: str | os.PathLike, *,
         start = _start_date(cfg)
         x0, x1, y0, y1 = (c * 1e-3 for c in _basin(snaps, cfg))
         vmin, vmax = _limits(snaps, field, frames)
+        widths = snaps.ridge["width"] if snaps.has_ridges else np.zeros(0)
+        wide = float(widths.max()) if widths.size and widths.max() > 0 else 1.0
         label, cmap, _ = FIELDS[field]
 
         height = min(max(WIDTH_IN * 0.86 * (y1 - y0) / (x1 - x0) + 0.9, 3.0), 14.0)
@@ -195,7 +197,7 @@ def make_movie(run_path: str | os.PathLike, out_path: str | os.PathLike, *,
                     writer.saving(fig, str(tmp), dpi):
                 for k in tqdm(frames, desc=f"pdem movie {out.name}", unit="frame",
                               disable=not progress, file=sys.stderr):
-                    _draw(snaps, k, field, floes, leads, ridges)
+                    _draw(snaps, k, field, floes, leads, ridges, wide)
                     title.set_text(_time_label(float(snaps.time[k]), start))
                     writer.grab_frame()
         except BaseException:
@@ -206,8 +208,10 @@ def make_movie(run_path: str | os.PathLike, out_path: str | os.PathLike, *,
     return out
 
 
-def _draw(snaps: Snapshots, k: int, field: str, floes: Any, leads: Any, ridges: Any) -> None:
-    """Snapshot k into the frame's collections (km)."""
+def _draw(snaps: Snapshots, k: int, field: str, floes: Any, leads: Any, ridges: Any,
+          wide: float) -> None:
+    """Snapshot k into the frame's collections (km); ridges 0.6 pt wide plus 2.4 pt
+    times their width over the widest of the run (wide, m)."""
     st = snaps.fields(k)
     present = snaps.present(st)
     keep = np.flatnonzero(present)
@@ -220,7 +224,7 @@ def _draw(snaps: Snapshots, k: int, field: str, floes: Any, leads: Any, ridges: 
     seg, width = snaps.ridges(k)
     ridges.set_segments(seg * 1e-3)
     if len(width):
-        ridges.set_linewidths(0.6 + 2.4 * width / max(float(width.max()), 1e-300))
+        ridges.set_linewidths(0.6 + 2.4 * width / wide)
 
 
 def main(argv: list[str] | None = None) -> int:
