@@ -100,6 +100,13 @@ def report(t_land: float, t_none: float, st: dict, steps: int, without: str) -> 
           f"{st['contacts'] / steps:.1f} contacts a step")
 
 
+def floe_contacts(with_land: Simulation, without: Simulation) -> None:
+    """Print the floe–floe contacts of both runs at the end: the runs differ by more than
+    the land's own work when the floes held on the coast touch more floes."""
+    n_with, n_without = (s.diagnostics()["n_contacts"] for s in (with_land, without))
+    print(f"floe-floe contacts {n_with} with land, {n_without} without")
+
+
 def fram_strait(a) -> None:
     """The fram_strait field with and without its land (see the module docstring)."""
     from pdem.cli import repo_paths
@@ -122,6 +129,7 @@ def fram_strait(a) -> None:
           f"{cfg.land.max_piece_size:g} m), {a.steps} steps after {spin} "
           f"({spin * with_land.dt:g} s of model time)")
     report(t_land, t_none, st, a.steps, "no land, open sides")
+    floe_contacts(with_land, without)
 
 
 def main(argv=None) -> None:

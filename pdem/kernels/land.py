@@ -365,10 +365,15 @@ def land_contacts(cand_f, cand_p, ncand, raw, hit, pbody, adj_start, adj_piece, 
         while k < ncand and cand_f[k] == f:
             k += 1
         e = k
-        ox = x[f]
-        oy = y[f]
+        touched = False
         for i in range(s, e):
             parent[i] = i
+            if hit[i] != 0:
+                touched = True
+        if not touched:
+            continue
+        ox = x[f]
+        oy = y[f]
         for i in range(s, e):
             if hit[i] == 0:
                 continue
