@@ -201,7 +201,8 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
         "n_unstable_steps": int(sim._unstable[1]),
         "output": "" if output is None else str(output),
     }
-    with OutputFile(path, n_floes=n_total, comm=comm, overwrite=True, attrs=attrs) as out:
+    with OutputFile(path, n_floes=n_total, comm=comm, overwrite=True, attrs=attrs,
+                    start_date=sim.config.geo.start_date) as out:
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
                          f.floe_id)
         out.write_floe_values("floe_radius", f.gid, f.radius, "m", "bounding radius")
@@ -324,7 +325,7 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                      "bond_vertex", "failed_bond"):
             if name in h:
                 tables[name] = {k: h[name][k][...] for k in h[name] if k not in
-                                ("time", "row_size")}
+                                ("time", "row_size", "row")}  # row: the netCDF dimension
         return Checkpoint(path=path, time=float(h.attrs["time"]),
                           iteration=int(h.attrs["iteration"]), dt=float(h.attrs["dt"]),
                           schedules=[(bool(a), float(b)) for a, b in

@@ -301,6 +301,8 @@ class Output:
                                                   "checkpoints; unset: none")
     checkpoint_keep: int = _f(3, "1", "checkpoints kept (older ones deleted); 0: all", 0)
     checkpoint_steps: int = _f(0, "1", "steps between checkpoints; 0: none", 0)
+    lonlat: bool = _f(True, "-", "write where the model plane lies: the CF grid mapping "
+                      "/snapshot/crs and the centroids' lon, lat at every snapshot")
 
 
 def _md(doc):

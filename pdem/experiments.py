@@ -259,8 +259,14 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
     soft = describe_stiffness(cfg)
     if soft:  # contact.allowed_overlap: the values the field stiffness rule derived
         attrs["stiffness"] = soft
+    plane = None
+    if cfg.output.lonlat:  # where the model plane lies (lon/lat, CF grid mapping)
+        from pdem.geo import ModelPlane
+
+        plane = ModelPlane.from_config(cfg.geo)
     with OutputFile(output, n_floes=n_floes, comm=comm, overwrite=overwrite, attrs=attrs,
-                    resume_at=None if ckpt is None else ckpt.time) as out:
+                    resume_at=None if ckpt is None else ckpt.time,
+                    start_date=cfg.geo.start_date, plane=plane) as out:
         if ckpt is not None:
             records.extend(diagnostics_records(out._h5["diagnostics"]))
         sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),

@@ -21,12 +21,14 @@ from typing import Any
 import h5py
 import numpy as np
 import xarray as xr
-from h5py import h5d, h5fd, h5p, h5s
+from h5py import h5d, h5ds, h5fd, h5p, h5s
 
+from pdem.cf import DEFAULT_START_DATE, NOT_A_VARIABLE, grid_mapping, time_attrs, time_units
 from pdem.diagnostics import UNITS
 
-__all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "open_bonds", "open_diagnostics",
-           "open_land", "open_output", "open_table", "read_land", "table_at"]
+__all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "centroid_lonlat", "is_dimension",
+           "open_bonds", "open_diagnostics", "open_land", "open_output", "open_table",
+           "read_land", "table_at"]
 
 #: Value of the root attribute ``format``.
 FORMAT = "pdem-output-1"
@@ -55,6 +57,36 @@ _CSR = {
     "vertex_offset": ("1", "index of each floe's first vertex in vertex_xy"),
     "vertex_xy": ("m", "polygon vertex relative to the centroid, body frame"),
 }
+# CF standard names (only where CF has one that means the same)
+_STANDARD_NAMES = {
+    "snapshot": {"x": "projection_x_coordinate", "y": "projection_y_coordinate",
+                 "u": "sea_ice_x_velocity", "v": "sea_ice_y_velocity",
+                 "ice_thickness": "sea_ice_thickness", "lon": "longitude", "lat": "latitude"},
+    "floe": {"thickness": "sea_ice_thickness"},
+    "diagnostics": {"ice_volume": "sea_ice_volume"},
+}
+_LONLAT = {"lon": ("degrees_east", "centroid longitude (WGS 84)"),
+           "lat": ("degrees_north", "centroid latitude (WGS 84)")}
+#: Root attribute ``comment``: where the data are (the root group holds none).
+COMMENT = ("pdem output (docs/output.md): floe states in group /snapshot, static floe data "
+           "in /floe, time series in /diagnostics; open one group with xarray: "
+           "xarray.open_dataset(path, group=\"snapshot\")")
+# netCDF dimensions of each dataset, by group and name (None: any other name); groups
+# not named here are tables (with row_size) or per-floe values (write_floe_values)
+_DIMS = {
+    "floe": {"vertex_offset": ("floe_offset",), "vertex_xy": ("vertex", "xy"), None: ("floe",)},
+    "snapshot": {"time": ("time",), None: ("time", "floe")},
+    "diagnostics": {None: ("time",)},
+    "bond": {"vertex_x": ("vertex",), "vertex_y": ("vertex",), None: ("bond",)},
+    "land": {"piece_offset": ("piece_offset",), "vertex_x": ("vertex",),
+             "vertex_y": ("vertex",), None: ("piece",)},
+}
+_TABLE_DIMS = {"time": ("time",), "row_size": ("time",), None: ("row",)}
+_VALUE_DIMS = {None: ("floe",)}
+# attributes of HDF5 dimension scales and of netCDF-C's bookkeeping: not copied on a
+# restart (object references into the old file), not shown by the readers
+_SCALE_ATTRS = frozenset({"CLASS", "NAME", "DIMENSION_LIST", "REFERENCE_LIST",
+                          "_Netcdf4Dimid", "_Netcdf4Coordinates"})
 _LIBVER = ("v108", "v108")  # readable by HDF5 >= 1.8; allows attributes > 64 KiB
 _MAX_RUNS = 1000  # a union of k hyperslabs costs O(k^2) in HDF5 1.10: beyond, a point list
 
@@ -72,6 +104,33 @@ def _early() -> h5p.PropDCID:
 def _label(obj: Any, units: str, long_name: str) -> None:
     obj.attrs["units"] = units
     obj.attrs["long_name"] = long_name
+    group, name = obj.parent.name.strip("/"), obj.name.rsplit("/", 1)[-1]
+    standard = _STANDARD_NAMES.get(group, {}).get(name)
+    if standard:
+        obj.attrs["standard_name"] = standard
+
+
+def _is_scale(d: h5py.Dataset) -> bool:
+    return bool(h5ds.is_scale(d.id))
+
+
+def is_dimension(d: Any) -> bool:
+    """True for a dataset that only names a netCDF dimension (no data of its own)."""
+    if not isinstance(d, h5py.Dataset) or not _is_scale(d):
+        return False
+    name = d.attrs.get("NAME", b"")
+    return (name.decode() if isinstance(name, bytes) else str(name)).startswith(NOT_A_VARIABLE)
+
+
+def _dims_of(group: h5py.Group, name: str, ndim: int) -> tuple[str, ...] | None:
+    """The netCDF dimensions of dataset ``name`` of ``group`` (None: not pdem's)."""
+    if ndim == 0:
+        return ()
+    rules = _DIMS.get(group.name.strip("/"))
+    if rules is None:
+        rules = _TABLE_DIMS if "row_size" in group else _VALUE_DIMS if "value" in group else {}
+    dims = rules.get(name, rules.get(None))
+    return dims if dims is not None and len(dims) == ndim else None
 
 
 def _runs(gid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +168,10 @@ class OutputFile:
     existing ``path`` (kept intact until ``close()``). attrs: root attributes
     (e.g. ``config`` TOML text, ``pdem_version``, ``driver``); identical on all
     ranks. units: units of diagnostics series beyond ``DIAGNOSTIC_UNITS``.
+    start_date: ISO 8601 date and time of t = 0 (``geo.start_date``): the CF units of
+    every ``time`` coordinate are ``seconds since`` it. plane: the run's model plane
+    (pdem.geo.ModelPlane) or None: with a plane, /snapshot gets the CF grid mapping
+    ``crs`` and the centroids' ``lon``, ``lat`` (deg) at every snapshot.
     """
 
     def __init__(
@@ -121,6 +184,8 @@ class OutputFile:
         attrs: dict[str, Any] | None = None,
         units: dict[str, str] | None = None,
         resume_at: float | None = None,
+        start_date: str = DEFAULT_START_DATE,
+        plane: Any = None,
     ) -> None:
         self.path = Path(path)
         self.partial = self.path.with_name(self.path.name + ".partial")
@@ -135,6 +200,10 @@ class OutputFile:
         self._static_written = False
         self._f: h5py.File | None = None
         self._dxpl = None  # collective transfers on many ranks
+        self.start_date = str(start_date)
+        self.time_units = time_units(self.start_date)  # ValueError for a bad date
+        self.plane = plane
+        self._grid_mapping = None if plane is None else grid_mapping(plane)
 
         if self.size > 1 and not h5py.get_config().mpi:
             raise RuntimeError(
@@ -162,6 +231,7 @@ class OutputFile:
             f = h5py.File(self.partial, "w", libver=_LIBVER)
         self._f = f
 
+        f.attrs["comment"] = COMMENT  # the caller's attrs may replace it
         for key, value in (attrs or {}).items():
             f.attrs[key] = value
         f.attrs.update(format=FORMAT, Conventions="CF-1.10", n_ranks=self.size,
@@ -169,16 +239,72 @@ class OutputFile:
         f.create_group("floe")
         f.create_group("diagnostics")
         snap = f.create_group("snapshot")
-        n = self.n_floes
         t = snap.create_dataset("time", shape=(0,), maxshape=(None,), chunks=(1024,), dtype="f8",
                                 dcpl=_early())
-        _label(t, "s", "model time")
+        self._label_time(t)
         for name, (unit, long_name) in _STATE.items():
-            d = snap.create_dataset(name, shape=(0, n), maxshape=(None, n),
-                                    chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan,
-                                    dcpl=_early())
-            _label(d, unit, long_name)
+            self._series(snap, name, 0, unit, long_name)
+        if self.plane is not None:
+            for name, (unit, long_name) in _LONLAT.items():
+                self._series(snap, name, 0, unit, long_name)
+        self._georeference(snap)
+        self._dimensions(snap)
         self.flush()
+
+    def _label_time(self, d: h5py.Dataset, long_name: str = "model time") -> None:
+        """CF time coordinate attributes (seconds since start_date) on d."""
+        d.attrs.update(time_attrs(self.start_date, long_name))
+
+    def _series(self, snap: h5py.Group, name: str, k: int, unit: str, long_name: str) -> None:
+        """A new (k, n_floes) float64 series of /snapshot (NaN until written)."""
+        n = self.n_floes
+        d = snap.create_dataset(name, shape=(k, n), maxshape=(None, n),
+                                chunks=(1, min(n, 1 << 20)), dtype="f8", fillvalue=np.nan,
+                                dcpl=_early())
+        _label(d, unit, long_name)
+
+    def _georeference(self, snap: h5py.Group) -> None:
+        """With a plane: the CF grid mapping variable /snapshot/crs, and the attributes
+        grid_mapping (and coordinates, where lon/lat are written) on the floe series."""
+        if self._grid_mapping is not None and "crs" not in snap:
+            snap.create_dataset("crs", shape=(), dtype="i4").attrs.update(self._grid_mapping)
+        if "crs" not in snap:
+            return
+        for name, d in snap.items():
+            if d.ndim == 2 and name not in _LONLAT:
+                d.attrs["grid_mapping"] = "crs"
+                if all(c in snap for c in _LONLAT):
+                    d.attrs["coordinates"] = " ".join(_LONLAT)
+
+    def _dimensions(self, group: h5py.Group) -> None:
+        """Attach netCDF dimensions (HDF5 dimension scales) to the datasets of ``group``
+        that lack them (collective: the same calls on every rank). A 1-D dataset named
+        as its dimension (``time``) is the coordinate variable; any other dimension is
+        a dataset of that name holding no data (NAME = NOT_A_VARIABLE + length, as
+        netCDF-C writes them), unlimited when the dataset's axis is."""
+        plan = {}
+        for name in list(group):
+            d = group[name]
+            if not isinstance(d, h5py.Dataset) or _is_scale(d):
+                continue
+            dims = _dims_of(group, name, d.ndim)
+            if dims == (name,):
+                d.make_scale(name)
+            elif dims:
+                plan[name] = dims
+        for name, dims in plan.items():
+            d = group[name]
+            for i, dim in enumerate(dims):
+                if len(d.dims[i]):
+                    continue
+                scale = group.get(dim)
+                if scale is None:
+                    unlimited = d.maxshape[i] is None
+                    kw = dict(maxshape=(None,), chunks=(4096,), dcpl=_early()) if unlimited \
+                        else {}
+                    scale = group.create_dataset(dim, shape=(d.shape[i],), dtype="f4", **kw)
+                    scale.make_scale(f"{NOT_A_VARIABLE}{d.shape[i]:10d}")
+                d.dims[i].attach_scale(scale)
 
     def _resume(self, t: float) -> None:
         """Reopen the run's file to append after model time t (a restart).
@@ -243,18 +369,31 @@ class OutputFile:
                 if isinstance(obj, h5py.Group):
                     f.require_group(name).attrs.update(dict(obj.attrs))
                     return
-                rows = keep.get(name)
+                if is_dimension(obj):  # made anew below, with the kept length
+                    return
+                rows = keep.get(name) if obj.ndim else None
                 shape = obj.shape if rows is None else (rows, *obj.shape[1:])
                 kw = {}
                 if obj.chunks is not None:
                     kw = dict(chunks=obj.chunks, maxshape=obj.maxshape, dcpl=_early())
                 fill = obj.fillvalue if obj.dtype.kind == "f" else None
                 d = f.create_dataset(name, shape=shape, dtype=obj.dtype, fillvalue=fill, **kw)
-                d.attrs.update(dict(obj.attrs))
+                # scale attributes hold references into the source file: made anew below
+                d.attrs.update({k: v for k, v in obj.attrs.items() if k not in _SCALE_ATTRS})
                 if d.size:
                     self._put_whole(d, obj[: shape[0]] if shape else obj[()])
 
             src.visititems(copy)
+        # the netCDF side, as a new file gets it (also for a source written before it)
+        for name in list(f):
+            g = f[name]
+            if isinstance(g, h5py.Group):
+                t = g.get("time")
+                if isinstance(t, h5py.Dataset) and t.ndim == 1:
+                    self._label_time(t, str(t.attrs.get("long_name", "model time")))
+                if name == "snapshot":
+                    self._georeference(g)
+                self._dimensions(g)
         self.flush()  # the new .partial is complete before its source goes
         if self.size > 1:
             self.comm.Barrier()
@@ -379,6 +518,7 @@ class OutputFile:
         xy = g.create_dataset("vertex_xy", shape=(int(voff[-1]), 2), dtype="f8")
         _label(off, *_CSR["vertex_offset"])
         _label(xy, *_CSR["vertex_xy"])
+        self._dimensions(g)
         self._put_root(off, 0, voff)  # identical on every rank
         start, count = _runs(gid)
         for name, d in dsets.items():
@@ -393,9 +533,10 @@ class OutputFile:
         """Write one float64 value per owned floe to /<name>/value (collective, once)."""
         gid = self._check_gid(gid)
         a = self._per_floe(gid, value=values)["value"]
-        d = self._h5.create_group(name).create_dataset("value", shape=(self.n_floes,),
-                                                          dtype="f8", fillvalue=np.nan)
+        g = self._h5.create_group(name)
+        d = g.create_dataset("value", shape=(self.n_floes,), dtype="f8", fillvalue=np.nan)
         _label(d, units, long_name or name.replace("_", " "))
+        self._dimensions(g)
         start, count = _runs(gid)
         self._put(d, start, count, a)
         self.flush()
@@ -422,15 +563,22 @@ class OutputFile:
         self._put_root(snap["time"], k, float(time))
         start, count = _runs(gid)
         n = self.n_floes
-        for name, (_, unit, long_name) in extra.items():
-            if name not in snap:
-                d = snap.create_dataset(name, shape=(k, n), maxshape=(None, n),
-                                        chunks=(1, min(n, 1 << 20)), dtype="f8",
-                                        fillvalue=np.nan, dcpl=_early())
-                _label(d, unit, long_name)
-        for name in (*_STATE, *extra):
+        series = {n_: (u, ln) for n_, (_, u, ln) in extra.items()}
+        if self.plane is not None:  # the centroids' longitude and latitude (deg)
+            a["lon"], a["lat"] = (np.asarray(c, dtype=np.float64)
+                                  for c in self.plane.to_lonlat(a["x"], a["y"]))
+            series |= _LONLAT
+        new = [name for name in series if name not in snap]
+        for name in new:  # NaN in the snapshots before this one
+            self._series(snap, name, k, *series[name])
+        if new:
+            self._georeference(snap)
+            self._dimensions(snap)
+        # every series grows (one not given now reads NaN): all share the time dimension
+        for name in [m for m, d in snap.items() if d.ndim == 2]:
             snap[name].resize((k + 1, n))
-            self._put(snap[name], start, count, a[name], row=(k,))
+            if name in a:
+                self._put(snap[name], start, count, a[name], row=(k,))
         self.flush()
 
     def write_diagnostics(self, record: dict[str, float | int]) -> None:
@@ -453,6 +601,8 @@ class OutputFile:
                                      dtype="i8" if integer else "f8")
                 _label(d, self.units.get(name, "1"), name.replace("_", " "))
                 self._diag[name] = d
+            self._label_time(g["time"])
+            self._dimensions(g)
         if set(record) != set(self._diag):
             missing = sorted(set(self._diag) - set(record))
             extra = sorted(set(record) - set(self._diag))
@@ -497,6 +647,7 @@ class OutputFile:
             _label(d, "m", f"face end {name[-1]} at freezing")
             if len(xy):
                 self._put_root(d, 0, xy[:, k])
+        self._dimensions(g)
         self.flush()
 
     def write_land(self, land: Any) -> None:
@@ -519,6 +670,7 @@ class OutputFile:
             _label(d, unit, long_name)
             if values.size:
                 self._put_root(d, 0, values)
+        self._dimensions(g)
         self.flush()
 
     def write_table(self, name: str, time: float, columns: dict[str, Any],
@@ -529,6 +681,10 @@ class OutputFile:
         h = self._h5
         cols = {k: np.ascontiguousarray(v) for k, v in columns.items()}
         n = len(next(iter(cols.values()))) if cols else 0
+        clash = sorted(set(cols) & {"time", "row_size", "row"})
+        if clash:
+            raise ValueError(f"{self.partial}: table {name!r}: column names {clash} are "
+                             f"reserved (time, row_size, row)")
         if name not in h:
             g = h.create_group(name)
             for meta, dtype, unit in (("time", "f8", "s"), ("row_size", "i8", "1")):
@@ -541,6 +697,8 @@ class OutputFile:
                                      dcpl=_early(), chunks=(4096,),
                                      dtype="i8" if v.dtype.kind in "iu" else "f8")
                 _label(d, (units or {}).get(col, "1"), col.replace("_", " "))
+            self._label_time(g["time"], "snapshot time")
+            self._dimensions(g)
         g = h[name]
         k = g["time"].shape[0]
         for meta, value in (("time", float(time)), ("row_size", n)):
@@ -551,6 +709,8 @@ class OutputFile:
             g[col].resize((start + n,))
             if n:
                 self._put_root(g[col], start, v)
+        if "row" in g:  # the row dimension's length follows its columns
+            g["row"].resize((start + n,))
         self.flush()
 
     # -- closing ---------------------------------------------------------------
@@ -599,7 +759,12 @@ def _open(path: str | os.PathLike, need: tuple[str, ...]) -> h5py.File:
     if not h5py.is_hdf5(path):
         raise ValueError(f"{path} is not a pdem output: not an HDF5 file")
     # no file lock: a running job's .partial can be looked at (as of its last flush)
-    f = h5py.File(path, "r", locking=False)
+    try:
+        f = h5py.File(path, "r", locking=False)
+    except OSError as e:  # open in this process already (xarray, say) with HDF5's lock
+        if "locking" not in str(e):
+            raise
+        f = h5py.File(path, "r")
     missing = [f"dataset /{n}" for n in need if not isinstance(f.get(n), h5py.Dataset)]
     fmt = str(f.attrs.get("format", ""))
     if not fmt.startswith("pdem-output"):
@@ -619,14 +784,15 @@ def diagnostics_records(group: h5py.Group) -> list[dict]:
     as pdem.diagnostics.record makes them); [] before the first row."""
     if "time" not in group:
         return []
-    cols = {k: group[k][...] for k in group}
+    cols = {k: group[k][...] for k in group if not is_dimension(group[k])}
     n = len(cols["time"])
     return [{k: (int(v[i]) if v.dtype.kind == "i" else float(v[i])) for k, v in cols.items()}
             for i in range(n)]
 
 
 def _attrs(obj: Any) -> dict[str, Any]:
-    return {k: v.decode() if isinstance(v, bytes) else v for k, v in obj.attrs.items()}
+    return {k: v.decode() if isinstance(v, bytes) else v for k, v in obj.attrs.items()
+            if k not in _SCALE_ATTRS}
 
 
 def _var(dims: str | tuple[str, ...], d: h5py.Dataset) -> xr.Variable:
@@ -636,10 +802,13 @@ def _var(dims: str | tuple[str, ...], d: h5py.Dataset) -> xr.Variable:
 def open_output(path: str | os.PathLike) -> xr.Dataset:
     """The floe states and static data of an output file, loaded into memory.
 
-    Dims ``time`` (coordinate, s), ``floe`` (coordinate: global id), ``vertex``
-    and ``floe_offset`` (CSR polygons: floe i's body-frame vertices are
-    vertex_x/vertex_y[vertex_offset[i]:vertex_offset[i+1]], m). Attributes are
-    the file's root attributes (``config`` TOML text, ``n_ranks``, ...).
+    Dims ``time`` (coordinate, s since geo.start_date, not decoded: its ``units``
+    say from when), ``floe`` (coordinate: global id), ``vertex`` and ``floe_offset``
+    (CSR polygons: floe i's body-frame vertices are
+    vertex_x/vertex_y[vertex_offset[i]:vertex_offset[i+1]], m); the scalar ``crs``
+    (CF grid mapping) where the file has one. Attributes are the file's root
+    attributes (``config`` TOML text, ``n_ranks``, ...). The dims are those of the
+    file's netCDF dimensions (``xr.open_dataset(path, group="snapshot")``).
     """
     need = (*(f"snapshot/{n}" for n in ("time", *_STATE)),
             *(f"floe/{n}" for n in (*_STATIC, *_CSR)))
@@ -647,7 +816,8 @@ def open_output(path: str | os.PathLike) -> xr.Dataset:
         s, g = f["snapshot"], f["floe"]
         xy = g["vertex_xy"][()]
         unit = g["vertex_xy"].attrs["units"]
-        data = {n: _var(("time", "floe"), s[n]) for n in s if n != "time"}
+        data = {n: _var(("time", "floe")[: s[n].ndim], s[n]) for n in s
+                if n != "time" and not is_dimension(s[n])}
         data |= {n: _var("floe", g[n]) for n in _STATIC}
         data["vertex_x"] = xr.Variable("vertex", xy[:, 0], {"units": unit,
                                        "long_name": "polygon vertex x relative to the centroid"})
@@ -683,7 +853,7 @@ def open_bonds(path: str | os.PathLike) -> xr.Dataset:
     with _open(path, ("bond/gid_a",)) as f:
         g = f["bond"]
         data = {n: _var("vertex" if n.startswith("vertex_") and n[-1] in "xy" else "bond", d)
-                for n, d in g.items()}
+                for n, d in g.items() if not is_dimension(d)}
         return xr.Dataset(data, attrs=_attrs(f))
 
 
@@ -693,7 +863,7 @@ def open_table(path: str | os.PathLike, name: str) -> xr.Dataset:
     with _open(path, (f"{name}/time",)) as f:
         g = f[name]
         data = {n: _var("snapshot" if n in ("time", "row_size") else "row", d)
-                for n, d in g.items()}
+                for n, d in g.items() if not is_dimension(d)}
         return xr.Dataset(data, attrs=_attrs(f))
 
 
@@ -716,6 +886,35 @@ def open_land(path: str | os.PathLike) -> Any:
     """The land of an output file or checkpoint (pdem.land.Land), None without land."""
     with _open(path, ()) as f:
         return read_land(f["land"]) if "land" in f else None
+
+
+def centroid_lonlat(ds: xr.Dataset) -> tuple[xr.DataArray, xr.DataArray]:
+    """Longitude and latitude (deg, WGS 84; dims time, floe) of the floe centroids of
+    an ``open_output`` Dataset: x, y placed on the run's model plane (the ``[geo]``
+    section of ``ds.attrs["config"]``, pdem.geo.ModelPlane), as the writer computes
+    /snapshot/lon and /snapshot/lat (the same bits). For any file, with lon/lat
+    stored or not; ValueError when the Dataset has no config."""
+    from pdem import config
+    from pdem.geo import ModelPlane
+
+    text = ds.attrs.get("config")
+    if not text:
+        raise ValueError("centroid_lonlat: the Dataset has no 'config' attribute "
+                         "(open it with pdem.open_output)")
+    plane = ModelPlane.from_config(config.loads(str(text), "config attribute").geo)
+    x, y = ds["x"].values, ds["y"].values
+    lon, lat = plane.to_lonlat(x, y)
+    lost = ~(np.isfinite(x) & np.isfinite(y))  # floes not written (NaN), as in the file
+    lon, lat = np.where(lost, np.nan, lon), np.where(lost, np.nan, lat)
+    out = []
+    for name, values in (("lon", lon), ("lat", lat)):
+        unit, long_name = _LONLAT[name]
+        out.append(xr.DataArray(np.asarray(values, dtype=np.float64), dims=ds["x"].dims,
+                                coords={c: ds[c] for c in ds["x"].dims if c in ds.coords},
+                                name=name, attrs={"units": unit, "long_name": long_name,
+                                                  "standard_name": _STANDARD_NAMES[
+                                                      "snapshot"][name]}))
+    return out[0], out[1]
 
 
 def table_at(table: xr.Dataset, k: int) -> xr.Dataset:

@@ -21,7 +21,8 @@ STATE = ("x", "y", "theta", "u", "v", "omega")
 STATIC = {"thickness": "h", "area": "area", "mass": "mass", "inertia": "inertia",
           "floe_id": "floe_id"}
 UNITS = {"x": "m", "y": "m", "theta": "rad", "u": "m s-1", "v": "m s-1", "omega": "rad s-1",
-         "time": "s", "thickness": "m", "area": "m2", "mass": "kg", "inertia": "kg m2",
+         "time": "seconds since 2000-01-01 00:00:00", "thickness": "m", "area": "m2",
+         "mass": "kg", "inertia": "kg m2",
          "vertex_x": "m", "vertex_y": "m"}
 TOML = config.dump(config.preset("collision"))
 
@@ -236,7 +237,8 @@ def test_diagnostics(tmp_path, floes):
     assert d.step.dtype == np.int64 and d.n_contacts.dtype == np.int64
     assert d.kinetic_energy.dtype == np.float64 and d.wobble.dtype == np.float64
     assert d.kinetic_energy.values[4] == 2.0
-    want = {"time": "s", "step": "1", "kinetic_energy": "J", "n_contacts": "1", "wobble": "m s-2"}
+    want = {"time": "seconds since 2000-01-01 00:00:00", "step": "1", "kinetic_energy": "J",
+            "n_contacts": "1", "wobble": "m s-2"}
     assert {n: d[n].attrs["units"] for n in d.variables} == want
     assert d.attrs["format"] == "pdem-output-1"
     # a series the unit table does not know is dimensionless
