@@ -87,8 +87,13 @@ def land():
                             np.array([0, 0]), 1, 2e3, "test")
 
 
-def owned_by(rank, size):
-    return np.array_split(np.arange(N), size)[rank]
+def owned_by(rank, size, how="blocks"):
+    gid = np.arange(N)
+    if how == "modulo":
+        return gid[gid % size == rank]
+    if how == "rank0":  # the other ranks own nothing
+        return gid if rank == 0 else gid[:0]
+    return np.array_split(gid, size)[rank]
 
 
 def write_file(path, fs, owned, comm=None, *, n_bonds=5, ridges=(0, 3, 2), times=TIMES,
@@ -184,6 +189,19 @@ def test_netcdf4_python_reads_every_variable_as_stored(path):
         assert nc["snapshot/x"].grid_mapping == "crs"
         assert nc["snapshot/u"].standard_name == "sea_ice_x_velocity"
         assert nc["diagnostics/ice_volume"].standard_name == "sea_ice_volume"
+
+
+def test_open_output_has_the_files_dimensions(path):
+    ds = open_output(path)
+    for group in ("snapshot", "floe"):
+        nc = open_group(path, group, "h5netcdf")
+        for name in nc.variables:
+            if name in ds.variables:
+                assert ds[name].dims == nc[name].dims, (group, name)
+                if name != "time":  # decoded by xarray, seconds in open_output
+                    assert ds[name].values.tobytes() == nc[name].values.tobytes(), name
+    assert ds.vertex_x.dims == ("vertex",) and ds.crs.attrs["crs_wkt"]
+    assert ds.time.attrs["units"] == "seconds since 2024-03-01 06:30:00"  # not decoded
 
 
 def test_empty_tables_and_no_bonds_are_valid_dimensions(tmp_path, floes):
@@ -402,10 +420,11 @@ def test_a_run_writes_netcdf_and_a_restart_keeps_it(tmp_path):
 
 
 @pytest.mark.mpi
-def test_a_collective_file_reads_as_the_one_rank_file(comm, mpi_tmp_path, floes, plane):
+@pytest.mark.parametrize("how", ["modulo", "rank0"])
+def test_a_collective_file_reads_as_the_one_rank_file(comm, mpi_tmp_path, floes, plane, how):
     rank, size = comm.Get_rank(), comm.Get_size()
-    par, ref = mpi_tmp_path / "par.h5", mpi_tmp_path / "ref.h5"
-    write_file(par, floes, owned_by(rank, size), comm=comm, plane=plane)
+    par, ref = mpi_tmp_path / f"par-{how}.h5", mpi_tmp_path / f"ref-{how}.h5"
+    write_file(par, floes, owned_by(rank, size, how), comm=comm, plane=plane)
     if rank == 0:
         write_file(ref, floes, np.arange(N), plane=plane)
     comm.Barrier()
@@ -414,7 +433,7 @@ def test_a_collective_file_reads_as_the_one_rank_file(comm, mpi_tmp_path, floes,
         assert nc.n_ranks == size
     comm.Barrier()
     # resumed collectively (the scales made anew by every rank) and continued
-    mine = owned_by(rank, size)
+    mine = owned_by(rank, size, how)
     with OutputFile(par, n_floes=N, comm=comm, resume_at=TIMES[1] + 0.25, start_date=START,
                     plane=plane) as w:
         continue_file(w, floes, mine)
