@@ -57,6 +57,7 @@ def measure(label: str, grid: Grid, cover: Cover, plane: ModelPlane, repeat: int
     f = GridFile(tmp / f"{label}.nc", grid, lon, lat, grid.output_crs(plane), FIELDS,
                  time_units("2000-01-01T00:00:00"))
     t_write, _ = median_time(lambda: f.append(0.0, fields), repeat)
+    f.close()
     size = (tmp / f"{label}.nc").stat().st_size / repeat
     ny, nx = grid.shape
     print(f"{label}: {cover.x.size} floes on {ny} x {nx} cells: sums {1e3 * t_sums:.1f} ms, "

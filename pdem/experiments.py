@@ -110,6 +110,10 @@ def claim_output(output: Path, cfg: Config, *, overwrite: bool, restart, comm=No
                 run_id, path = _claim_restart(Path(output), cfg, restart)
             else:
                 _claim_fresh(Path(output), overwrite)
+                if cfg.grid.enabled:  # the grid file beside it, before anything is made
+                    from pdem.gridsource import check_fresh, grid_path
+
+                    check_fresh(grid_path(cfg, output), overwrite)
                 path = None
             result = (None, run_id, path)
         except Exception as e:  # every rank raises it below
@@ -245,10 +249,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
     if output is None:
         sim.add_callback(lambda s: records.append(s.diagnostics()), every)
         sim.add_callback(report, every)
-        _attach_grid(sim, cfg, None, overwrite, ckpt)
-        if ckpt is not None:
-            sim.restore(ckpt)
-        sim.run(progress=progress)
+        with _attach_grid(sim, cfg, None, overwrite, ckpt):
+            if ckpt is not None:
+                sim.restore(ckpt)
+            sim.run(progress=progress)
         return records
     o = cfg.output  # checkpoints on the intervals set, and always on SIGTERM/SIGINT
     sim.enable_checkpoints(output, interval=o.checkpoint_interval,
@@ -267,10 +271,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         sim.add_output(out, snapshots=TimeInterval(cfg.output.snapshot_interval),
                        diagnostics=every, keep=records, static=ckpt is None)
         sim.add_callback(report, every)
-        _attach_grid(sim, cfg, output, overwrite, ckpt)
-        if ckpt is not None:
-            sim.restore(ckpt)
-        sim.run(progress=progress)
+        with _attach_grid(sim, cfg, output, overwrite, ckpt):
+            if ckpt is not None:
+                sim.restore(ckpt)
+            sim.run(progress=progress)
     if comm is None or comm.Get_rank() == 0:  # the replaced output's checkpoints go now
         from pdem.checkpoint import foreign_checkpoints
 
@@ -279,10 +283,16 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
     return records
 
 
-def _attach_grid(sim: Simulation, cfg: Config, output, overwrite: bool, ckpt) -> None:
-    """With grid.enabled, grid the floes while the run goes (pdem.gridsource.attach)."""
-    if cfg.grid.enabled:
-        from pdem.gridsource import attach
+def _attach_grid(sim: Simulation, cfg: Config, output, overwrite: bool, ckpt):
+    """With grid.enabled, grid the floes while the run goes (pdem.gridsource.attach):
+    a context manager to run the simulation in, that renames the grid file's
+    ``.partial`` when the run ends and keeps it when the run stops on an exception
+    (as the output file does); without it, one that does nothing."""
+    if not cfg.grid.enabled:
+        from contextlib import nullcontext
 
-        attach(sim, cfg, output, overwrite=overwrite,
-               resume_at=None if ckpt is None else ckpt.time)
+        return nullcontext()
+    from pdem.gridsource import attach
+
+    return attach(sim, cfg, output, overwrite=overwrite,
+                  resume_at=None if ckpt is None else ckpt.time)

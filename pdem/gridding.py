@@ -525,8 +525,11 @@ def grid_output(run_path: str | os.PathLike, out_path: str | os.PathLike, *,
     The grid is the target grid file ``target`` (target_crs: its CRS when the file has
     no grid_mapping), else the run's basin in cells of about ``dx`` (m; default the
     run's grid.dx, or its grid.target). fields: names from FIELDS (default all).
-    Returns out_path. Errors name the file, field or value (FileNotFoundError,
-    FileExistsError without overwrite, GriddingError)."""
+    Returns out_path. The file is written as ``<out_path>.partial`` and renamed onto
+    out_path when complete: an earlier out_path (overwrite) is untouched until then,
+    and an interrupted call leaves its ``.partial`` and no new out_path. Errors name
+    the file, field or value (FileNotFoundError, FileExistsError without overwrite,
+    GriddingError)."""
     from pdem import __version__
     from pdem.geo import ModelPlane
     from pdem.periodic import periods as periods_of
@@ -557,12 +560,14 @@ def grid_output(run_path: str | os.PathLike, out_path: str | os.PathLike, *,
         lon, lat = grid.lonlat(plane)
         attrs = {"source": f"pdem {__version__}", "pdem_run": str(run.path),
                  "pdem_run_id": run.run_id, "pdem_grid": grid.source}
-        writer = GridFile(partial, grid, lon, lat, grid.output_crs(plane),
-                          {n: FIELDS[n] for n in names}, time_units(cfg.geo.start_date), attrs)
-        for k in range(0, len(run.times), int(every)):
-            cover = run.cover(k, anchors, periods)
-            writer.append(float(run.times[k]), grid_cover(grid, cover, names, plane=plane))
-        os.replace(partial, out)
+        with GridFile(partial, grid, lon, lat, grid.output_crs(plane),
+                      {n: FIELDS[n] for n in names}, time_units(cfg.geo.start_date),
+                      attrs) as writer:
+            for k in range(0, len(run.times), int(every)):
+                cover = run.cover(k, anchors, periods)
+                writer.append(float(run.times[k]), grid_cover(grid, cover, names, plane=plane))
+            writer.close(fsync=True)
+        os.replace(partial, out)  # an earlier file at out is untouched until here
     finally:
         run.close()
     log.info("%s: %d records of %d x %d cells (%s)", out, len(range(0, len(run.times),

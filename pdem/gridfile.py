@@ -171,7 +171,10 @@ class GridFile:
     path: the file; grid: pdem.gridding.Grid; lon, lat: (ny, nx) cell-centre
     longitude/latitude (deg); crs: the grid's pyproj CRS; specs: the fields to write,
     name -> pdem.gridding.FieldSpec; units: the CF time units; attrs: global
-    attributes. ``append`` adds one record (time in s since t = 0).
+    attributes. The file stays open until ``close()`` (a context manager); ``append``
+    adds one record (time in s since t = 0) and syncs it to the file, so a process
+    killed later finds every record appended before (a kill during an append can
+    damage the file: write to a ``.partial`` and rename it when complete).
     """
 
     def __init__(self, path: str | os.PathLike, grid: Any, lon: np.ndarray, lat: np.ndarray,
@@ -226,25 +229,59 @@ class GridFile:
                 if spec.comment:
                     att["comment"] = spec.comment
                 v.setncatts(att)
-        finally:
+            ds.sync()
+        except BaseException:
             ds.close()
+            raise
+        self._ds = ds
 
     @classmethod
     def existing(cls, path: str | os.PathLike, names: list[str]) -> GridFile:
-        """A writer that appends the fields ``names`` to a file made by GridFile."""
-        self = cls.__new__(cls)
-        self.path, self.names = Path(path), list(names)
-        return self
-
-    def append(self, time: float, values: dict[str, np.ndarray]) -> None:
-        """Add the record at model time ``time`` (s): every field of the file."""
+        """A writer that appends the fields ``names`` to a file made by GridFile (opened
+        now, until close())."""
         import netCDF4
 
-        with netCDF4.Dataset(self.path, "a") as ds:
-            k = ds.dimensions["time"].size
-            ds["time"][k] = float(time)
-            for name in self.names:
-                ds[name][k] = values[name]
+        self = cls.__new__(cls)
+        self.path, self.names = Path(path), list(names)
+        self._ds = netCDF4.Dataset(self.path, "a")
+        return self
+
+    @property
+    def n_records(self) -> int:
+        """Records written so far."""
+        return self._open.dimensions["time"].size
+
+    @property
+    def _open(self) -> Any:
+        if self._ds is None:
+            raise ValueError(f"{self.path}: the grid file is closed")
+        return self._ds
+
+    def append(self, time: float, values: dict[str, np.ndarray]) -> None:
+        """Add the record at model time ``time`` (s): every field of the file; synced
+        to the file before it returns."""
+        ds = self._open
+        k = ds.dimensions["time"].size
+        for name in self.names:
+            ds[name][k] = values[name]
+        ds["time"][k] = float(time)  # last: the record counts once its data are in
+        ds.sync()
+
+    def close(self, fsync: bool = False) -> None:
+        """Close the file (fsync: and force it onto the disk, before a rename)."""
+        if self._ds is None:
+            return
+        self._ds.close()
+        self._ds = None
+        if fsync:
+            with open(self.path, "rb") as fh:
+                os.fsync(fh.fileno())
+
+    def __enter__(self) -> GridFile:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        self.close()
 
     @staticmethod
     def times(path: str | os.PathLike) -> np.ndarray:
@@ -255,10 +292,11 @@ class GridFile:
             return np.asarray(ds["time"][:], dtype=np.float64)
 
     def copy_records(self, source: str | os.PathLike, n: int) -> None:
-        """Append the first n records of another file with the same fields."""
+        """Append the first n records of another file with the same fields, bit for bit
+        (the values as stored, NaN included)."""
         import netCDF4
 
         with netCDF4.Dataset(source, "r") as src:
+            src.set_auto_mask(False)
             for k in range(n):
-                self.append(float(src["time"][k]),
-                            {name: np.ma.filled(src[name][k], np.nan) for name in self.names})
+                self.append(float(src["time"][k]), {name: src[name][k] for name in self.names})

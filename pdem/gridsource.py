@@ -1,6 +1,7 @@
 """Where the ice of a snapshot comes from, for pdem.gridding: a run's output file
 (post-processing, `RunFile`) or a running Simulation (`attach`: a callback that grids
-each rank's owned floes every grid.interval seconds into a CF netCDF file).
+each rank's owned floes every grid.interval seconds into a CF netCDF file, written
+as ``<file>.partial`` and renamed when the run ends; `RunGrid`).
 """
 
 from __future__ import annotations
@@ -23,7 +24,8 @@ from pdem.gridding import (
 )
 from pdem.gridfile import GriddingError, GridFile, time_units
 
-__all__ = ["RunFile", "attach", "grid_path", "replace_or_refuse"]
+__all__ = ["RunFile", "RunGrid", "attach", "check_fresh", "grid_path", "partial_path",
+           "replace_or_refuse"]
 
 
 class RunFile:
@@ -167,6 +169,14 @@ def replace_or_refuse(out: Path, overwrite: bool) -> None:
         raise FileExistsError(f"{out} exists; pass --overwrite to replace it")
 
 
+def partial_path(path: str | os.PathLike) -> Path:
+    """``<path>.partial``: where a grid file is written until it is complete."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+def _resume_path(path: Path) -> Path:
+    return path.with_name(path.name + ".resume")
 
 
 def grid_path(cfg: Any, output: str | os.PathLike | None) -> Path:
@@ -183,13 +193,80 @@ def grid_path(cfg: Any, output: str | os.PathLike | None) -> Path:
     return output.with_name(f"{output.stem}_grid.nc")
 
 
+def check_fresh(path: str | os.PathLike, overwrite: bool) -> None:
+    """A fresh run's refusals (FileExistsError) without overwrite: an existing grid file
+    at ``path``, or an interrupted run's ``<path>.partial``."""
+    path = Path(path)
+    if overwrite:
+        return
+    replace_or_refuse(path, overwrite)
+    partial = partial_path(path)
+    if partial.exists():
+        raise FileExistsError(f"{partial} holds the gridded fields of an interrupted run: "
+                              f"continue it with --restart latest, or pass --overwrite to "
+                              f"start afresh")
+
+
+class RunGrid:
+    """The run-time grid file of one run (made by attach; a context manager).
+
+    Records go to ``partial`` (``<path>.partial``), each synced to the file when
+    written; ``close()`` (collective), or leaving the ``with`` block normally, moves it
+    onto ``path``. Leaving it by an exception (a stop signal, a fault) closes the
+    ``.partial`` and keeps it, as pdem.output.OutputFile does: the file at ``path`` is
+    untouched, and a restart continues from the ``.partial``. Only rank 0 holds a file.
+    """
+
+    def __init__(self, path: Path, writer: GridFile | None, comm: Any) -> None:
+        self.path, self.partial = Path(path), partial_path(path)
+        self.writer, self.comm = writer, comm
+
+    def append(self, time: float, values: dict[str, np.ndarray]) -> None:
+        if self.writer is not None:
+            self.writer.append(time, values)
+
+    def close(self) -> None:
+        """Close the ``.partial`` (fsynced) and rename it onto ``path`` (collective: rank 0
+        acts, every rank gets its error)."""
+        error = None
+        if self.writer is not None:
+            try:
+                self.writer.close(fsync=True)
+                self.writer = None
+                os.replace(self.partial, self.path)
+            except OSError as e:
+                error = e
+        if self.comm is not None and self.comm.Get_size() > 1:
+            error = self.comm.bcast(error, root=0)
+        if error is not None:
+            raise error
+
+    def abort(self) -> None:
+        """Close the ``.partial`` and keep it (this rank only; no collective)."""
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+    def __enter__(self) -> RunGrid:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
 def attach(sim: Any, cfg: Any, output: str | os.PathLike | None = None, *,
-           overwrite: bool = False, resume_at: float | None = None) -> Path:
+           overwrite: bool = False, resume_at: float | None = None) -> RunGrid:
     """Grid the run's floes every grid.interval seconds of model time (and at the end)
     into grid_path(cfg, output) (collective: call it on every rank, before the first
-    step). Each rank rasterises its owned floes; the exact sums meet on every rank and
-    rank 0 writes. resume_at: a restart from a checkpoint at that time keeps the
-    file's records up to it. Refuses (on every rank alike) an existing file without
+    step; call the returned RunGrid's close() on every rank after Simulation.run, or use
+    it as a context manager around the run). Each rank rasterises its owned floes; the
+    exact sums meet on every rank and rank 0 writes ``<path>.partial``, renamed onto the
+    path by close(). resume_at: a restart from a checkpoint at that time continues the
+    interrupted run's ``.partial`` (else the finished file), keeping its records up to
+    resume_at. Refuses (on every rank alike) an existing file or ``.partial`` without
     overwrite, and a bad target grid."""
     from pdem import __version__
     from pdem.geo import ModelPlane
@@ -200,51 +277,72 @@ def attach(sim: Any, cfg: Any, output: str | os.PathLike | None = None, *,
     rank0 = comm is None or comm.Get_rank() == 0
     path = grid_path(cfg, output)
     names = check_fields(g.fields, "grid.fields")
-    error, grid, plane = None, None, None
+    error, grid, plane, writer = None, None, None, None
     try:
         plane = ModelPlane.from_config(cfg.geo)
         grid = (Grid.from_netcdf(g.target, plane) if g.target
                 else Grid.from_basin(cfg, g.dx))
         if rank0:
-            _prepare(path, grid, plane, names, cfg, overwrite, resume_at, __version__)
+            writer = _prepare(path, grid, plane, names, cfg, overwrite, resume_at,
+                              __version__)
     except (OSError, ValueError) as e:
         error = e
     if comm is not None and comm.Get_size() > 1:
         errors = comm.allgather(error)
         error = next((e for e in errors if e is not None), None)
     if error is not None:
+        if writer is not None:
+            writer.close()
         raise error
-    writer = GridFile.existing(path, names)
+    out = RunGrid(path, writer, comm)
 
     def record(s: Any) -> None:
         cover = _runtime_cover(s, rank0)
         values = grid_cover(grid, cover, names, s.comm, plane)
-        if rank0:
-            writer.append(s.time, values)
+        out.append(s.time, values)
 
     sim.add_callback(record, TimeInterval(g.interval))
-    return path
+    return out
 
 
-def _prepare(path, grid, plane, names, cfg, overwrite, resume_at, version) -> None:
-    """Rank 0: create the run-time grid file, or on a restart trim it to resume_at."""
+def _prepare(path, grid, plane, names, cfg, overwrite, resume_at, version) -> GridFile:
+    """Rank 0: open the run-time grid file's ``.partial`` for appending: a new one, or on
+    a restart one holding the records up to resume_at of the interrupted run's
+    ``.partial`` (else of the finished file at path). No source is written to: a
+    ``.partial`` to resume is first renamed ``<path>.resume`` (a restart killed while
+    copying finds it there, complete) and deleted once the new ``.partial`` is
+    complete; the finished file is only read."""
     specs = {n: FIELDS[n] for n in names}
     attrs = {"source": f"pdem {version}", "pdem_grid": grid.source}
     lon, lat = grid.lonlat(plane)
+    partial, resume = partial_path(path), _resume_path(path)
 
-    def new(p):
-        return GridFile(p, grid, lon, lat, grid.output_crs(plane), specs,
+    def new():
+        return GridFile(partial, grid, lon, lat, grid.output_crs(plane), specs,
                         time_units(cfg.geo.start_date), attrs)
 
-    if resume_at is not None and path.exists():
-        keep = int(np.sum(GridFile.times(path) <= resume_at * (1 + 1e-12)))
-        tmp = path.with_name(path.name + ".partial")
-        new(tmp).copy_records(path, keep)
-        os.replace(tmp, path)
-        return
     if resume_at is None:
-        replace_or_refuse(path, overwrite)
-    new(path)
+        check_fresh(path, overwrite)
+        return new()
+    if resume.exists():
+        source = resume  # the new .partial is incomplete: start the copy again
+    elif partial.exists():
+        os.replace(partial, resume)
+        source = resume
+    elif path.exists():
+        source = path
+    else:
+        return new()  # no file to continue: it starts at the restart
+    keep = int(np.sum(GridFile.times(source) <= resume_at * (1 + 1e-12)))
+    writer = new()
+    try:
+        writer.copy_records(source, keep)
+    except BaseException:
+        writer.close()
+        raise
+    if source == resume:
+        resume.unlink()
+    return writer
 
 
 def _runtime_cover(sim: Any, rank0: bool) -> Cover:

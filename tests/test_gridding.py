@@ -399,7 +399,15 @@ def test_the_output_file_gives_back_the_bond_anchors_of_floe_b(run):
         f.close()
 
 
-def test_a_restart_keeps_the_records_up_to_its_checkpoint(run, tmp_path):
+def raw_records(path):
+    """Every record variable of a grid file as stored (float64 bits as uint64)."""
+    with netCDF4.Dataset(path) as ds:
+        ds.set_auto_mask(False)
+        return {n: np.asarray(ds[n][:]).view(np.uint64) for n in ("time", *FIELDS)}
+
+
+def test_a_restart_keeps_the_records_up_to_its_checkpoint_and_no_source_is_written(
+        run, tmp_path):
     import shutil
 
     from pdem.geo import ModelPlane
@@ -407,17 +415,39 @@ def test_a_restart_keeps_the_records_up_to_its_checkpoint(run, tmp_path):
     from pdem.gridsource import _prepare
 
     cfg, _, path, _ = run
-    copy = tmp_path / "g.nc"
-    shutil.copy(path, copy)
     grid = Grid.from_basin(cfg, cfg.grid.dx)
-    _prepare(copy, grid, ModelPlane.from_config(cfg.geo), list(FIELDS), cfg, False, 20.2,
-             "test")
-    assert list(GridFile.times(copy)) == list(GridFile.times(path)[:2])
-    a, b = xr.open_dataset(copy), xr.open_dataset(path)
-    np.testing.assert_array_equal(a.vorticity.values, b.vorticity.values[:2])
+    plane = ModelPlane.from_config(cfg.geo)
+    final, partial = tmp_path / "g.nc", tmp_path / "g.nc.partial"
+    resume = tmp_path / "g.nc.resume"
+
+    def restart_at(t):
+        _prepare(final, grid, plane, list(FIELDS), cfg, False, t, "test").close()
+        return raw_records(partial)
+
+    ref = raw_records(path)
+    shutil.copy(path, final)
+    before = final.read_bytes()
+    a = restart_at(20.2)  # a finished file: only read, its records up to 20.2 s copied
+    assert final.read_bytes() == before
+    assert list(a["time"]) == list(ref["time"][:2])
+    for name in FIELDS:  # the stored bits, NaN included
+        np.testing.assert_array_equal(a[name], ref[name][:2], err_msg=name)
+    b = restart_at(0.0)  # the interrupted run's .partial is preferred, and consumed
+    assert list(b["time"]) == [0.0] and not resume.exists() and final.read_bytes() == before
+    shutil.copy(path, resume)  # a restart killed while copying: .resume is the source,
+    partial.write_bytes(b"half a copy")  # the .partial it made is incomplete
+    c = restart_at(40.0)
+    assert len(c["time"]) == 3 and not resume.exists()
+    for name in FIELDS:
+        np.testing.assert_array_equal(c[name], ref[name], err_msg=name)
     with pytest.raises(FileExistsError, match=r"g\.nc exists"):
-        _prepare(copy, grid, ModelPlane.from_config(cfg.geo), list(FIELDS), cfg, False, None,
-                 "test")
+        _prepare(final, grid, plane, list(FIELDS), cfg, False, None, "test")
+    final.unlink()
+    with pytest.raises(FileExistsError, match=r"g\.nc\.partial holds the gridded fields of an "
+                       r"interrupted run"):
+        _prepare(final, grid, plane, list(FIELDS), cfg, False, None, "test")
+    _prepare(final, grid, plane, list(FIELDS), cfg, True, None, "test").close()
+    assert GridFile.times(partial).size == 0 and not final.exists()
 
 
 # -- ranks ---------------------------------------------------------------------------------------
