@@ -93,7 +93,8 @@ def claim_output(output: Path, cfg: Config, *, overwrite: bool, restart, comm=No
     FileExistsError) before anything is opened, truncated or deleted.
 
     A fresh run draws a new run id. It refuses (without --overwrite) an output that
-    exists, an interrupted run's ``.partial`` and checkpoints of another run. A
+    exists, an interrupted run's ``.partial``, checkpoints of another run and, with
+    grid.enabled, the run-time grid file or its ``.partial`` (pdem.gridsource). A
     restart continues the run the output belongs to: its checkpoint must carry the
     output's run id, lie at or before time.t_end, and the restart must not shorten a
     finished output."""

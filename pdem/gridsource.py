@@ -333,7 +333,12 @@ def _prepare(path, grid, plane, names, cfg, overwrite, resume_at, version) -> Gr
         source = path
     else:
         return new()  # no file to continue: it starts at the restart
-    keep = int(np.sum(GridFile.times(source) <= resume_at * (1 + 1e-12)))
+    try:
+        keep = int(np.sum(GridFile.times(source) <= resume_at * (1 + 1e-12)))
+    except OSError as e:
+        what = "the interrupted run's grid file" if source == resume else "the grid file"
+        raise GriddingError(f"{source}: cannot continue {what} ({e}); move it away to "
+                            f"start the grid file at the restart", path=source) from None
     writer = new()
     try:
         writer.copy_records(source, keep)

@@ -440,6 +440,12 @@ def test_a_restart_keeps_the_records_up_to_its_checkpoint_and_no_source_is_writt
     assert len(c["time"]) == 3 and not resume.exists()
     for name in FIELDS:
         np.testing.assert_array_equal(c[name], ref[name], err_msg=name)
+    resume.write_bytes(b"killed in a record")  # damaged: named, and kept
+    with pytest.raises(GriddingError, match=r"g\.nc\.resume: cannot continue the "
+                       r"interrupted run's grid file"):
+        restart_at(40.0)
+    assert resume.read_bytes() == b"killed in a record" and final.read_bytes() == before
+    resume.unlink()
     with pytest.raises(FileExistsError, match=r"g\.nc exists"):
         _prepare(final, grid, plane, list(FIELDS), cfg, False, None, "test")
     final.unlink()
