@@ -5,8 +5,8 @@
 ``GridFile`` writes the CF-1.10 file of gridded fields: dims (time, y, x), 1-D
 projection coordinates, 2-D lon/lat, a ``crs`` grid_mapping with crs_wkt, ``time``
 in ``seconds since <geo.start_date>``, ``cell_area`` and one variable per field.
-``plane_crs`` is the model plane as a CRS of its own (the projection with its false
-easting/northing moved so that geo.origin_lonlat lies at x = y = 0).
+``plane_crs`` is the model plane as a CRS of its own (pdem.cf.plane_crs: the projection
+with its false easting/northing moved so that geo.origin_lonlat lies at x = y = 0).
 """
 
 from __future__ import annotations
@@ -17,6 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from pdem import cf
+from pdem.cf import time_units
 
 __all__ = ["GridFile", "GriddingError", "plane_crs", "read_target", "time_units"]
 
@@ -32,41 +35,12 @@ class GriddingError(ValueError):
 
 
 def plane_crs(plane: Any) -> Any:
-    """The model plane (pdem.geo.ModelPlane) as a pyproj CRS: plane.crs with its false
-    easting and northing lowered by the origin's coordinates (x0, y0), checked to put
-    plane.origin_lonlat at (0, 0) within 1 mm."""
-    from pyproj import CRS, Transformer
-
-    d = plane.crs.to_json_dict()
-    found = 0
-    for p in d.get("conversion", {}).get("parameters", []):
-        if p["name"] not in ("False easting", "False northing"):
-            continue
-        unit = p.get("unit", "metre")
-        if (unit in ("metre", "m") if isinstance(unit, str)
-                else unit.get("conversion_factor") == 1):
-            p["value"] = float(p["value"]) - (plane.x0 if p["name"] == "False easting"
-                                              else plane.y0)
-            found += 1
-    d.pop("id", None)
-    d["name"] = f"{d.get('name', 'unknown')} (pdem model plane)"
-    crs = CRS.from_json_dict(d) if found == 2 else None
-    if crs is not None:
-        x, y = Transformer.from_crs(CRS.from_epsg(4326), crs, always_xy=True).transform(
-            *plane.origin_lonlat)
-        if abs(x) < 1e-3 and abs(y) < 1e-3:
-            return crs
-    raise GriddingError(f"geo.crs = {plane.crs.name!r}: cannot describe the shifted model "
-                        f"plane as a CRS (no false easting/northing in metres)",
-                        key="geo.crs", value=plane.crs.name)
-
-
-def time_units(start_date: str) -> str:
-    """CF time units ``seconds since YYYY-MM-DD HH:MM:SS`` (UTC) of geo.start_date."""
-    t = datetime.fromisoformat(str(start_date).replace("Z", "+00:00"))
-    if t.tzinfo is not None:
-        t = t.astimezone(UTC).replace(tzinfo=None)
-    return f"seconds since {t:%Y-%m-%d %H:%M:%S}"
+    """The model plane (pdem.geo.ModelPlane) as a pyproj CRS (pdem.cf.plane_crs, the
+    output file's grid mapping), or a GriddingError naming geo.crs."""
+    try:
+        return cf.plane_crs(plane)
+    except ValueError as e:
+        raise GriddingError(str(e), key="geo.crs", value=plane.crs.name) from None
 
 
 _METRES = {"m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
