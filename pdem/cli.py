@@ -11,10 +11,17 @@ and gets the same options everywhere:
 ``--config FILE``      TOML configuration over the driver's preset (``config.load``)
 ``--set KEY=VALUE``    override one parameter after the file (repeatable)
 ``--t-end SECONDS``    simulated time, overrides ``time.t_end``
-``--output PATH``      output file (default ``output/<name>.h5``)
+``-o``, ``--output PATH``  output file (default ``output/<name>.h5``)
 ``--quiet``            no progress bar, fewer messages
 ``--overwrite``        allow replacing an existing output file
+``--restart PATH|latest``  continue from a checkpoint
+``--log-level LEVEL``  the level of the messages printed (default INFO; pdem.log)
+``--print-config``     print the configuration as TOML and exit (status 0)
 ``--preset NAME``      (drivers that run several presets) the experiment to run
+
+The messages (progress lines, summaries, where the output went) go through the
+``logging`` module (loggers ``pdem.cli`` and ``pdem.runs.*``); parse() sets up their
+printing on stdout (pdem.log.configure), so they read as plain lines.
 
 Every error (an unknown key, a value out of range, a missing or malformed file, a bad
 ``--t-end``, an existing output without ``--overwrite``) ends the program with one line
@@ -31,7 +38,7 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from . import config
+from . import config, datafiles, log
 from .config import Config, ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_NUMERICAL_FAULT", "announce_output", "parse",
@@ -43,6 +50,8 @@ EXIT_BAD_INPUT = 2
 #: Exit status of a run stopped by a numerical fault (pdem.simulation.NumericalFaultError;
 #: the message names the faulty checkpoint).
 EXIT_NUMERICAL_FAULT = 3
+
+_log = log.get(__name__)
 
 
 def _comm(comm=None):
@@ -119,9 +128,9 @@ def _build(args, preset: str, name: str) -> Config:
                            source)
 
 
-def parse(description: str, preset: str, argv: list[str] | None = None, *,
-          name: str | None = None, add_arguments=None,
-          presets: tuple[str, ...] = ()) -> tuple[argparse.Namespace, Config]:
+def parse(description: str, preset: str | None, argv: list[str] | None = None, *,
+          name: str | None = None, add_arguments=None, presets: tuple[str, ...] = (),
+          data: bool = False) -> tuple[argparse.Namespace, Config]:
     """Parse a driver's command line into ``(args, cfg)``.
 
     ``preset`` is the driver's experiment (the base of ``--config`` files without a
@@ -130,23 +139,30 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     then ``output/<NAME>.h5``). ``name`` (default:
     the driver script's stem) names the default output ``output/<name>.h5`` and the
     program in messages. ``add_arguments(parser)`` adds the driver's own options.
+    data: find the relative forcing and land paths (pdem.datafiles.resolve: the working
+    directory, PDEM_DATA, the checkout, the package data); one found nowhere is an
+    error naming the key and what to do. preset None: the configuration comes from
+    ``--config`` alone (over the defaults, or the file's own preset key).
 
     ``args`` has ``config`` (Path or None), ``set`` (list of items), ``t_end`` (float or
     None), ``output`` (Path: the file to write, also stored in ``cfg.output.path``),
-    ``quiet``, ``overwrite``, plus ``name`` and ``preset``. Any error exits with status 2
-    (see the module docstring).
+    ``quiet``, ``overwrite``, ``log_level``, plus ``name`` and ``preset``. Any error exits
+    with status 2 (see the module docstring). Sets up the printing of the messages
+    (pdem.log.configure).
     """
-    name = name or _default_name(preset)
+    name = name or _default_name(preset or "pdem")
     parser = _Parser(prog=name if name else None, description=description)
     parser.add_argument("--config", type=Path, metavar="FILE",
-                        help=f"TOML configuration over the {preset!r} preset "
-                             "(or over the file's own preset key)")
+                        help=(f"TOML configuration over the {preset!r} preset "
+                              "(or over the file's own preset key)") if preset else
+                        "TOML configuration (over the file's own preset key, else the "
+                        "defaults)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override one parameter after the file, e.g. "
                              "--set domain.n_floes=500 (repeatable)")
     parser.add_argument("--t-end", type=float, metavar="SECONDS", dest="t_end",
                         help="simulated time in s (> 0); overrides time.t_end")
-    parser.add_argument("--output", type=Path, metavar="PATH",
+    parser.add_argument("-o", "--output", type=Path, metavar="PATH",
                         help=f"output file (default: output.path of the file or --set, "
                              f"else output/{name}.h5)")
     parser.add_argument("--quiet", action="store_true",
@@ -156,6 +172,12 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     parser.add_argument("--restart", metavar="PATH|latest",
                         help="continue from a checkpoint (a path, or 'latest': the newest "
                              "beside the output file), appending to the output file")
+    parser.add_argument("--log-level", choices=log.LEVELS, type=str.upper, metavar="LEVEL",
+                        help="the messages printed: DEBUG, INFO (default), WARNING, ERROR "
+                             "(pdem.log)")
+    parser.add_argument("--print-config", action="store_true",
+                        help="print the configuration as TOML (after the file, --set, "
+                             "--t-end and the data files found) and exit")
     if presets:
         choices = (preset, *[p for p in presets if p != preset])
         parser.add_argument("--preset", choices=choices, default=preset,
@@ -163,6 +185,7 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     if add_arguments is not None:
         add_arguments(parser)
     args = parser.parse_args(argv)
+    log.configure(args.log_level)
     chosen = getattr(args, "preset", None) or preset
     out_name = chosen if chosen != preset else name
     args.name, args.preset = name, chosen
@@ -170,11 +193,16 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
     comm = _comm()
     error, cfg = None, None
     try:
+        if chosen is None and args.config is None:
+            raise ConfigError("a configuration file is needed (--config FILE)",
+                              key="preset", value=None, source=name)
         cfg = _build(args, chosen, out_name)
+        if data:
+            cfg = datafiles.resolve(cfg, strict=True)
     except ConfigError as e:
         error = str(e)
     if (error is None and not args.overwrite and not args.restart and comm.Get_rank() == 0
-            and args.output.exists()):
+            and not args.print_config and args.output.exists()):
         error = f"{args.output} exists; pass --overwrite to replace it"
     if comm.Get_size() > 1:
         # every rank exits if any rank failed (a file missing on one node, say)
@@ -183,6 +211,11 @@ def parse(description: str, preset: str, argv: list[str] | None = None, *,
             error = next((f"rank {r}: {m}" for r, m in enumerate(errors) if m), None)
     if error is not None:
         parser.fail(error)
+    if args.print_config:
+        if comm.Get_rank() == 0:
+            sys.stdout.write(config.dump(cfg))
+            sys.stdout.flush()
+        parser.exit(0)
     return args, cfg
 
 
@@ -192,13 +225,15 @@ def input_errors() -> tuple[type[BaseException], ...]:
     from pdem.forcing import ForcingError
     from pdem.fsd import SeedingError
     from pdem.geometry import GeometryError
+    from pdem.installs import SerialH5pyError
     from pdem.memory import MemoryLimitError
     from pdem.parallel.decomposition import DecompositionError
     from pdem.runfiles import OutputBusyError, OutputPathError
+    from pdem.simulation import CopiesOnRanksError
 
     return (CheckpointError, ForcingError, ConfigError, DecompositionError, MemoryLimitError,
             OutputBusyError, OutputPathError, FileExistsError, GeometryError,
-            SeedingError)
+            SeedingError, SerialH5pyError, CopiesOnRanksError)
 
 
 def guarded(fn, *, prog: str, comm=None):
@@ -288,29 +323,16 @@ def split_members(members: list, world) -> tuple:
     return world.Split(color, world.Get_rank()), members[color::groups], groups
 
 
-#: The repository root: the drivers' default forcing and land files lie under it.
-REPO_ROOT = Path(__file__).resolve().parents[1]
+#: The repository root in a checkout (pdem.datafiles.REPO_ROOT).
+REPO_ROOT = datafiles.REPO_ROOT
 
 
 def repo_paths(cfg: Config, root: Path = REPO_ROOT) -> Config:
     """cfg with each relative forcing path (wind/current of kind "file", no glob) and
-    land.path that does not exist from the working directory but does under root
-    taken from there, so that a driver's preset runs from any directory."""
-    def found(path: str) -> str:
-        here = Path(path)
-        if (path and not here.is_absolute() and not here.exists()
-                and not any(c in path for c in "*?[") and (root / path).exists()):
-            return str(root / path)
-        return path
-
-    changes = {}
-    for sec in ("wind", "current"):
-        flow = getattr(cfg, sec)
-        if flow.kind == "file" and found(flow.path) != flow.path:
-            changes[sec] = replace(flow, path=found(flow.path))
-    if found(cfg.land.path) != cfg.land.path:
-        changes["land"] = replace(cfg.land, path=found(cfg.land.path))
-    return replace(cfg, **changes) if changes else cfg
+    land.path that does not exist from the working directory found where
+    pdem.datafiles.find looks (PDEM_DATA, the checkout `root`, the package data), so
+    that a preset runs from any directory; a path found nowhere is left as it is."""
+    return datafiles.resolve(cfg, root)
 
 
 def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet: bool,
@@ -326,7 +348,7 @@ def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet:
 
     line = describe(cfg)  # contact.allowed_overlap: what the field stiffness rule sets
     if line and not quiet:
-        print(f"[{label}] {line}", flush=True)
+        _log.info(f"[{label}] {line}")
     t0 = time.perf_counter()
     if restart == "done":  # complete already (case_restart): its records, nothing rerun
         return records_of(output), 0.0, 0
@@ -349,11 +371,11 @@ def stopped(exc, *, comm=None) -> int:
 
     if _rank(comm) == 0:
         if exc.path is not None:
-            print(f"stopped by signal {exc.signum}: checkpoint {exc.path}; continue with "
-                  f"--restart latest (or --restart {exc.path})", flush=True)
+            _log.info(f"stopped by signal {exc.signum}: checkpoint {exc.path}; continue with "
+                      f"--restart latest (or --restart {exc.path})")
         else:
-            print(f"stopped by signal {exc.signum}: checkpoint none (nothing new to save: "
-                  f"{exc.when}); run the same command again", flush=True)
+            _log.info(f"stopped by signal {exc.signum}: checkpoint none (nothing new to save: "
+                      f"{exc.when}); run the same command again")
     return EXIT_CHECKPOINTED
 
 
@@ -381,9 +403,9 @@ def failed(exc, *, prog: str = "pdem", comm=None) -> int:
 
 
 def announce_output(path, *, comm=None) -> None:
-    """Rank 0 prints ``output written to <path>`` (every driver calls it at the end)."""
+    """Rank 0 says ``output written to <path>`` (every driver calls it at the end)."""
     if _rank(comm) == 0:
-        print(f"output written to {path}", flush=True)
+        _log.info(f"output written to {path}")
 
 
 def progress_enabled(args, *, comm=None) -> bool:
@@ -400,7 +422,7 @@ def progress_enabled(args, *, comm=None) -> bool:
 
 
 def progress_reporter(label: str, every: float, quiet: bool, fields):
-    """An ``on_record`` callback for pdem.experiments.run: one line on stdout every
+    """An ``on_record`` callback for pdem.experiments.run: one line (logger pdem.cli) every
     `every` s of model time, ``[label] t = ... step ... dt ... <fields(record)> wall ...``
     (nothing when quiet)."""
     import time
@@ -412,7 +434,13 @@ def progress_reporter(label: str, every: float, quiet: bool, fields):
             return
         state["next"] += every
         wall = time.perf_counter() - state["t0"]
-        print(f"[{label}] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt {rec['dt']:.3g} s"
-              f"  {fields(rec)}  wall {wall:6.1f} s", flush=True)
+        _log.info(f"[{label}] t = {rec['time']:7.0f} s  step {rec['step']:7d}  dt "
+                  f"{rec['dt']:.3g} s  {fields(rec)}  wall {wall:6.1f} s")
 
     return report
+
+
+if __name__ == "__main__":  # python -m pdem.cli: the pdem command
+    from pdem.command import main
+
+    sys.exit(main())

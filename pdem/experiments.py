@@ -11,13 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from pdem import __version__, cases
+from pdem import __version__, cases, log
 from pdem.bonds import freeze
 from pdem.config import Config, dump
 from pdem.output import OutputFile, diagnostics_records
 from pdem.periodic import periods, wrap_floes
 from pdem.simulation import Simulation, TimeInterval
 from pdem.stiffness import describe as describe_stiffness
+
+_log = log.get(__name__)
 
 
 def _same_case(cfg: Config, text: str, path) -> None:
@@ -60,8 +62,9 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     a restart without it takes the checkpoint's land, and one with other land than the
     checkpoint's is refused.
 
-    Before anything is built the run checks its memory need (pdem.memory) and, with
-    an output, takes the output's lock and decides which run the files beside it
+    Before anything is built the run checks its memory need (pdem.memory), that h5py
+    can write the output on the ranks of comm (pdem.installs.check_parallel_h5py) and,
+    with an output, takes the output's lock and decides which run the files beside it
     belong to (pdem.runfiles, claim_output); every refusal is raised on every rank
     alike. A stop signal that arrived before the first step ends the run with
     RunInterrupted (pdem.stop).
@@ -69,9 +72,18 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     from pdem import stop
     from pdem.forcing import flow_from_config
     from pdem.memory import check as check_memory
+    from pdem.simulation import check_one_process
 
+    check_one_process(comm, "pdem.experiments.run")
     check_memory(cfg, comm)
+    if output is not None and comm is not None:
+        from pdem.installs import check_parallel_h5py
+
+        check_parallel_h5py(comm.Get_size(), output)
     stop.raise_if_pending(comm, "before the run was set up")
+    from pdem import jit
+
+    jit.notice()
     lock, run_id, ckpt_path = None, "", None
     if output is not None:
         lock, run_id, ckpt_path = claim_output(output, cfg, overwrite=overwrite,
@@ -212,10 +224,10 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         if cfg.land.initial_floes == "clip" and polygons:
             floes, clipped = cases.clip_to_ocean(floes, polygons, cfg.land.path)
             if clipped["clipped"] and (comm is None or comm.Get_rank() == 0):
-                print(f"{cfg.land.path}: land cut out of {clipped['clipped']} initial floes "
-                      f"({clipped['removed']} removed whole, "
-                      f"{clipped['area_removed'] / 1e6:.4g} km^2 of ice; "
-                      f"land.initial_floes = clip)", flush=True)
+                _log.info(f"{cfg.land.path}: land cut out of {clipped['clipped']} initial "
+                          f"floes ({clipped['removed']} removed whole, "
+                          f"{clipped['area_removed'] / 1e6:.4g} km^2 of ice; "
+                          f"land.initial_floes = clip)")
         cases.check_clear_of_land(floes, polygons, cfg.land.path)
         b = cfg.bond
         bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,

@@ -136,11 +136,10 @@ class OutputFile:
         self._f: h5py.File | None = None
         self._dxpl = None  # collective transfers on many ranks
 
-        if self.size > 1 and not h5py.get_config().mpi:
-            raise RuntimeError(
-                f"writing {self.path} on {self.size} ranks needs h5py built with MPI "
-                "(h5py.get_config().mpi is False); rebuild it with `make setup`"
-            )
+        if self.size > 1 and not h5py.get_config().mpi:  # pdem.installs.SerialH5pyError
+            from pdem.installs import check_parallel_h5py
+
+            check_parallel_h5py(self.size, self.path)
         if resume_at is not None:
             self._resume(float(resume_at))
             return

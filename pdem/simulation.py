@@ -70,6 +70,40 @@ class UnstableStepError(NumericalFaultError):
     """A fixed time.dt exceeds the stability bound of the contacts or bonds present."""
 
 
+class CopiesOnRanksError(RuntimeError):
+    """A Simulation (or pdem.experiments.run) without a communicator on a process of a
+    job of several MPI ranks: every rank would run the whole basin."""
+
+
+#: Environment variables in which MPI launchers give the number of processes started.
+_LAUNCH_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE")
+
+
+def check_one_process(comm, what: str = "Simulation") -> None:
+    """CopiesOnRanksError when comm is None and this process is one of several MPI
+    ranks (MPI.COMM_WORLD, or a launcher's process count before mpi4py is imported):
+    N ranks would run N copies of the whole basin (and collide on their output file).
+    A decomposed run passes its communicator (pdem.experiments.run(cfg, output=...,
+    comm=MPI.COMM_WORLD)); copies on purpose pass comm=MPI.COMM_SELF."""
+    if comm is not None:
+        return
+    if "mpi4py.MPI" not in sys.modules and not any(
+            os.environ.get(v, "1").isdigit() and int(os.environ.get(v, "1")) > 1
+            for v in _LAUNCH_SIZE):
+        return
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD
+    if world.Get_size() > 1:
+        raise CopiesOnRanksError(
+            f"{what} without a communicator on rank {world.Get_rank()} of the "
+            f"{world.Get_size()} ranks of this job: every rank would run the whole basin "
+            f"(and collide on the output file). For one run over the ranks use "
+            f"pdem.experiments.run(cfg, output=..., comm=MPI.COMM_WORLD), which decomposes "
+            f"the basin (docs/parallel.md); for a copy per rank on purpose pass "
+            f"comm=MPI.COMM_SELF")
+
+
 @dataclass(frozen=True)
 class TimeInterval:
     """Every `interval` seconds of simulated time (and at the start)."""
@@ -147,11 +181,14 @@ class Simulation:
     floes: the FloeSet (owned by this rank); config: the parameter tree;
     walls: fixed boundaries (default none); wind, current: velocity fields
     (default still); comm: an MPI communicator for global reductions (None:
-    this process alone); exchange: a pdem.parallel.exchange.FloeExchange when
-    the basin is split over ranks (then `floes` are this rank's owned floes,
-    ghosts are refreshed and floes migrate every step); bonds: the frozen bonds
-    of the whole run (pdem.bonds.freeze of all floes; with bond.enabled and no
-    bonds given, the floes passed here are frozen, which needs a single rank);
+    this process alone; refused, CopiesOnRanksError, on a process of a job of several
+    ranks: pass MPI.COMM_SELF for a copy per rank, or run decomposed through
+    pdem.experiments.run(cfg, comm=...) or pdem.parallel.setup.decompose); exchange:
+    a pdem.parallel.exchange.FloeExchange when the basin is split over ranks (then
+    `floes` are this rank's owned floes, ghosts are refreshed and floes migrate every
+    step); bonds: the frozen bonds of the whole run (pdem.bonds.freeze of all floes;
+    with bond.enabled and no bonds given, the floes passed here are frozen, which needs
+    a single rank);
     land: immovable land (pdem.land.Land: all of it, the same on every rank; each rank
     keeps the pieces within its halo, Land.select, again after every re-cut).
     """
@@ -164,6 +201,10 @@ class Simulation:
         self.exchange = exchange
         if exchange is not None and comm is None:
             comm = exchange.comm
+        check_one_process(comm)
+        from pdem import jit
+
+        jit.notice()
         self.config = config
         self.walls = walls if walls is not None else no_walls()
         self.wind = wind if wind is not None else ZeroFlow()

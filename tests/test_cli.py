@@ -254,6 +254,9 @@ def test_no_bar_when_stderr_is_redirected_even_if_stdout_is_a_terminal(monkeypat
 
 
 def test_announce_output(capsys):
+    from pdem import log
+
+    log.configure()  # what the entry points do (cli.parse): the messages as lines on stdout
     cli.announce_output(Path("output/shear.h5"))
     assert capsys.readouterr().out == "output written to output/shear.h5\n"
     cli.announce_output("output/shear.h5", comm=_Rank(1))

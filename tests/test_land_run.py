@@ -41,7 +41,7 @@ def test_initial_floes_on_land_are_refused_naming_the_land_file(tmp_path):
         experiments.run(cfg)
 
 
-def test_initial_floes_on_land_are_clipped_when_the_config_asks(tmp_path, capsys):
+def test_initial_floes_on_land_are_clipped_when_the_config_asks(tmp_path, caplog):
     """land.initial_floes = clip: the land is cut out of the Voronoi floes (shapely
     oracle: the ice left is the floes' area minus the land's), the rest stays, and the
     run starts with floes clear of the land."""
@@ -65,6 +65,10 @@ def test_initial_floes_on_land_are_clipped_when_the_config_asks(tmp_path, capsys
     assert report["area_removed"] == pytest.approx(before.area - expect, rel=1e-6)
     cases.check_clear_of_land(clipped, polygons, island)  # raises if any floe is on land
     assert np.all(clipped.area > 0)
-    recs = experiments.run(config.apply_overrides(cfg, ["time.t_end=20"]))
-    assert "land cut out of" in capsys.readouterr().out
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="pdem"):  # the message goes through logging
+        recs = experiments.run(config.apply_overrides(cfg, ["time.t_end=20"]))
+    assert any("land cut out of" in r.getMessage() and r.name == "pdem.experiments"
+               for r in caplog.records)
     assert recs[-1]["time"] == 20.0

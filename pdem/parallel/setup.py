@@ -31,7 +31,10 @@ def check_launch(comm) -> None:
                 f"the launcher started {launched} processes ({var}) but MPI reports one "
                 f"rank: mpi4py is linked against another MPI than the launcher "
                 f"({MPI.Get_library_version().splitlines()[0].strip()}). Use the mpirun of "
-                f"that MPI, or rebuild the venv with `make setup` (one MPI per venv)")
+                f"that MPI, or rebuild mpi4py against the launcher's MPI: `make setup` in a pdem "
+                f"checkout (one MPI per venv), `pip install --force-reinstall "
+                f"--no-binary=mpi4py mpi4py` elsewhere, or conda-forge's mpi4py with its "
+                f"openmpi and mpirun (environment.yml)")
 
 
 def halo_width(floes: FloeSet, cfg: Config) -> float:

@@ -1,0 +1,1 @@
+../../../forcing/era5_wind_fram.nc
