@@ -272,6 +272,10 @@ class Time:
     allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
                                  "n_unstable_steps) when a fixed time.dt exceeds the "
                                  "stability bound of the contacts or bonds; false: stop")
+    land_on_schedule: bool = _f(False, "-", "shorten the step that would pass a snapshot, "
+                                "diagnostics or other time schedule so that it lands on it "
+                                "(records exactly every interval); false: a record at the first "
+                                "step at or after its time (the bits of pdem <= 0.1)")
 
 
 @dataclass(frozen=True)

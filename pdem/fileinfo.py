@@ -79,7 +79,7 @@ def summary(path: str | os.PathLike) -> dict[str, Any]:
             "created": _text(a.get("created", "")),
         }
         if info["kind"] == "checkpoint":
-            info.update(checkpoint_format=int(a["checkpoint_format"]),
+            info.update(checkpoint_format=_text(a["checkpoint_format"]),
                         time=float(a.get("time", float("nan"))),
                         step=int(a.get("iteration", -1)), faulty=bool(a.get("faulty", False)),
                         output=_text(a.get("output", "")))
@@ -103,7 +103,7 @@ def describe(path: str | os.PathLike) -> str:
     s = summary(path)
     head = f"{s['path']}: pdem {s['kind']}"
     if s["kind"] == "checkpoint":
-        head += (f" (checkpoint_format {s['checkpoint_format']}) at t = {s['time']:g} s, "
+        head += (f" ({s['checkpoint_format']}) at t = {s['time']:g} s, "
                  f"step {s['step']}" + (", FAULTY" if s["faulty"] else ""))
     else:
         head += f" (format {s['format']}" + (f", {s['conventions']}" if s["conventions"]

@@ -251,6 +251,10 @@ class Simulation:
         self._move = (-1, 0.0)
         self._overlap = (-1, -1, 0.0)
         self._verlet = config.time.integrator == "verlet"
+        # time.land_on_schedule: the step the run would have taken when this one was
+        # shortened to land on a schedule (None: not shortened); the bound on the next
+        # step (twice it) and the Verlet lists' reach follow it
+        self._dt_base: float | None = None
         self.dt = self._first_dt()
         # The last step taken (s). A step's kick is ½ (dt_prev + dt) (pdem.kernels.
         # integrate); the initial velocities count as those of a drift of the first
@@ -466,7 +470,8 @@ class Simulation:
         if t.dt:  # a fixed step: report the stability bound of the contacts and bonds present
             return min(self.contact_stats.dt_contacts, self.bond_stats.dt_critical)
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
-        return min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
+        base = self.dt if self._dt_base is None else self._dt_base
+        return min(t.dt_max, t.dt_safety * crit, 2.0 * base)
 
     # ------------------------------------------------------------------ step
 
@@ -513,8 +518,9 @@ class Simulation:
             reach = float(t.dt)
         elif mechanics is not None:  # the first-step probe: any step up to dt_max
             reach = float(t.dt_max)
-        else:  # the next step is at most twice this one
-            reach = min(float(t.dt_max), 2.0 * dt)
+        else:  # the next step is at most twice this one (before a landing shortened it)
+            reach = min(float(t.dt_max), 2.0 * (dt if self._dt_base is None else
+                                                self._dt_base))
         mech.walls.at_time(self.time)  # moving walls: their lines at t
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach, kick, dt_prev)
         if mechanics is None:
@@ -592,13 +598,15 @@ class Simulation:
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
         self.dt = dt_next
+        self._dt_base = None
 
     def _rebalance_if_due(self) -> bool:
         """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
         counts are out of balance by more than parallel.imbalance_threshold; the record
         (imbalance before and after, the decision, the cuts) goes to self.rebalance_log
-        and, on rank 0, to the "pdem.parallel" logger. Returns True after a re-cut
-        (floes may then change owner by more than one subdomain)."""
+        and, on rank 0, to the "pdem.parallel" logger (DEBUG: --log-level DEBUG shows
+        it). Returns True after a re-cut (floes may then change owner by more than one
+        subdomain)."""
         p = self.config.parallel
         if p.rebalance_every <= 0 or self.iteration % p.rebalance_every:
             return False
@@ -613,8 +621,8 @@ class Simulation:
         record["step"] = self.iteration
         self.rebalance_log.append(record)
         if self.comm.Get_rank() == 0:
-            logging.getLogger("pdem.parallel").info("step %d: %s", self.iteration,
-                                                    format_rebalance(record))
+            logging.getLogger("pdem.parallel").debug("step %d: %s", self.iteration,
+                                                     format_rebalance(record))
         if record["rebalanced"]:
             ex.redecompose(new)
             if self.land is not None:  # land never migrates: select the new region's
@@ -932,12 +940,28 @@ class Simulation:
             return {}
         return pdem_stop.install()
 
+    def _next_due(self) -> float:
+        """The next due time (s) of the time schedules (inf: none)."""
+        due = [cb.next for cb in self._callbacks if cb.by_time]
+        return min(due) if due else math.inf
+
     def _loop(self, t_end, bar, t0, steps0) -> None:
+        land = self.config.time.land_on_schedule
         while self.time < t_end * (1 - 1e-12):
+            landed = None
+            if land:  # time.land_on_schedule: the step lands on the next record's time
+                due = self._next_due()
+                if self.time * (1 + 1e-12) < due < self.time + self.dt:
+                    self._dt_base = self.dt
+                    self.dt = due - self.time
+                    landed = due
             if self.time + self.dt > t_end:
                 self.dt = t_end - self.time
+                landed = None
             before = self.time
             self.step()
+            if landed is not None:  # exactly on the schedule, not a rounding off it
+                self.time = landed
             self._fire()
             if self.time >= t_end * (1 - 1e-12):
                 for cb in self._callbacks:  # the state at t_end is always recorded
