@@ -317,10 +317,13 @@ def test_pip_install_carries_the_experiments_and_their_data(tmp_path):
         f = data / rel
         assert f.is_file() and not f.is_symlink(), rel
         assert f.read_bytes() == (ROOT / rel).read_bytes(), rel
-    assert (target / "bin" / "pdem").is_file()  # the console script
     away = tmp_path / "away"
     away.mkdir()
     env = {"PYTHONPATH": str(target)}
+    script = subprocess.run([str(target / "bin" / "pdem"), "--version"], cwd=away,
+                            env={**os.environ, **env}, capture_output=True, text=True,
+                            timeout=120)  # the console script of [project.scripts]
+    assert script.returncode == 0 and script.stdout.startswith("pdem "), script.stderr
     r = pdem_cmd(["run", "fram_strait", "--print-config"], away, env=env)
     assert r.returncode == 0, r.stderr
     cfg = config.loads(r.stdout)
