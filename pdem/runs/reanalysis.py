@@ -8,7 +8,8 @@ current ``forcing/cmems_current_fram.nc`` (land read as 0 m/s), from
 2024-03-01T00:00 UTC for 6 h (the samples cover 47 h). Any file and place can be
 given with ``--set`` (wind.path, current.path, geo.origin_lonlat, geo.start_date,
 ...); relative
-forcing paths are tried from the working directory, then from the repository.
+forcing paths are looked for in the working directory, PDEM_DATA, the checkout and
+the package data (pdem.datafiles).
 
 Writes ``<output>.h5`` and the figures ``<output>_drift.png`` (floe positions at
 four times over the wind speed and arrows, in the model plane) and
