@@ -70,6 +70,40 @@ class UnstableStepError(NumericalFaultError):
     """A fixed time.dt exceeds the stability bound of the contacts or bonds present."""
 
 
+class CopiesOnRanksError(RuntimeError):
+    """A Simulation (or pdem.experiments.run) without a communicator on a process of a
+    job of several MPI ranks: every rank would run the whole basin."""
+
+
+#: Environment variables in which MPI launchers give the number of processes started.
+_LAUNCH_SIZE = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE")
+
+
+def check_one_process(comm, what: str = "Simulation") -> None:
+    """CopiesOnRanksError when comm is None and this process is one of several MPI
+    ranks (MPI.COMM_WORLD, or a launcher's process count before mpi4py is imported):
+    N ranks would run N copies of the whole basin (and collide on their output file).
+    A decomposed run passes its communicator (pdem.experiments.run(cfg, output=...,
+    comm=MPI.COMM_WORLD)); copies on purpose pass comm=MPI.COMM_SELF."""
+    if comm is not None:
+        return
+    if "mpi4py.MPI" not in sys.modules and not any(
+            os.environ.get(v, "1").isdigit() and int(os.environ.get(v, "1")) > 1
+            for v in _LAUNCH_SIZE):
+        return
+    from mpi4py import MPI
+
+    world = MPI.COMM_WORLD
+    if world.Get_size() > 1:
+        raise CopiesOnRanksError(
+            f"{what} without a communicator on rank {world.Get_rank()} of the "
+            f"{world.Get_size()} ranks of this job: every rank would run the whole basin "
+            f"(and collide on the output file). For one run over the ranks use "
+            f"pdem.experiments.run(cfg, output=..., comm=MPI.COMM_WORLD), which decomposes "
+            f"the basin (docs/parallel.md); for a copy per rank on purpose pass "
+            f"comm=MPI.COMM_SELF")
+
+
 @dataclass(frozen=True)
 class TimeInterval:
     """Every `interval` seconds of simulated time (and at the start)."""
@@ -147,11 +181,14 @@ class Simulation:
     floes: the FloeSet (owned by this rank); config: the parameter tree;
     walls: fixed boundaries (default none); wind, current: velocity fields
     (default still); comm: an MPI communicator for global reductions (None:
-    this process alone); exchange: a pdem.parallel.exchange.FloeExchange when
-    the basin is split over ranks (then `floes` are this rank's owned floes,
-    ghosts are refreshed and floes migrate every step); bonds: the frozen bonds
-    of the whole run (pdem.bonds.freeze of all floes; with bond.enabled and no
-    bonds given, the floes passed here are frozen, which needs a single rank);
+    this process alone; refused, CopiesOnRanksError, on a process of a job of several
+    ranks: pass MPI.COMM_SELF for a copy per rank, or run decomposed through
+    pdem.experiments.run(cfg, comm=...) or pdem.parallel.setup.decompose); exchange:
+    a pdem.parallel.exchange.FloeExchange when the basin is split over ranks (then
+    `floes` are this rank's owned floes, ghosts are refreshed and floes migrate every
+    step); bonds: the frozen bonds of the whole run (pdem.bonds.freeze of all floes;
+    with bond.enabled and no bonds given, the floes passed here are frozen, which needs
+    a single rank);
     land: immovable land (pdem.land.Land: all of it, the same on every rank; each rank
     keeps the pieces within its halo, Land.select, again after every re-cut).
     """
@@ -164,6 +201,10 @@ class Simulation:
         self.exchange = exchange
         if exchange is not None and comm is None:
             comm = exchange.comm
+        check_one_process(comm)
+        from pdem import jit
+
+        jit.notice()
         self.config = config
         self.walls = walls if walls is not None else no_walls()
         self.wind = wind if wind is not None else ZeroFlow()
@@ -210,6 +251,10 @@ class Simulation:
         self._move = (-1, 0.0)
         self._overlap = (-1, -1, 0.0)
         self._verlet = config.time.integrator == "verlet"
+        # time.land_on_schedule: the step the run would have taken when this one was
+        # shortened to land on a schedule (None: not shortened); the bound on the next
+        # step (twice it) and the Verlet lists' reach follow it
+        self._dt_base: float | None = None
         self.dt = self._first_dt()
         # The last step taken (s). A step's kick is ½ (dt_prev + dt) (pdem.kernels.
         # integrate); the initial velocities count as those of a drift of the first
@@ -425,7 +470,8 @@ class Simulation:
         if t.dt:  # a fixed step: report the stability bound of the contacts and bonds present
             return min(self.contact_stats.dt_contacts, self.bond_stats.dt_critical)
         crit = min(self.contact_stats.dt_critical, self.bond_stats.dt_critical)
-        return min(t.dt_max, t.dt_safety * crit, 2.0 * self.dt)
+        base = self.dt if self._dt_base is None else self._dt_base
+        return min(t.dt_max, t.dt_safety * crit, 2.0 * base)
 
     # ------------------------------------------------------------------ step
 
@@ -472,8 +518,9 @@ class Simulation:
             reach = float(t.dt)
         elif mechanics is not None:  # the first-step probe: any step up to dt_max
             reach = float(t.dt_max)
-        else:  # the next step is at most twice this one
-            reach = min(float(t.dt_max), 2.0 * dt)
+        else:  # the next step is at most twice this one (before a landing shortened it)
+            reach = min(float(t.dt_max), 2.0 * (dt if self._dt_base is None else
+                                                self._dt_base))
         mech.walls.at_time(self.time)  # moving walls: their lines at t
         stats = mech.forces(local, dt, lfx, lfy, lmz, owned, bonded, reach, kick, dt_prev)
         if mechanics is None:
@@ -551,13 +598,15 @@ class Simulation:
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
         self.dt = dt_next
+        self._dt_base = None
 
     def _rebalance_if_due(self) -> bool:
         """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
         counts are out of balance by more than parallel.imbalance_threshold; the record
         (imbalance before and after, the decision, the cuts) goes to self.rebalance_log
-        and, on rank 0, to the "pdem.parallel" logger. Returns True after a re-cut
-        (floes may then change owner by more than one subdomain)."""
+        and, on rank 0, to the "pdem.parallel" logger (DEBUG: --log-level DEBUG shows
+        it). Returns True after a re-cut (floes may then change owner by more than one
+        subdomain)."""
         p = self.config.parallel
         if p.rebalance_every <= 0 or self.iteration % p.rebalance_every:
             return False
@@ -572,8 +621,8 @@ class Simulation:
         record["step"] = self.iteration
         self.rebalance_log.append(record)
         if self.comm.Get_rank() == 0:
-            logging.getLogger("pdem.parallel").info("step %d: %s", self.iteration,
-                                                    format_rebalance(record))
+            logging.getLogger("pdem.parallel").debug("step %d: %s", self.iteration,
+                                                     format_rebalance(record))
         if record["rebalanced"]:
             ex.redecompose(new)
             if self.land is not None:  # land never migrates: select the new region's
@@ -891,12 +940,28 @@ class Simulation:
             return {}
         return pdem_stop.install()
 
+    def _next_due(self) -> float:
+        """The next due time (s) of the time schedules (inf: none)."""
+        due = [cb.next for cb in self._callbacks if cb.by_time]
+        return min(due) if due else math.inf
+
     def _loop(self, t_end, bar, t0, steps0) -> None:
+        land = self.config.time.land_on_schedule
         while self.time < t_end * (1 - 1e-12):
+            landed = None
+            if land:  # time.land_on_schedule: the step lands on the next record's time
+                due = self._next_due()
+                if self.time * (1 + 1e-12) < due < self.time + self.dt:
+                    self._dt_base = self.dt
+                    self.dt = due - self.time
+                    landed = due
             if self.time + self.dt > t_end:
                 self.dt = t_end - self.time
+                landed = None
             before = self.time
             self.step()
+            if landed is not None:  # exactly on the schedule, not a rounding off it
+                self.time = landed
             self._fire()
             if self.time >= t_end * (1 - 1e-12):
                 for cb in self._callbacks:  # the state at t_end is always recorded
