@@ -6,9 +6,13 @@ median of `--repeat` calls: the exact per-cell sums (clipping every floe against
 its cells, pdem.gridding.cell_sums), the fields from them (fields_from_sums), and
 appending the record to a CF netCDF file (pdem.gridfile.GridFile.append); the
 grid over the basin at `--dx`, and an EPSG:3413 target grid file of the same
-spacing (its corners carried onto the model plane by pyproj).
+spacing (its corners carried onto the model plane by pyproj). Then the step of the
+same field (benchmarks/step.py's simulation, `--steps` steps) and the share of a run
+that one record per simulated hour costs at steps of 1 s and of 10 s (the field
+stiffness rule's steps, docs/model.md §5; the issue's aim: under 5 %).
 
     .venv/bin/python benchmarks/gridding.py [--floes 1000] [--dx 2000] [--repeat 5]
+        [--steps 50]
 """
 
 import argparse
@@ -49,7 +53,8 @@ def median_time(fn, repeat: int) -> tuple[float, object]:
 
 
 def measure(label: str, grid: Grid, cover: Cover, plane: ModelPlane, repeat: int,
-            tmp: Path) -> None:
+            tmp: Path) -> float:
+    """Print the cost of one record on grid; returns it (s)."""
     cell_sums(grid, cover, plane=plane)  # compile
     t_sums, sums = median_time(lambda: cell_sums(grid, cover, plane=plane), repeat)
     t_fields, fields = median_time(lambda: fields_from_sums(grid, sums), repeat)
@@ -63,6 +68,21 @@ def measure(label: str, grid: Grid, cover: Cover, plane: ModelPlane, repeat: int
     print(f"{label}: {cover.x.size} floes on {ny} x {nx} cells: sums {1e3 * t_sums:.1f} ms, "
           f"fields {1e3 * t_fields:.1f} ms, netCDF record {1e3 * t_write:.1f} ms "
           f"(~{size / 1e3:.0f} kB), total {1e3 * (t_sums + t_fields + t_write):.1f} ms")
+    return t_sums + t_fields + t_write
+
+
+def share_of_run(records: dict[str, float], n: int, steps: int) -> None:
+    """Print the share of a run that one record per simulated hour costs."""
+    from step import make_simulation, run_steps
+
+    sim = make_simulation(n, 1e-4)
+    run_steps(sim, 3)  # compile
+    t_step = run_steps(sim, steps) / steps
+    print(f"step of the same field: {1e3 * t_step:.1f} ms ({steps} steps, one rank)")
+    for label, t_rec in records.items():
+        shares = [t_rec / (t_rec + t_step * 3600.0 / dt) for dt in (1.0, 10.0)]
+        print(f"  {label}: one record an hour is {shares[0]:.2%} of a run at dt = 1 s, "
+              f"{shares[1]:.2%} at dt = 10 s")
 
 
 def main() -> None:
@@ -70,6 +90,7 @@ def main() -> None:
     p.add_argument("--floes", type=int, default=1000)
     p.add_argument("--dx", type=float, default=2000.0)
     p.add_argument("--repeat", type=int, default=5)
+    p.add_argument("--steps", type=int, default=50, help="steps timed for the run's share")
     args = p.parse_args()
     f = packed_floes(args.floes)
     side = float(np.sqrt(args.floes * 10e6))
@@ -79,13 +100,16 @@ def main() -> None:
     cover = Cover(f.offsets, f.world_vertices(), f.x, f.y, f.u, f.v, f.omega, f.h)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        measure("basin grid", Grid.from_basin(cfg, args.dx), cover, plane, args.repeat, tmp)
+        records = {"basin grid": measure("basin grid", Grid.from_basin(cfg, args.dx), cover,
+                                         plane, args.repeat, tmp)}
         target_file(tmp / "target.nc", plane, side, args.dx)
         t0 = time.perf_counter()
         target = Grid.from_netcdf(tmp / "target.nc", plane)
         print(f"EPSG:3413 target grid read and carried onto the plane in "
               f"{1e3 * (time.perf_counter() - t0):.0f} ms")
-        measure("EPSG:3413 target grid", target, cover, plane, args.repeat, tmp)
+        records["EPSG:3413 target grid"] = measure("EPSG:3413 target grid", target, cover,
+                                                   plane, args.repeat, tmp)
+    share_of_run(records, args.floes, args.steps)
 
 
 if __name__ == "__main__":

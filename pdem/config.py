@@ -272,10 +272,11 @@ class Time:
     allow_unstable_dt: bool = _f(False, "-", "run on (warned, counted in the diagnostics "
                                  "n_unstable_steps) when a fixed time.dt exceeds the "
                                  "stability bound of the contacts or bonds; false: stop")
-    land_on_schedule: bool = _f(False, "-", "shorten the step that would pass a snapshot, "
+    land_on_schedule: bool = _f(True, "-", "shorten the step that would pass a snapshot, "
                                 "diagnostics or other time schedule so that it lands on it "
                                 "(records exactly every interval); false: a record at the first "
-                                "step at or after its time (the bits of pdem <= 0.1)")
+                                "step at or after its time (the bits of pdem <= 0.1; the "
+                                "presets keep it, config.PRESET_SCHEDULE)")
 
 
 @dataclass(frozen=True)
@@ -359,6 +360,12 @@ _TOP = ("name", "preset", *_SECTIONS)
 
 # ---------------------------------------------------------------------------- presets
 
+#: Every preset keeps the records at the first step at or after their times (the bits
+#: of the figures and counts documented for them); new configurations land the step on
+#: the schedule (time.land_on_schedule); `--set time.land_on_schedule=true` runs a
+#: preset with records exactly every interval.
+PRESET_SCHEDULE = dict(land_on_schedule=False)
+
 
 def _collision():
     return Config(
@@ -366,7 +373,8 @@ def _collision():
         domain=Domain(layout="two_squares", n_floes=2, mean_floe_area=400e6, floe_size=20e3,
                       initial_speed=1.0, walls=()),
         # dt_max: the linear spring's 3 s pulse resolved by > 100 steps (docs/model.md §6)
-        time=Time(t_end=200.0, dt_max=0.02, output_interval=10.0, diagnostics_interval=0.1),
+        time=Time(t_end=200.0, dt_max=0.02, output_interval=10.0, diagnostics_interval=0.1,
+                  **PRESET_SCHEDULE),
         output=Output(path="output/collision.h5", snapshot_interval=1.0))
 
 
@@ -381,7 +389,8 @@ FIELD_CONTACT = dict(energy_length=30.0, k_r=2.75e4, elastic="energy")
 #: their statistics agree within the ensembles' standard errors with either
 #: integrator (docs/model.md §5, "The field check"); `--set time.integrator=verlet`
 #: runs them with the second-order varying step.
-FIELD_TIME = dict(integrator="leapfrog")
+FIELD_TIME = dict(integrator="leapfrog") | PRESET_SCHEDULE
+
 
 
 #: §3.2's own ridging law (docs/model.md §7): the paper's packed field ridges from the
@@ -463,7 +472,7 @@ def _channel():
                                 walls=("bottom", "top"), periodic=("x",)),
                   land=Land(path="land/channel_islands.geojson", crs="model"),
                   time=Time(t_end=300000.0, dt_max=10.0, output_interval=21600.0,
-                            diagnostics_interval=600.0),
+                            diagnostics_interval=600.0, **PRESET_SCHEDULE),
                   output=Output(path="output/channel.h5", snapshot_interval=3600.0))
 
 

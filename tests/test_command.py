@@ -359,18 +359,21 @@ def small_field(*sets):
 
 
 def test_land_on_schedule_records_exactly_every_interval_and_restarts_bit_for_bit(tmp_path):
-    """time.land_on_schedule: the step before a due time is shortened onto it, so the
+    """time.land_on_schedule (the default of a new configuration; the presets keep it
+    off): the step before a due time is shortened onto it, so the
     snapshots and records lie at 0, 5, 10 ... s (off: at the first step after); the
     steps around a landing grow back at once (twice the unshortened step); a restart
     from a checkpoint gives the records of the uninterrupted run, bit for bit."""
     import pdem
     from pdem.experiments import run
 
-    off = run(small_field("time.t_end=10"), output=tmp_path / "off.h5")
-    on = run(small_field("time.t_end=20", "time.land_on_schedule=true"),
-             output=tmp_path / "on.h5")
+    assert config.Config().time.land_on_schedule
+    assert not any(config.preset(n).time.land_on_schedule for n in config.PRESETS)
+    off = run(small_field("time.t_end=10", "time.land_on_schedule=false"),
+              output=tmp_path / "off.h5")
+    on = run(small_field("time.t_end=20"), output=tmp_path / "on.h5")
     t_off = pdem.open_output(tmp_path / "off.h5")["time"].values
-    assert not np.all(t_off == np.arange(0.0, 10.1, 5.0))  # the default: off the schedule
+    assert not np.all(t_off == np.arange(0.0, 10.1, 5.0))  # off: off the schedule
     t_on = pdem.open_output(tmp_path / "on.h5")["time"].values
     np.testing.assert_array_equal(t_on, np.arange(0.0, 20.1, 5.0))
     assert [r["time"] for r in on] == list(np.arange(0.0, 20.1, 2.5))
