@@ -39,7 +39,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from pdem import __version__
+from pdem import __version__, fields
 
 __all__ = ["CHECKPOINT_FORMAT", "EXIT_CHECKPOINTED", "Checkpoint", "CheckpointError",
            "RunInterrupted", "checkpoint_path", "foreign_checkpoints", "latest_checkpoint",
@@ -205,11 +205,10 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
                     start_date=sim.config.geo.start_date) as out:
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
                          f.floe_id)
-        out.write_floe_values("floe_radius", f.gid, f.radius, "m", "bounding radius")
-        for name in ("shift_x", "shift_y"):  # moved centroids (pdem.ridging)
-            out.write_floe_values(f"floe_{name}", f.gid, getattr(f, name), "m",
-                                  "centroid in the build-time body frame")
-        out.write_snapshot(sim.time, f.gid, f.x, f.y, f.theta, f.u, f.v, f.omega)
+        for a in fields.DERIVED:  # radius and the centroids moved by ridged ice (pdem.ridging)
+            out.write_floe_values(f"floe_{a.name}", f.gid, getattr(f, a.name), a.units,
+                                  a.saved_long_name)
+        out.write_snapshot(sim.time, f.gid, *(getattr(f, name) for name in fields.STATE))
         m = sim.mechanics
         tables = [("contact", m.pairs, STATE), ("wall_contact", m.wall_pairs, STATE)]
         if m.land is not None:
@@ -307,14 +306,19 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
         from pdem import config as config_mod
 
         rho = config_mod.loads(cfg, f"{path}: config").ice.rho_i
-        floes = FloeSet(gid=np.arange(n), x=s["x"][0], y=s["y"][0], theta=s["theta"][0],
-                        u=s["u"][0], v=s["v"][0], omega=s["omega"][0], h=g["thickness"][...],
-                        area=g["area"][...], mass=g["mass"][...], inertia=g["inertia"][...],
-                        radius=h["floe_radius"]["value"][...], floe_id=g["floe_id"][...],
-                        offsets=voff, body_verts=g["vertex_xy"][...], density=rho,
-                        # absent from checkpoints written before ridged ice moved floes
-                        shift_x=h["floe_shift_x"]["value"][...] if "floe_shift_x" in h else None,
-                        shift_y=h["floe_shift_y"]["value"][...] if "floe_shift_y" in h else None)
+        arrays = {}
+        for a in fields.FLOE_ARRAYS:  # where write_checkpoint put each (pdem.fields)
+            if a.kind == "id":
+                arrays[a.name] = np.arange(n)
+            elif a.kind == "state":
+                arrays[a.name] = s[a.name][0]
+            elif a.kind == "static":
+                arrays[a.name] = g[a.stored][...]
+            elif f"floe_{a.name}" in h or a.default is None:
+                arrays[a.name] = h[f"floe_{a.name}"]["value"][...]
+            else:  # absent from checkpoints written before ridged ice moved floes
+                arrays[a.name] = None
+        floes = FloeSet(offsets=voff, body_verts=g["vertex_xy"][...], density=rho, **arrays)
         tables = {}
         land = None
         if "land" in h:

@@ -11,57 +11,42 @@ correctly rounded sum of its terms and has the same bits on any number of ranks.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from pdem.kernels.exactsum import new_partials, weighted_square, weighted_squares
 from pdem.mechanics import ContactMechanics
-from pdem.ridging import volume_sums
-from pdem.walls import SIDES
+from pdem.ridging import RidgingState, volume_sums
+from pdem.units import RIDGE_UNITS, UNITS, WALL_FORCES
 
 if TYPE_CHECKING:
-    from pdem.simulation import Simulation
+    from pdem.bonds import BondMechanics, BondStats
+    from pdem.land import Land
+    from pdem.mechanics import ContactStats
 
-#: Units of the diagnostics record (CF-style strings).
-UNITS = {
-    "time": "s",
-    "step": "1",
-    "dt": "s",
-    "kinetic_energy": "J",
-    "kinetic_energy_translational": "J",
-    "kinetic_energy_rotational": "J",
-    "n_contacts": "1",
-    "n_wall_contacts": "1",
-    "n_land_contacts": "1",
-    "n_ridges": "1",
-    "n_yielding": "1",
-    "normal_force": "N",
-    "viscoelastic_force": "N",
-    "ridging_force": "N",
-    "contact_power": "W",
-    "ridge_length": "m",
-    "n_bonds": "1",
-    "n_broken_bonds": "1",
-    "n_leads": "1",
-    "lead_length": "m",
-    "n_lead_segments": "1",
-    "bond_energy": "J",
-    "bond_stress_ratio": "1",
-    "n_unstable_steps": "1",
-    "ice_volume": "m3",
-    "ridged_overlap_volume": "m3",
-}
-
-#: The force the floes exert on the wall of each side (N, x and y; 0 where there is
-#: no wall), pdem.mechanics.ContactMechanics.wall_partials.
-WALL_FORCES = tuple(f"wall_force_{c}_{side}" for side in SIDES for c in ("x", "y"))
-UNITS.update(dict.fromkeys(WALL_FORCES, "N"))
+__all__ = ["RIDGE_UNITS", "SUMS", "UNITS", "WALL_FORCES", "DiagnosticsState", "exact_sums",
+           "failed_bonds", "lead_segments", "lead_statistics", "record", "sum_over_ranks"]
 
 
-#: Units of the per-snapshot ridge table (pdem.mechanics.ContactMechanics.ridges).
-RIDGE_UNITS = {"gid_a": "1", "gid_b": "1", "x": "m", "y": "m", "nx": "1", "ny": "1",
-               "length": "m", "width": "m"}
+class DiagnosticsState(RidgingState, Protocol):
+    """What the diagnostics read of a running simulation (pdem.simulation.Simulation is
+    one; this module does not import it): model time, step and dt, the communicator,
+    the last step's contact and bond statistics, the contact and bond mechanics (their
+    exact partial sums), the land, and what ridging reads (RidgingState)."""
+
+    time: float
+    dt: float
+    comm: Any  # an mpi4py communicator, None: one process
+    bonds: BondMechanics | None
+    land: Land | None
+    contact_stats: ContactStats
+    bond_stats: BondStats
+
+    @property
+    def n_unstable_steps(self) -> int: ...
+
+    def reduce_sum(self, values: list[float]) -> list[float]: ...
 
 
 #: The float sums of the record, in the row order of exact_sums.
@@ -88,7 +73,7 @@ def sum_over_ranks(p: np.ndarray, cnt: np.ndarray, comm=None) -> list[float]:
     return [math.fsum(r) if np.isfinite(r).all() else float(np.sum(r)) for r in rows]
 
 
-def exact_sums(sim: Simulation) -> dict[str, float]:
+def exact_sums(sim: DiagnosticsState) -> dict[str, float]:
     """The float sums of the record (SUMS: J, J, N, N, N, W, m, J, m3, m3, N...) over
     every rank."""
     p, cnt = new_partials(len(SUMS))
@@ -101,7 +86,7 @@ def exact_sums(sim: Simulation) -> dict[str, float]:
     return dict(zip(SUMS, sum_over_ranks(p, cnt, sim.comm), strict=True))
 
 
-def failed_bonds(sim: Simulation) -> tuple[np.ndarray, np.ndarray]:
+def failed_bonds(sim: DiagnosticsState) -> tuple[np.ndarray, np.ndarray]:
     """Ids and failure times (s) of every bond failed so far, over all ranks, sorted
     by id (each failure is recorded once, by the rank that owned floe A)."""
     b = sim.bonds
@@ -148,7 +133,7 @@ def lead_segments(network, failed_ids: np.ndarray) -> int:
     return int(count_segments(v0, v1, len(v0), degree, first, parent))
 
 
-def record(sim: Simulation) -> dict[str, float | int]:
+def record(sim: DiagnosticsState) -> dict[str, float | int]:
     """The diagnostics of the current state, reduced over the simulation's ranks."""
     st = sim.contact_stats
     bs = sim.bond_stats
@@ -193,7 +178,7 @@ def record(sim: Simulation) -> dict[str, float | int]:
         "bond_stress_ratio": ratio,
         # steps so far whose fixed time.dt exceeded the stability bound (only with
         # time.allow_unstable_dt; otherwise such a step stops the run)
-        "n_unstable_steps": int(sim._unstable[1]),
+        "n_unstable_steps": sim.n_unstable_steps,
         # Σ h A of the floes, and the ridged volume still held as overlap (counted in
         # both floes): with contact.ridged_ice = thickness the second is 0 and the
         # first the floes' mass over rho_i at every step (pdem.ridging)

@@ -14,28 +14,13 @@ from typing import Any
 
 import numpy as np
 
+from pdem.fields import FLOE_ARRAYS, INT64, PER_FLOE
 from pdem.geometry import FloeField, csr_mass_properties, csr_take
 from pdem.kernels.polygon import csr_to_world
 
-#: Per-floe arrays, in order (all float64 except gid and floe_id, int64).
-PER_FLOE = (
-    "gid",
-    "x",
-    "y",
-    "theta",
-    "u",
-    "v",
-    "omega",
-    "h",
-    "area",
-    "mass",
-    "inertia",
-    "radius",
-    "floe_id",
-    "shift_x",
-    "shift_y",
-)
-_INT = ("gid", "floe_id")
+# PER_FLOE: the per-floe arrays, in order (pdem.fields.FLOE_ARRAYS: units, kinds, and
+# where each goes); _INT: the int64 ones (gid, floe_id; all others float64)
+_INT = INT64
 
 
 @dataclass
@@ -51,7 +36,8 @@ class FloeSet:
     moves into its thickness, pdem.ridging, and the footprint shrinks: the bonds
     keep their anchors in the build-time frame); offsets (n+1,)
     int64 and body_verts (V, 2) (m): polygons relative to the centroid;
-    density (kg/m^3).
+    density (kg/m^3). The per-floe arrays are those of pdem.fields.FLOE_ARRAYS (a new
+    one is declared there and here).
     """
 
     gid: np.ndarray
@@ -75,12 +61,11 @@ class FloeSet:
 
     def __post_init__(self) -> None:
         n = len(self.offsets) - 1
-        for name in ("shift_x", "shift_y"):
-            if getattr(self, name) is None:
-                setattr(self, name, np.zeros(n))
-        for name in PER_FLOE:
-            dt = np.int64 if name in _INT else np.float64
-            a = np.ascontiguousarray(getattr(self, name), dtype=dt)
+        for spec in FLOE_ARRAYS:
+            name = spec.name
+            if spec.default is not None and getattr(self, name) is None:
+                setattr(self, name, np.full(n, spec.default))
+            a = np.ascontiguousarray(getattr(self, name), dtype=spec.dtype)
             if a.shape != (n,):
                 raise ValueError(f"FloeSet.{name} must have shape ({n},), got {a.shape}")
             setattr(self, name, a)

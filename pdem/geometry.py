@@ -813,6 +813,24 @@ def field_prisms(
 # ----------------------------------------------------------------------------
 # plotting
 
+#: Face colour of land in the figures (pdem.plotting.LAND_COLOR).
+LAND_COLOR = "0.55"
+
+
+def draw_land(ax, land, scale: float = 1.0) -> Any:
+    """Fill the pieces of a pdem.land.Land grey on a matplotlib Axes (edges in the face
+    colour, so the joints do not show), coordinates times ``scale`` (1e-3: axes in
+    km); returns the collection, None without land (pdem.plotting.draw_land)."""
+    from matplotlib.collections import PolyCollection
+
+    if land is None or land.n == 0:
+        return None
+    polys = land.polygons() if scale == 1.0 else [p * scale for p in land.polygons()]
+    pc = PolyCollection(polys, facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
+                        linewidths=0.3, zorder=0.5)
+    ax.add_collection(pc)
+    return pc
+
 
 def plot_field(
     field: FloeField,
@@ -850,8 +868,6 @@ def plot_field(
         raise ValueError(f"color_by must be 'floe_id', 'thickness' or None, got {color_by!r}")
     ax.add_collection(coll)
     if land is not None:
-        from pdem.plotting import draw_land
-
         draw_land(ax, land)
     if show_edges and field.n_edges:
         segs = np.stack([field.edge_p0, field.edge_p1], axis=1)
@@ -879,6 +895,7 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "LAND_COLOR",
     "REL_TOL",
     "FloeField",
     "GeometryError",
@@ -887,6 +904,7 @@ __all__ = [
     "csr_mass_properties",
     "csr_prisms",
     "csr_take",
+    "draw_land",
     "field_from_geojson",
     "field_from_polygons",
     "field_prisms",

@@ -24,7 +24,8 @@ import xarray as xr
 from h5py import h5d, h5ds, h5fd, h5p, h5s
 
 from pdem.cf import DEFAULT_START_DATE, NOT_A_VARIABLE, grid_mapping, time_attrs, time_units
-from pdem.diagnostics import UNITS
+from pdem.fields import RIDGED, STATE, STATIC, by_name
+from pdem.units import UNITS
 
 __all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "centroid_lonlat", "is_dimension",
            "open_bonds", "open_diagnostics", "open_land", "open_output", "open_table",
@@ -33,38 +34,29 @@ __all__ = ["DIAGNOSTIC_UNITS", "FORMAT", "OutputFile", "centroid_lonlat", "is_di
 #: Value of the root attribute ``format``.
 FORMAT = "pdem-output-1"
 
-#: Units of known diagnostics series (pdem.diagnostics.UNITS); other names get "1"
-#: unless the writer is told.
+#: Units of known diagnostics series (pdem.units.UNITS, also pdem.diagnostics.UNITS);
+#: other names get "1" unless the writer is told.
 DIAGNOSTIC_UNITS = UNITS
 
-# dataset name -> (units, long_name)
-_STATIC = {
-    "thickness": ("m", "floe thickness"),
-    "area": ("m2", "floe area"),
-    "mass": ("kg", "floe mass"),
-    "inertia": ("kg m2", "moment of inertia about the centroid"),
-    "floe_id": ("1", "parent floe id"),
-}
-_STATE = {
-    "x": ("m", "centroid x"),
-    "y": ("m", "centroid y"),
-    "theta": ("rad", "heading, counter-clockwise"),
-    "u": ("m s-1", "velocity x"),
-    "v": ("m s-1", "velocity y"),
-    "omega": ("rad s-1", "angular velocity, counter-clockwise"),
-}
+# dataset name -> (units, long_name) of /floe and /snapshot: pdem.fields.FLOE_ARRAYS
+_STATE_ARRAYS = tuple(by_name(n) for n in STATE)
+_STATIC = {a.stored: (a.units, a.long_name) for a in STATIC}
+_STATE = {a.name: (a.units, a.long_name) for a in _STATE_ARRAYS}
+# dataset name -> dtype of those (int64 or float64)
+_DTYPE = {a.stored: a.dtype for a in (*STATIC, *_STATE_ARRAYS)}
 _CSR = {
     "vertex_offset": ("1", "index of each floe's first vertex in vertex_xy"),
     "vertex_xy": ("m", "polygon vertex relative to the centroid, body frame"),
 }
 # CF standard names (only where CF has one that means the same)
 _STANDARD_NAMES = {
-    "snapshot": {"x": "projection_x_coordinate", "y": "projection_y_coordinate",
-                 "u": "sea_ice_x_velocity", "v": "sea_ice_y_velocity",
-                 "ice_thickness": "sea_ice_thickness", "lon": "longitude", "lat": "latitude"},
-    "floe": {"thickness": "sea_ice_thickness"},
+    "snapshot": {**{a.name: a.standard_name for a in _STATE_ARRAYS if a.standard_name},
+                 **{a.ridged: a.standard_name for a in RIDGED if a.standard_name},
+                 "lon": "longitude", "lat": "latitude"},
+    "floe": {a.stored: a.standard_name for a in STATIC if a.standard_name},
     "diagnostics": {"ice_volume": "sea_ice_volume"},
 }
+_GID = by_name("gid")  # the floe dimension's coordinate
 _LONLAT = {"lon": ("degrees_east", "centroid longitude (WGS 84)"),
            "lat": ("degrees_north", "centroid latitude (WGS 84)")}
 #: Root attribute ``comment``: where the data are (the root group holds none).
@@ -460,7 +452,7 @@ class OutputFile:
     def _per_floe(self, gid: np.ndarray, **arrays: Any) -> dict[str, np.ndarray]:
         out = {}
         for name, a in arrays.items():
-            a = np.ascontiguousarray(a, dtype=np.int64 if name == "floe_id" else np.float64)
+            a = np.ascontiguousarray(a, dtype=_DTYPE.get(name, np.float64))
             if a.shape != gid.shape:
                 raise ValueError(f"{name} must have shape {gid.shape} like gid, got {a.shape}")
             out[name] = a
@@ -487,8 +479,8 @@ class OutputFile:
         if self._static_written:
             raise RuntimeError(f"{self.partial}: write_static was already called")
         gid = self._check_gid(gid)
-        a = self._per_floe(gid, thickness=h, area=area, mass=mass, inertia=inertia,
-                           floe_id=floe_id)
+        given = {"h": h, "area": area, "mass": mass, "inertia": inertia, "floe_id": floe_id}
+        a = self._per_floe(gid, **{f.stored: given[f.name] for f in STATIC})
         offsets = np.asarray(offsets, dtype=np.int64)
         body_verts = np.ascontiguousarray(body_verts, dtype=np.float64).reshape(-1, 2)
         if offsets.shape != (len(gid) + 1,) or offsets[0] != 0 or offsets[-1] != len(body_verts):
@@ -827,7 +819,7 @@ def open_output(path: str | os.PathLike) -> xr.Dataset:
         coords = {
             "time": _var("time", s["time"]),
             "floe": xr.Variable("floe", np.arange(n, dtype=np.int64),
-                                {"units": "1", "long_name": "global floe id"}),
+                                {"units": _GID.units, "long_name": _GID.long_name}),
         }
         return xr.Dataset(data, coords=coords, attrs=_attrs(f))
 

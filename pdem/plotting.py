@@ -11,28 +11,12 @@ from typing import Any
 
 import numpy as np
 
+# draw_land and LAND_COLOR live beside plot_field (pdem.geometry draws land too)
+from pdem.geometry import LAND_COLOR, draw_land
 from pdem.output import open_bonds, open_land, open_output, open_table, table_at
 
-__all__ = ["cover_segments", "draw_land", "floe_polygons", "plot_cover", "plot_series",
-           "plot_thickness"]
-
-#: Face colour of land in the figures.
-LAND_COLOR = "0.55"
-
-
-def draw_land(ax, land, scale: float = 1.0) -> Any:
-    """Fill the pieces of a pdem.land.Land grey on a matplotlib Axes (edges in the face
-    colour, so the joints do not show), coordinates times ``scale`` (1e-3: axes in
-    km); returns the collection, None without land."""
-    from matplotlib.collections import PolyCollection
-
-    if land is None or land.n == 0:
-        return None
-    polys = land.polygons() if scale == 1.0 else [p * scale for p in land.polygons()]
-    pc = PolyCollection(polys, facecolors=LAND_COLOR, edgecolors=LAND_COLOR,
-                        linewidths=0.3, zorder=0.5)
-    ax.add_collection(pc)
-    return pc
+__all__ = ["LAND_COLOR", "cover_segments", "draw_land", "floe_polygons", "plot_cover",
+           "plot_series", "plot_thickness"]
 
 
 def _snapshot(ds, k: int) -> int:

@@ -16,7 +16,7 @@ bits on any number of ranks.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -26,9 +26,28 @@ from pdem.pairs import VP, VRC
 from pdem.workspace import Workspace
 
 if TYPE_CHECKING:
-    from pdem.simulation import Simulation
+    from pdem.floes import FloeSet
+    from pdem.mechanics import ContactMechanics
 
 _NO_MASK = np.zeros(0, dtype=np.int8)
+
+
+class RidgingState(Protocol):
+    """What ridging reads and changes of a running simulation (pdem.simulation.Simulation
+    is one; this module does not import it): the owned floes, this step's local view and
+    owned mask, the contact mechanics of the step, the exchange told of changed
+    geometry, and the step count."""
+
+    mechanics: ContactMechanics
+    floes: FloeSet
+    iteration: int
+    exchange: Any  # pdem.parallel.exchange.FloeExchange, None on one rank
+    ridged_ice: RidgedIce | None
+    _local: FloeSet  # owned floes and ghosts, by gid (pdem.parallel.exchange)
+    _owned: np.ndarray | None  # int8 mask of the owned in _local (None: all owned)
+
+    @property
+    def owned_floes(self) -> FloeSet: ...
 
 
 class RidgedIce:
@@ -39,7 +58,7 @@ class RidgedIce:
         self.n_cut = 0  # floes cut in the last step on this rank
         self.step = -1  # the step (sim.iteration after it) whose contacts `held` covers
 
-    def consolidate(self, sim: Simulation, fx: np.ndarray, fy: np.ndarray,
+    def consolidate(self, sim: RidgingState, fx: np.ndarray, fy: np.ndarray,
                     mz: np.ndarray) -> int:
         """Cut this step's ridging contacts (after the forces, before the drift); fx,
         fy (N) and mz (N m) are the owned floes' forces, the moments moved to the new
@@ -135,7 +154,7 @@ class RidgedIce:
         return n_cut
 
 
-def volume_sums(sim: Simulation, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
+def volume_sums(sim: RidgingState, p: np.ndarray, cnt: np.ndarray, q: int) -> None:
     """Rows q, q + 1 of the exact expansions p += the ice volume Σ h A of the owned
     floes and the ridged volume still held as overlap, Σ V_p over the contacts (with
     walls and land too) whose floe A this rank owns (m^3, pdem.diagnostics)."""

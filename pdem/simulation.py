@@ -28,6 +28,7 @@ from pdem import stop as pdem_stop
 from pdem.bonds import BondMechanics, BondNetwork, BondStats, BondTable, freeze
 from pdem.config import Config
 from pdem.diagnostics import RIDGE_UNITS, failed_bonds
+from pdem.fields import ridged_series
 from pdem.floes import FloeSet
 from pdem.forcing import Flow, ZeroFlow
 from pdem.forcing.gridded import sample_pair
@@ -288,6 +289,12 @@ class Simulation:
         """The floes this rank owns (all of them on one rank)."""
         return self.floes
 
+    @property
+    def n_unstable_steps(self) -> int:
+        """Steps so far whose fixed time.dt exceeded the stability bound (only with
+        time.allow_unstable_dt; otherwise such a step stops the run)."""
+        return int(self._unstable[1])
+
     def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
         if not self.config.bond.enabled:
             return None
@@ -394,13 +401,7 @@ class Simulation:
             g = sim.owned_floes
             extra = None
             if sim.ridged_ice is not None:  # ridged ice changes thickness and footprint
-                extra = {"ice_thickness": (g.h, "m", "floe thickness"),
-                         "ice_area": (g.area, "m2", "floe area"),
-                         "shift_x": (g.shift_x, "m", "centroid x in the build-time body "
-                                     "frame (place /floe/vertex_xy at x + R(theta)(vertex "
-                                     "- shift))"),
-                         "shift_y": (g.shift_y, "m", "centroid y in the build-time body "
-                                     "frame")}
+                extra = ridged_series(g)  # ice_thickness, ice_area, shift_x, shift_y
             out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega, extra)
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:

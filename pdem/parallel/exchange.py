@@ -12,7 +12,7 @@ parts are merged in neighbour-rank order and then sorted by gid.
 
 Wire format (:func:`pack_floes`): one float64 array
 
-    [n, V, PER_FLOE fields (each n values, in PER_FLOE order),
+    [n, V, PER_FLOE fields (each n values, in PER_FLOE order: pdem.fields),
      vertex counts (n), body vertices (2V, x y interleaved)]
 
 The int64 fields (gid, floe_id) and the counts travel as float64, which is exact
@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from mpi4py import MPI
 
+from pdem.fields import STATE
 from pdem.floes import _INT, PER_FLOE, FloeSet
 from pdem.pairs import ContactTable
 from pdem.parallel.decomposition import Decomposition, validate
@@ -56,9 +57,8 @@ _TAG_GHOST = 11
 _TAG_MIGRATE = 12
 _TAG_VIEW = 13
 
-#: The per-floe arrays that change in a step; everything else is fixed per gid.
-STATE = ("x", "y", "theta", "u", "v", "omega")
-
+# STATE: the per-floe arrays that change in a step (pdem.fields, kind "state"), the
+# columns of the incremental update (FloeExchange.view); everything else is fixed per gid
 
 def empty_floes(density: float = 920.0) -> FloeSet:
     """A FloeSet with no floes (offsets = [0])."""
