@@ -326,6 +326,6 @@ def test_readme_links_only_inside_the_repository():
 
 if __name__ == "__main__":  # print the graph: python tests/test_architecture.py
     m, e, _ = read_imports(ROOT)
-    for a, b, k, ln in sorted(e):
+    for a, b, k, ln in sorted(set(e)):
         print(f"{a:28s} -> {b:28s} {k:9s} {_where(m, a, ln)}")
     sys.exit(0)

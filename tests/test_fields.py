@@ -12,9 +12,11 @@ import pytest
 from pdem import cases, config, fields
 from pdem import geometry as g
 from pdem.checkpoint import read_checkpoint, write_checkpoint
+from pdem.diagnostics import DiagnosticsState
 from pdem.floes import PER_FLOE, FloeSet
 from pdem.output import OutputFile
 from pdem.parallel.exchange import STATE, pack_floes, unpack_floes
+from pdem.ridging import RidgingState
 from pdem.simulation import Simulation
 
 N = 12
@@ -145,6 +147,22 @@ def test_a_checkpoint_gives_back_every_floe_array_bit_for_bit(tmp_path):
         a, b = getattr(back, name), getattr(f, name)
         assert a.dtype == b.dtype and a.tobytes() == b.tobytes(), name
     assert back.body_verts.tobytes() == f.body_verts.tobytes()
+    # the narrow interfaces diagnostics and ridging read the simulation through
+    for proto in (DiagnosticsState, RidgingState):
+        missing = [m for m in protocol_members(proto) if not hasattr(sim, m)]
+        assert not missing, (proto.__name__, missing)
+
+
+def protocol_members(proto) -> set[str]:
+    """The attributes, properties and methods a typing.Protocol names."""
+    out = set()
+    for cls in proto.__mro__:
+        if cls.__module__ in ("typing", "builtins"):
+            continue
+        out |= set(getattr(cls, "__annotations__", {}))
+        out |= {k for k, v in vars(cls).items() if not k.startswith("__")
+                and (isinstance(v, property) or callable(v))}
+    return out
 
 
 def test_the_halo_sends_every_array_in_table_order(floes):
