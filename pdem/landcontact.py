@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from pdem.kernels.broadphase import list_still_valid
 from pdem.kernels.contact import NCOL
 from pdem.kernels.forces import NFCOL, VPN, accumulate, contact_forces, summarize
 from pdem.kernels.land import (
@@ -23,6 +22,7 @@ from pdem.kernels.land import (
     land_candidates,
     land_contacts,
     land_geometry,
+    land_list_valid,
     land_touching,
     set_points,
 )
@@ -130,13 +130,11 @@ class LandContacts:
 
     def _list_valid(self, f, owned: np.ndarray) -> bool:
         n = f.n
-        if n != self._list_n:
-            return False
-        if not np.array_equal(owned[:n], self.buf.get("owned0", n, dtype=owned.dtype)[:n]):
-            return False
-        return list_still_valid(f.x, f.y, f.gid, self.buf.get("x0", n), self.buf.get("y0", n),
-                                self.buf.get("gid0", n, dtype=np.int64), n,
-                                self._skin * (1 - 1e-9))
+        b = self.buf
+        return n == self._list_n and land_list_valid(
+            f.x, f.y, f.gid, owned, b.get("x0", n), b.get("y0", n),
+            b.get("gid0", n, dtype=np.int64), b.get("owned0", n, dtype=owned.dtype), n,
+            self._skin * (1 - 1e-9))
 
     def _candidates(self, f, owned: np.ndarray) -> tuple[np.ndarray, ...]:
         """This step's (floe, piece) candidates: (floes, pieces, their slots in the kept
