@@ -30,9 +30,11 @@ from pdem.kernels.forces import (
     wall_force_partials,
 )
 from pdem.kernels.pairtable import (
+    collect_separated,
     compact_contacts,
     keep_owned_pairs,
     mark_known,
+    mark_separated,
     orient_pairs,
     wall_candidates,
 )
@@ -89,6 +91,9 @@ class ContactMechanics:
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
+        # separating edges of the last step's apart pairs (gid_a, gid_b, code, n)
+        self._sep = (np.zeros(1, dtype=np.int64),) * 3 + (0,)
+        self._sep_flip = False
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
         self.land = None if land is None else LandContacts(land, c.verlet_skin)
@@ -142,8 +147,10 @@ class ContactMechanics:
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
         known = self.buf.get("known", npair, dtype=np.int8)
         mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
+        sep_in, sep_out = self._separated(f.gid, pi, pj, npair)
         pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
-                      geom, cnt, known, shx, shy)
+                      geom, cnt, known, shx, shy, sep_in, sep_out, f.radius)
+        self._keep_separated(f.gid, pi, pj, npair, sep_out)
         self.n, self.geom, self.ia, self.ib, _ = self._table(
             "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
         if shx is not None:
@@ -205,6 +212,22 @@ class ContactMechanics:
                                          modulus, float(reach_dt))
             stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
+
+    def _separated(self, gid, pi, pj, npair):
+        """(sep_in, sep_out) of pair_geometry: the last step's separating edge of each
+        candidate pair (-1: none known), and the array for this step's."""
+        sep_in = self.buf.get("sep_in", npair, dtype=np.int64)
+        a, b, code, n = self._sep
+        mark_separated(gid, pi, pj, npair, a, b, code, n, sep_in)
+        return sep_in, self.buf.get("sep_out", npair, dtype=np.int64)
+
+    def _keep_separated(self, gid, pi, pj, npair, sep_out):
+        """Keep this step's separating edges, keyed by global ids, for the next step
+        (the table is a cache of speed only: any content gives the same rows)."""
+        tag = "sep1" if self._sep_flip else "sep0"
+        self._sep_flip = not self._sep_flip
+        a, b, code = (self.buf.get(tag + k, npair, dtype=np.int64) for k in "abc")
+        self._sep = (a, b, code, collect_separated(gid, pi, pj, npair, sep_out, a, b, code))
 
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
         """Compact the overlapping pairs and carry their state: (n, geometry rows, local

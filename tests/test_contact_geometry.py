@@ -228,3 +228,77 @@ def test_batch_kernel_agrees_with_single_pair_and_far_from_origin():
     for p in range(len(ii)):
         ref = Polygon(polys[ii[p]]).intersection(Polygon(polys[jj[p]])).area
         assert out[p, 0] == pytest.approx(ref, rel=1e-9, abs=1e-6)
+
+
+def test_remembered_separating_edges_change_no_row_and_do_separate():
+    """Temporal coherence (pair_geometry's sep_in/sep_out): the rows and overlap counts
+    are the same bits with no remembered edges, with the edges of the pairs' own last
+    step (moved a little since), and with arbitrary codes; every edge it hands on
+    separates the pair (shapely finds them apart), and most survive a small move."""
+    from pdem.kernels.sat import edge_still_separates
+
+    rng = np.random.default_rng(18)
+    polys = [random_convex(rng, scale=2e3) + rng.uniform(0, 1.2e4, 2) for _ in range(50)]
+    offsets = np.r_[0, np.cumsum([len(p) for p in polys])].astype(np.int64)
+    cen = np.array([centroid(p) for p in polys])
+    radius = np.array([np.max(np.hypot(*(p - c).T)) for p, c in zip(polys, cen, strict=True)])
+    n = len(polys)
+    ii, jj = (k.astype(np.int64) for k in np.triu_indices(n, 1))
+    z, h = np.zeros(n), np.ones(n)
+
+    def rows(verts, sep_in=None):
+        out = np.zeros((len(ii), NCOL))
+        cnt = np.zeros(len(ii), dtype=np.int64)
+        sep_out = None if sep_in is None else np.zeros(len(ii), dtype=np.int64)
+        pair_geometry(offsets, verts, cen[:, 0], cen[:, 1], z, z, z, h, ii, jj, len(ii), True,
+                      out, cnt, None, None, None, sep_in, sep_out, radius)
+        return out, cnt, sep_out
+
+    verts = np.concatenate(polys)
+    ref, ref_cnt, _ = rows(verts)
+    _, _, first = rows(verts, np.full(len(ii), -1, dtype=np.int64))
+    moved = verts + rng.normal(0.0, 1.0, verts.shape)  # a metre: most edges still hold
+    ref_m, ref_m_cnt, _ = rows(moved)
+    for sep_in in (first, rng.integers(-1, 12, len(ii))):
+        for v, r, c in ((verts, ref, ref_cnt), (moved, ref_m, ref_m_cnt)):
+            out, cnt, sep_out = rows(v, sep_in.astype(np.int64))
+            np.testing.assert_array_equal(out, r)
+            np.testing.assert_array_equal(cnt, c)
+            for p in np.flatnonzero(sep_out >= 0):
+                a, b = (v[offsets[k]:offsets[k + 1]] - cen[ii[p]] for k in (ii[p], jj[p]))
+                assert edge_still_separates(*a.T.copy(), len(a), *b.T.copy(), len(b),
+                                            sep_out[p], radius[ii[p]])
+                assert Polygon(a).distance(Polygon(b)) > 0.0
+    # GJK's apart pairs (those the line of centres cannot settle) got an edge, and after
+    # the move most of them keep it
+    assert np.sum(first >= 0) > 10
+    _, _, kept = rows(moved, first)
+    assert np.sum((kept == first) & (first >= 0)) > 0.8 * np.sum(first >= 0)
+
+
+def test_a_run_with_remembered_separating_edges_is_the_run_without(monkeypatch):
+    """The remembered edges (ContactMechanics' table of last step's apart pairs) change
+    no bit of a packed field's run: the same states with the table and without it."""
+    from pdem import cases, config
+    from pdem.forcing import flow_from_config
+    from pdem.mechanics import ContactMechanics
+    from pdem.simulation import Simulation
+
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        "domain.n_floes=200", "domain.size=[20e3, 20e3]", "wind.speed=20"])
+
+    def run():
+        sim = Simulation(cases.initial_floes(cfg), cfg, walls=cases.basin_walls(cfg),
+                         wind=flow_from_config(cfg.wind, cfg.domain.size))
+        for _ in range(300):
+            sim.step()
+        return sim
+
+    kept = run()
+    assert kept.mechanics._sep[3] > 10  # edges were remembered
+    monkeypatch.setattr(ContactMechanics, "_keep_separated", lambda self, *a: None)
+    fresh = run()
+    assert fresh.mechanics._sep[3] == 0
+    assert kept.contact_stats.n_contacts > 50
+    for name in ("x", "y", "theta", "u", "v", "omega"):
+        np.testing.assert_array_equal(getattr(kept.floes, name), getattr(fresh.floes, name))

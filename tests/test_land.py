@@ -400,7 +400,8 @@ def test_the_separating_axis_tests_before_clipping_agree_with_shapely():
     edge, then every edge of both polygons) reject only pairs that shapely finds apart,
     and the edge test rejects every pair that is apart by more than its margin (two
     disjoint convex polygons are separated by an edge of one of them)."""
-    from pdem.kernels.land import _disc_outside_piece, _edge_still_separates, _separating_edge
+    from pdem.kernels.land import _disc_outside_piece
+    from pdem.kernels.sat import edge_still_separates, separating_edge
 
     rng = np.random.default_rng(16)
     apart = rejected = 0
@@ -415,9 +416,9 @@ def test_the_separating_axis_tests_before_clipping_agree_with_shapely():
         r = float(np.max(np.hypot(*(a - polys[0].centroid.coords[0]).T)))
         ax, ay, bx, by = (np.ascontiguousarray(c) for c in (a[:, 0], a[:, 1], b[:, 0], b[:, 1]))
         gap = shapely.distance(polys[0], polys[1])
-        code = _separating_edge(ax, ay, len(ax), bx, by, len(bx), r)
+        code = separating_edge(ax, ay, len(ax), bx, by, len(bx), r)
         sat = code >= 0
-        assert not sat or _edge_still_separates(ax, ay, len(ax), bx, by, len(bx), code, r)
+        assert not sat or edge_still_separates(ax, ay, len(ax), bx, by, len(bx), code, r)
         cx, cy = polys[0].centroid.coords[0]
         disc = _disc_outside_piece(np.array([0, len(b)]), np.ascontiguousarray(b), 0, cx,
                                    cy, r) >= 0

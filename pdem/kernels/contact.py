@@ -11,6 +11,7 @@ from numba import njit
 
 from pdem.kernels.clip import clip_by_line, clip_convex, overlap_properties
 from pdem.kernels.gjk import gjk_overlap
+from pdem.kernels.sat import edge_still_separates, separating_edge
 
 #: Number of float64 columns in a contact-geometry row (see ``pair_geometry``).
 NCOL = 8
@@ -82,7 +83,7 @@ def _apart_along_centres(ax, ay, na, bx, by, nb, dx, dy):
 @njit(cache=True)
 def pair_geometry(
     offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
-    known=None, seam_x=None, seam_y=None,
+    known=None, seam_x=None, seam_y=None, sep_in=None, sep_out=None, radius=None,
 ):
     """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
 
@@ -96,6 +97,12 @@ def pair_geometry(
     overlap_count[p] = 0, otherwise the overlap polygon's vertex count.
     seam_x, seam_y (m; None: none): B's shift into A's frame across a periodic seam
     (pdem.periodic): B is taken at its position plus the shift.
+    sep_in, sep_out, radius (None: off): temporal coherence. sep_in[p] is an edge
+    (pdem.kernels.sat.separating_edge's code) that separated the pair at the last step,
+    or -1; when it still separates them the pair is skipped with no GJK. sep_out[p]
+    receives the edge that separates them now, for the pairs GJK finds apart (-1 for
+    the others); radius (m): the floes' bounding radii, the tests' length scale. A pair
+    is skipped only on a separating axis, so the rows do not depend on sep_in.
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -123,10 +130,18 @@ def pair_geometry(
         na = _load(offsets, verts, i, ox, oy, ax, ay)
         nb = _load(offsets, verts, j, oxb, oyb, bx, by)
         skip = known is not None and known[p] != 0
+        if sep_out is not None:
+            sep_out[p] = -1
+            code = sep_in[p]
+            if code >= 0 and edge_still_separates(ax, ay, na, bx, by, nb, code, radius[i]):
+                sep_out[p] = code
+                continue
         if use_gjk and not skip and _apart_along_centres(ax, ay, na, bx, by, nb,
                                                          x[j] - oxb, y[j] - oyb):
             continue
         if use_gjk and not skip and not gjk_overlap(ax, ay, na, bx, by, nb):
+            if sep_out is not None:
+                sep_out[p] = separating_edge(ax, ay, na, bx, by, nb, radius[i])
             continue
         m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
         if m == 0:

@@ -29,6 +29,7 @@ from pdem.kernels.contact import (
     clip_buffers,
     max_vertex_count,
 )
+from pdem.kernels.sat import edge_still_separates, separating_edge
 
 #: Columns of a per-piece row of land_geometry (about the floe's centroid, m-based):
 #: area, S_x, S_y, G_n, area × centroid x, area × centroid y, dV/dt, |S_x| + |S_y|.
@@ -189,46 +190,6 @@ OVERLAPPED = -2
 
 
 @njit(cache=True)
-def _beyond_edge(ax, ay, na, bx, by, nb, k, scale):
-    """True when every vertex of polygon A lies beyond the line of edge k of the CCW
-    polygon B by more than 1e-9 (|edge| + scale) (m): a separating axis, so A and B do
-    not overlap. Both polygons relative to one origin (m)."""
-    k1 = k + 1 if k + 1 < nb else 0
-    ex = bx[k1] - bx[k]
-    ey = by[k1] - by[k]
-    dmin = 1e300
-    for i in range(na):
-        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex  # |e| times the distance out
-        if d <= 0.0:
-            return False
-        dmin = min(dmin, d)
-    e = np.sqrt(ex * ex + ey * ey)
-    return dmin > 1e-9 * e * (e + scale)
-
-
-@njit(cache=True)
-def _separating_edge(ax, ay, na, bx, by, nb, scale):
-    """An edge that separates polygons A and B (both CCW, one origin, m), coded k for
-    edge k of B and nb + k for edge k of A, or -1 when none does (they overlap or touch:
-    two disjoint convex polygons are separated by an edge of one of them)."""
-    for k in range(nb):
-        if _beyond_edge(ax, ay, na, bx, by, nb, k, scale):
-            return k
-    for k in range(na):
-        if _beyond_edge(bx, by, nb, ax, ay, na, k, scale):
-            return nb + k
-    return -1
-
-
-@njit(cache=True)
-def _edge_still_separates(ax, ay, na, bx, by, nb, code, scale):
-    """True when edge `code` (of _separating_edge) separates A and B now."""
-    if code < nb:
-        return _beyond_edge(ax, ay, na, bx, by, nb, code, scale)
-    return _beyond_edge(bx, by, nb, ax, ay, na, code - nb, scale)
-
-
-@njit(cache=True)
 def land_geometry(offsets, verts, x, y, u, v, omega, h, radius, loff, lverts, pcx, pcy, cand_f,
                   cand_p, cand_q, sep, ncand, raw, hit):
     """Per candidate k (floe cand_f[k], piece cand_p[k]): raw[k] = the NRAW quantities
@@ -237,7 +198,7 @@ def land_geometry(offsets, verts, x, y, u, v, omega, h, radius, loff, lverts, pc
     world vertices of the floes (m), radius their bounding radii (m); loff, lverts: the
     pieces'. Returns the number hit.
 
-    Temporal coherence: sep[cand_q[k]] holds the edge (coded as in _separating_edge)
+    Temporal coherence: sep[cand_q[k]] holds the edge (pdem.kernels.sat.separating_edge)
     that separated the pair at an earlier step, OVERLAPPED when they overlapped at the
     last step, or -1; that edge is tried first (an overlapping pair goes straight to
     clipping), and the pair's slot gets what holds now (-1 when no edge is known).
@@ -267,14 +228,14 @@ def land_geometry(offsets, verts, x, y, u, v, omega, h, radius, loff, lverts, pc
             na = _load(offsets, verts, f, ox, oy, ax, ay)
             last = f
         nb = _load(loff, lverts, p, ox, oy, bx, by)
-        if code >= 0 and _edge_still_separates(ax, ay, na, bx, by, nb, code, radius[f]):
+        if code >= 0 and edge_still_separates(ax, ay, na, bx, by, nb, code, radius[f]):
             continue
         if code != OVERLAPPED:  # pairs that overlapped at the last step go to clipping
             code = _disc_outside_piece(loff, lverts, p, ox, oy, radius[f])
             if code < 0 and not _apart_along_centres(ax, ay, na, bx, by, nb, pcx[p] - ox,
                                                      pcy[p] - oy):
                 # the full separating-axis test (both polygons' edges) before clipping
-                code = _separating_edge(ax, ay, na, bx, by, nb, radius[f])
+                code = separating_edge(ax, ay, na, bx, by, nb, radius[f])
                 if code < 0:
                     code = OVERLAPPED
         if code == OVERLAPPED:

@@ -123,3 +123,30 @@ def keep_owned_pairs(pi, pj, npairs, owned):
             pj[k] = pj[p]
             k += 1
     return k
+
+
+@njit(cache=True)
+def mark_separated(gid, pi, pj, npairs, key_a, key_b, code, nold, out):
+    """out[p] = the edge code that separated pair p (oriented, sorted by global ids) at
+    the last step, from the sorted table key_a, key_b, code[:nold]; -1 when not there."""
+    k = 0
+    for p in range(npairs):
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+            k += 1
+        out[p] = code[k] if (k < nold and key_a[k] == a and key_b[k] == b) else -1
+
+
+@njit(cache=True)
+def collect_separated(gid, pi, pj, npairs, sep, key_a, key_b, code):
+    """The pairs (oriented, sorted by global ids) with a separating edge sep[p] >= 0 into
+    the sorted table key_a, key_b, code; returns its length."""
+    k = 0
+    for p in range(npairs):
+        if sep[p] >= 0:
+            key_a[k] = gid[pi[p]]
+            key_b[k] = gid[pj[p]]
+            code[k] = sep[p]
+            k += 1
+    return k
