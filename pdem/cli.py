@@ -362,6 +362,25 @@ def run_case(cfg, *, output, args, driver: str, comm, label: str, fields, quiet:
     return records, time.perf_counter() - t0, status
 
 
+def run_and_report(cfg, *, args, driver: str, comm, fields, report) -> int:
+    """One case of a field driver: run_case on comm (label = driver; progress lines on
+    rank 0 unless --quiet), then on rank 0 log ``report(records, wall)``'s summary and
+    announce the output and the figures: report returns (summary text, figure paths).
+    Returns the exit status."""
+    rank0 = comm.Get_rank() == 0
+    rec, wall, status = run_case(cfg, output=args.output, args=args, driver=driver,
+                                 comm=comm, label=driver, fields=fields,
+                                 quiet=args.quiet or not rank0)
+    if status or not rank0:
+        return status
+    text, figures = report(rec, wall)
+    _log.info(text)
+    announce_output(args.output)
+    for p in figures:
+        announce_output(p)
+    return 0
+
+
 def stopped(exc, *, comm=None) -> int:
     """What a driver does when a signal stopped the run (pdem.checkpoint.RunInterrupted):
     rank 0 says where the checkpoint is and how to continue; the exit status is

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from pdem.kernels.broadphase import list_still_valid
 from pdem.kernels.contact import NCOL
 from pdem.kernels.forces import NFCOL, VPN, accumulate, contact_forces, summarize
 from pdem.kernels.land import (
@@ -22,7 +23,6 @@ from pdem.kernels.land import (
     land_candidates,
     land_contacts,
     land_geometry,
-    land_list_valid,
     land_touching,
     set_points,
 )
@@ -131,10 +131,9 @@ class LandContacts:
     def _list_valid(self, f, owned: np.ndarray) -> bool:
         n = f.n
         b = self.buf
-        return n == self._list_n and land_list_valid(
-            f.x, f.y, f.gid, owned, b.get("x0", n), b.get("y0", n),
-            b.get("gid0", n, dtype=np.int64), b.get("owned0", n, dtype=owned.dtype), n,
-            self._skin * (1 - 1e-9))
+        return n == self._list_n and list_still_valid(
+            f.x, f.y, f.gid, b.get("x0", n), b.get("y0", n), b.get("gid0", n, dtype=np.int64),
+            n, self._skin * (1 - 1e-9), owned, b.get("owned0", n, dtype=owned.dtype))
 
     def _candidates(self, f, owned: np.ndarray) -> tuple[np.ndarray, ...]:
         """This step's (floe, piece) candidates: (floes, pieces, their slots in the kept

@@ -102,12 +102,15 @@ def cell_list_pairs(x, y, r, n, rmax, x0, y0, cell, ncx, ncy, start, cell_of, sx
 
 
 @njit(cache=True)
-def list_still_valid(x, y, gid, x0, y0, gid0, n, limit):
-    """True while floes 0..n-1 are the floes of the build (gid == gid0) and none is
-    more than `limit` (m) from its position (x0, y0) then."""
+def list_still_valid(x, y, gid, x0, y0, gid0, n, limit, owned=None, owned0=None):
+    """True while floes 0..n-1 are the floes of the build (gid == gid0; and with
+    owned, owned0 given, owned by the rank as then) and none is more than `limit` (m)
+    from its position (x0, y0) then."""
     lim2 = limit * limit
     for i in range(n):
         if gid[i] != gid0[i]:
+            return False
+        if owned is not None and owned[i] != owned0[i]:
             return False
         dx = x[i] - x0[i]
         dy = y[i] - y0[i]

@@ -128,21 +128,6 @@ def land_candidates(n, x, y, r, owned, x0, y0, cell, ncx, ncy, start, items, pcx
 
 
 @njit(cache=True)
-def land_list_valid(x, y, gid, owned, x0, y0, gid0, owned0, n, limit):
-    """True while floes 0..n-1 are the floes of the candidate list's build (gid == gid0,
-    owned == owned0) and none is more than `limit` (m) from its position then."""
-    lim2 = limit * limit
-    for i in range(n):
-        if gid[i] != gid0[i] or owned[i] != owned0[i]:
-            return False
-        dx = x[i] - x0[i]
-        dy = y[i] - y0[i]
-        if dx * dx + dy * dy > lim2:
-            return False
-    return True
-
-
-@njit(cache=True)
 def land_touching(list_f, list_p, m, x, y, r, pcx, pcy, pr, out_f, out_p, out_q):
     """Copy to out_f, out_p the pairs of list_f, list_p[:m] (a land_candidates list built
     with larger radii) whose bounding circles touch now, with land_candidates' arithmetic

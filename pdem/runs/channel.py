@@ -225,15 +225,9 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
             (f" at {d.concentration:g} of the ocean" if d.concentration else "")
         _log.info(f"channel: {field} on {comm.Get_size()} rank(s), t_end {cfg.time.t_end:g} s "
                   f"-> {args.output}")
-    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="channel",
-                                     comm=comm, label="channel", fields=progress_fields,
-                                     quiet=args.quiet or not rank0)
-    if status:
-        return status
-    if not rank0:
-        return 0
-    _log.info(summary(statistics(cfg, args.output, rec), wall, comm.Get_size()))
-    cli.announce_output(args.output)
-    cli.announce_output(figure(cfg, args.output, args.output))
-    return 0
+    return cli.run_and_report(
+        cfg, args=args, driver="channel", comm=comm, fields=progress_fields,
+        report=lambda rec, wall: (summary(statistics(cfg, args.output, rec), wall,
+                                          comm.Get_size()),
+                                  [figure(cfg, args.output, args.output)]))
 

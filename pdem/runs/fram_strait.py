@@ -183,16 +183,8 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
         return (f"contacts {rec['n_contacts']:5d}  land {rec.get('n_land_contacts', 0):4d}"
                 f"  ridges {rec['n_ridges']:4d}")
 
-    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="fram_strait",
-                                     comm=comm, label="fram_strait", fields=fields,
-                                     quiet=args.quiet or not rank0)
-    if status:
-        return status
-    if not rank0:
-        return 0
-    _log.info(summary(cfg, args.output, rec, wall, comm.Get_size()))
-    cli.announce_output(args.output)
-    for p in figures(cfg, args.output, args.output):
-        cli.announce_output(p)
-    return 0
+    return cli.run_and_report(
+        cfg, args=args, driver="fram_strait", comm=comm, fields=fields,
+        report=lambda rec, wall: (summary(cfg, args.output, rec, wall, comm.Get_size()),
+                                  figures(cfg, args.output, args.output)))
 

@@ -167,16 +167,8 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
     def fields(rec):
         return progress_fields({**rec, "_mass": total_mass})
 
-    rec, wall, status = cli.run_case(cfg, output=args.output, args=args, driver="reanalysis",
-                                     comm=comm, label="reanalysis", fields=fields,
-                                     quiet=args.quiet or not rank0)
-    if status:
-        return status
-    if not rank0:
-        return 0
-    _log.info(summary(cfg, args.output, rec, wall, comm.Get_size()))
-    cli.announce_output(args.output)
-    for p in figures(cfg, args.output, args.output):
-        cli.announce_output(p)
-    return 0
+    return cli.run_and_report(
+        cfg, args=args, driver="reanalysis", comm=comm, fields=fields,
+        report=lambda rec, wall: (summary(cfg, args.output, rec, wall, comm.Get_size()),
+                                  figures(cfg, args.output, args.output)))
 
