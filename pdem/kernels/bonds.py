@@ -93,6 +93,21 @@ def summarize_bonds(res, n, ia, owned, scale, sigma_n):
 
 
 @njit(cache=True)
+def _end_midpoint(st, p, e, a, b, xa, ya, xb, yb, ca, sa, cb, sb, shift_x, shift_y):
+    """The point (m) midway between end e of bond p's face on floe A and on floe B, as
+    bond_forces computes it (A at (xa, ya) with heading (ca, sa), B at (xb, yb))."""
+    ax = st[p, AX0 + 2 * e] - shift_x[a]
+    ay = st[p, AY0 + 2 * e] - shift_y[a]
+    bx = st[p, BX0 + 2 * e] - shift_x[b]
+    by = st[p, BY0 + 2 * e] - shift_y[b]
+    pax = xa + ca * ax - sa * ay
+    pay = ya + sa * ax + ca * ay
+    pbx = xb + cb * bx - sb * by
+    pby = yb + sb * bx + cb * by
+    return 0.5 * (pax + pbx), 0.5 * (pay + pby)
+
+
+@njit(cache=True)
 def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega, mass,
                 inertia, e_n, e_s, sigma_n, cohesion, tan_theta, stress_mode, scale, damping,
                 dt, fout, pout, res, seam_x=None, seam_y=None):
@@ -110,8 +125,9 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
     dt (s): the step, for the dashpot's exact-decay form (below).
 
     Each end that meets (19) loses its corners (st intact columns updated); the
-    intact ends then act. fout[2p + e, FX:FY+1] is the force (N) on B at end e
-    (A gets the opposite), applied at pout[2p + e, CPX:CPY+1] (m). res[p]: SIG_N,
+    intact ends then act. A bond failed at an earlier step gets its rows (zero force,
+    the face midpoints, FAILED 1) without the rest. fout[2p + e, FX:FY+1] is the force
+    (N) on B at end e (A gets the opposite), applied at pout[2p + e, CPX:CPY+1] (m). res[p]: SIG_N,
     SIG_S the largest tensile and shear corner stress (Pa, unscaled), FAILED 1 when
     the bond fails this step, BROKE_END the ends broken this step, ENERGY its elastic
     energy (J), BDTC its critical time step (s).
@@ -130,6 +146,20 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
         sa = sin_t[a]
         cb = cos_t[b]
         sb = sin_t[b]
+        if st[p, INT0] <= 0.0 and st[p, INT1] <= 0.0:  # failed at an earlier step
+            for e in range(2):
+                r = 2 * p + e
+                pout[r, CPX], pout[r, CPY] = _end_midpoint(
+                    st, p, e, a, b, x[a], y[a], xb, yb, ca, sa, cb, sb, shift_x, shift_y)
+                fout[r, FX] = 0.0
+                fout[r, FY] = 0.0
+            res[p, SIG_N] = 0.0
+            res[p, SIG_S] = 0.0
+            res[p, BROKE_END] = 0.0
+            res[p, ENERGY] = 0.0
+            res[p, FAILED] = 1.0
+            res[p, BDTC] = 1e300
+            continue
         nx = ca * st[p, NAX] - sa * st[p, NAY] + cb * st[p, NBX] - sb * st[p, NBY]
         ny = sa * st[p, NAX] + ca * st[p, NAY] + sb * st[p, NBX] + cb * st[p, NBY]
         nn = (nx * nx + ny * ny) ** 0.5
