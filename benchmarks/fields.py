@@ -3,22 +3,59 @@
 import numpy as np
 
 from pdem.floes import FloeSet
-from pdem.geometry import voronoi_field
+from pdem.geometry import FloeField, voronoi_field
 
 MEAN_AREA = 10e6  # m^2, the paper's Table 2 mean floe size
+NUDGE = 0.01  # the nudge's standard deviation, in mean floe widths sqrt(MEAN_AREA)
+TURN = 0.01  # the turn's standard deviation (rad)
+#: A floe is nudged in full while it and all its Voronoi neighbours are at least this
+#: wide (2 area / perimeter, in mean floe widths sqrt(MEAN_AREA)); narrower ones less.
+FULL_WIDTH = 0.25
+
+
+def nudge_scale(field: FloeField, floes: FloeSet) -> np.ndarray:
+    """Per floe, the factor (0, 1] on its nudge and turn: min(1, w / (FULL_WIDTH
+    sqrt(MEAN_AREA))) with w the smallest width 2 A / P (m) of the floe and its
+    Voronoi neighbours (the field's shared edges).
+
+    A nudge of fixed size pushes a sliver cell (width w much less than a mean floe
+    width) deep into its neighbours, or a neighbour deep into it; scaled so, no floe
+    moves by more than a small fraction of its own or a neighbour's width."""
+    nxt = np.arange(1, len(floes.body_verts) + 1)
+    nxt[floes.offsets[1:] - 1] = floes.offsets[:-1]  # each ring's last vertex to its first
+    edge = np.hypot(*(floes.body_verts[nxt] - floes.body_verts).T)
+    perimeter = np.add.reduceat(edge, floes.offsets[:-1])
+    width = 2.0 * floes.area / perimeter
+    narrow = width.copy()
+    np.minimum.at(narrow, field.edge_i, width[field.edge_j])
+    np.minimum.at(narrow, field.edge_j, width[field.edge_i])
+    full = FULL_WIDTH * np.sqrt(MEAN_AREA)
+    return np.minimum(1.0, narrow / full)
 
 
 def packed_floes(n: int, seed: int = 1, speed: float = 0.05) -> FloeSet:
-    """A Voronoi field of n floes (10 km^2 mean), each nudged (1 % of a floe width) and
-    turned (0.01 rad) so neighbours overlap as in a compressed pack, moving at random
-    velocities of standard deviation `speed` (m/s)."""
+    """A Voronoi field of n floes (10 km^2 mean), each nudged (1 % of a mean floe width)
+    and turned (0.01 rad) so neighbours overlap as in a compressed pack, moving at
+    random velocities of standard deviation `speed` (m/s). Floes narrower than
+    FULL_WIDTH mean floe widths and their neighbours are nudged and turned less
+    (`nudge_scale`), so no nudge makes a sliver overlap a neighbour deeply, whatever n."""
     side = np.sqrt(n * MEAN_AREA)
-    floes = FloeSet.from_field(voronoi_field(domain=(side, side), n_floes=n, seed=seed))
+    field = voronoi_field(domain=(side, side), n_floes=n, seed=seed)
+    floes = FloeSet.from_field(field)
+    scale = nudge_scale(field, floes)
+    del field
+    return nudge(floes, scale, seed, speed)
+
+
+def nudge(floes: FloeSet, scale: np.ndarray | float, seed: int = 1,
+          speed: float = 0.05) -> FloeSet:
+    """Nudge (x, y += scale N(0, NUDGE sqrt(MEAN_AREA)) m) and turn (theta += scale
+    N(0, TURN)) the floes in place, and give them velocities N(0, speed) m/s."""
     rng = np.random.default_rng(seed)
     size = np.sqrt(MEAN_AREA)
-    floes.x += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.y += rng.normal(0.0, 0.01 * size, floes.n)
-    floes.theta += rng.normal(0.0, 0.01, floes.n)
+    floes.x += scale * rng.normal(0.0, NUDGE * size, floes.n)
+    floes.y += scale * rng.normal(0.0, NUDGE * size, floes.n)
+    floes.theta += scale * rng.normal(0.0, TURN, floes.n)
     if speed:
         floes.u += rng.normal(0.0, speed, floes.n)
         floes.v += rng.normal(0.0, speed, floes.n)
