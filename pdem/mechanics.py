@@ -164,11 +164,12 @@ class ContactMechanics:
         wl = self.walls
         nwc = 0
         wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
-        wcnt = self.buf.get("wcnt", max(nf * wl.n, 1), dtype=np.int64)
         ww = self.buf.get("ww", max(nf * wl.n, 1), dtype=np.int64)
         if wl.n:
             nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
                                   wf, ww)
+        wcnt = self.buf.get("wcnt", max(nwc, 1), dtype=np.int64)  # one per candidate
+        if wl.n:
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
                           wl.nx, wl.ny, wl.u, wl.v, wf, ww, nwc, wgeom, wcnt)
@@ -232,11 +233,12 @@ class ContactMechanics:
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
         """Compact the overlapping pairs and carry their state: (n, geometry rows, local
         ids of A, local ids of B (-1 for a wall), keys of B (the wall index for a wall))."""
-        ia = self.buf.get(tag + "ia", npair, dtype=np.int64)
-        ib = self.buf.get(tag + "ib", npair, dtype=np.int64)
-        ga = self.buf.get(tag + "ga", npair, dtype=np.int64)
-        gb = self.buf.get(tag + "gb", npair, dtype=np.int64)
-        cgeom = self.buf.get(tag + "cgeom", npair, cols=NCOL)
+        nkeep = int(np.count_nonzero(cnt[:npair]))  # the rows compact_contacts keeps
+        ia = self.buf.get(tag + "ia", nkeep, dtype=np.int64)
+        ib = self.buf.get(tag + "ib", nkeep, dtype=np.int64)
+        ga = self.buf.get(tag + "ga", nkeep, dtype=np.int64)
+        gb = self.buf.get(tag + "gb", nkeep, dtype=np.int64)
+        cgeom = self.buf.get(tag + "cgeom", nkeep, cols=NCOL)
         n = compact_contacts(pi, pj, npair, cnt, geom, gid, wall, ia, ib, ga, gb, cgeom)
         table.update(ga, gb, n)
         return n, cgeom, ia, ib, gb

@@ -14,6 +14,7 @@ step by key, and dropped when the overlap ends.
 import numpy as np
 
 from pdem.kernels.pairtable import carry_state
+from pdem.workspace import GROWTH_DIVISOR
 
 #: State columns of a contact.
 STATE = ("ridged_volume", "slip_x", "slip_y", "onset_speed", "consolidated_volume")
@@ -33,7 +34,7 @@ class ContactTable:
 
     def _reserve(self, n: int) -> None:
         if n > self.key_a.shape[0]:
-            cap = max(n + n // 2, 16)
+            cap = max(n + n // GROWTH_DIVISOR, 16)
             for name in ("key_a", "key_b"):
                 new = np.zeros(cap, dtype=np.int64)
                 new[: self.n] = getattr(self, name)[: self.n]

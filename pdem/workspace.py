@@ -2,19 +2,23 @@
 
 import numpy as np
 
+#: A grown array gets n // GROWTH_DIVISOR spare rows.
+GROWTH_DIVISOR = 8
+
 
 class Workspace:
-    """Named arrays that grow (never shrink) to the size asked for."""
+    """Named arrays that grow (never shrink) to the size asked for, plus an eighth."""
 
     def __init__(self) -> None:
         self._a: dict[str, np.ndarray] = {}
 
     def get(self, name: str, n: int, dtype=np.float64, cols: int | None = None) -> np.ndarray:
-        """Array `name` with at least n rows (and `cols` columns), grown by half when short;
-        its contents are whatever the last user left."""
+        """Array `name` with at least n rows (and `cols` columns), grown to n + n // 8
+        when short (room for the step-to-step drift of the pair counts, little memory
+        idle); its contents are whatever the last user left."""
         a = self._a.get(name)
         if a is None or a.shape[0] < n:
-            rows = max(n + n // 2, 16)
+            rows = max(n + n // GROWTH_DIVISOR, 16)
             a = np.zeros((rows, cols) if cols else rows, dtype=dtype)
             self._a[name] = a
         return a

@@ -36,7 +36,7 @@ def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
                      ia, ib, ga, gb, cgeom):
     """Keep the pairs with positive overlap: local ids ia, ib, keys ga, gb and their
     geometry rows. key_b_is_wall: B is a wall index (key gb = wall index, ib = -1).
-    Returns the number kept (the outputs must hold npairs rows)."""
+    Returns the number kept (the outputs must hold the rows with a non-zero count)."""
     k = 0
     for p in range(npairs):
         if overlap_count[p] == 0:

@@ -1,0 +1,124 @@
+"""Set-up time, step rate and memory of a large packed field (a million floes and more).
+
+    mpirun -n P .venv/bin/python -m mpi4py benchmarks/million.py [--sizes 1048576]
+        [--steps 3] [--dt 1e-4] [--skin 100]
+
+The field and the Simulation are those of benchmarks/scaling.py (ridging preset,
+walls, wind toward -y; every rank builds the whole packed Voronoi field of
+benchmarks/fields.py, then pdem.parallel.setup.decompose keeps its part). Printed
+on rank 0, max over ranks: the set-up split into Voronoi generation
+(pdem.geometry.voronoi_field), FloeSet.from_field + the nudges, decompose and the
+Simulation's construction, the first step (Numba compilation included unless the
+cache is warm); then the steps/s of --steps timed steps; and per rank, from
+/proc/self/status: VmHWM (peak RSS) after the set-up and after the steps, VmRSS
+after malloc_trim(0), and the bytes per owned floe of the step's state arrays
+(benchmarks/step.py state_nbytes: floes, mechanics buffers, pair tables).
+"""
+
+import argparse
+import ctypes
+import gc
+import time
+
+import numpy as np
+from fields import MEAN_AREA, nudge, nudge_scale
+from mpi4py import MPI
+from step import state_nbytes
+
+from pdem import config, walls
+from pdem.floes import FloeSet
+from pdem.forcing import UniformFlow
+from pdem.geometry import voronoi_field
+from pdem.parallel.setup import decompose
+from pdem.simulation import Simulation
+
+MIB = 2.0**20
+
+
+def status() -> dict[str, int]:
+    """VmRSS and VmHWM of this process (bytes)."""
+    out = {}
+    with open("/proc/self/status") as f:
+        for line in f:
+            key, _, val = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                out[key] = int(val.split()[0]) * 1024
+    return out
+
+
+def bench(n: int, steps: int, dt: float, skin: float, comm) -> dict:
+    """Build, step once, time `steps` steps; this rank's figures."""
+    side = float(np.sqrt(n * MEAN_AREA))
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        f"time.dt={dt!r}", f"domain.size=[{side!r}, {side!r}]", f"parallel.halo_skin={skin!r}"])
+    clock = time.perf_counter
+    t = {"start": clock()}
+    field = voronoi_field(domain=(side, side), n_floes=n, seed=1)
+    t["voronoi"] = clock()
+    floes = FloeSet.from_field(field)
+    nudge(floes, nudge_scale(field, floes))
+    del field
+    t["floes"] = clock()
+    exchange = None
+    if comm.Get_size() > 1:
+        floes, exchange = decompose(floes, cfg, comm)
+    gc.collect()
+    t["decompose"] = clock()
+    sim = Simulation(floes, cfg, walls=walls.box((0.0, 0.0, side, side)),
+                     wind=UniformFlow(0.0, -5.0), exchange=exchange,
+                     comm=comm if comm.Get_size() > 1 else None)
+    t["simulation"] = clock()
+    setup_hwm = status()["VmHWM"]
+    sim.step()
+    t["first step"] = clock()
+    comm.Barrier()
+    t0 = clock()
+    for _ in range(steps):
+        sim.step()
+    comm.Barrier()
+    wall = clock() - t0
+    st = status()
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
+    live = status()["VmRSS"]
+    state = state_nbytes(sim)
+    keys = list(t)
+    out = {k: t[b] - t[a] for a, b, k in zip(keys, keys[1:], keys[1:], strict=False)}
+    out.update(wall=wall, setup_hwm=setup_hwm, hwm=st["VmHWM"], live=live,
+               owned=sim.floes.n, state=sum(state.values()), parts=state,
+               contacts=sim.contact_stats.n_contacts)
+    if exchange is not None:
+        exchange.close()
+    return out
+
+
+def main() -> None:
+    comm = MPI.COMM_WORLD
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1048576])
+    ap.add_argument("--steps", type=int, default=3)
+    ap.add_argument("--dt", type=float, default=1e-4)
+    ap.add_argument("--skin", type=float, default=100.0)
+    a = ap.parse_args()
+    for n in a.sizes:
+        rows = comm.gather(bench(n, a.steps, a.dt, a.skin, comm), root=0)
+        if comm.Get_rank() != 0:
+            continue
+        mx = {k: max(r[k] for r in rows) for k in
+              ("voronoi", "floes", "decompose", "simulation", "first step", "wall")}
+        setup = sum(mx[k] for k in ("voronoi", "floes", "decompose", "simulation", "first step"))
+        contacts = sum(r["contacts"] for r in rows)
+        print(f"== {n} floes on {len(rows)} rank(s): set-up {setup:.1f} s = Voronoi "
+              f"{mx['voronoi']:.1f} + FloeSet {mx['floes']:.1f} + decompose "
+              f"{mx['decompose']:.1f} + Simulation {mx['simulation']:.1f} + first step "
+              f"{mx['first step']:.1f}; {a.steps} steps in {mx['wall']:.2f} s = "
+              f"{a.steps / mx['wall']:.3g} steps/s, {n * a.steps / mx['wall']:.3g} floe-steps/s;"
+              f" {contacts / n:.3f} contacts/floe", flush=True)
+        for i, r in enumerate(rows):
+            parts = ", ".join(f"{k} {v / r['owned']:.0f}" for k, v in r["parts"].items())
+            print(f"   rank {i}: {r['owned']} owned; VmHWM set-up {r['setup_hwm'] / MIB:.0f} MiB,"
+                  f" after steps {r['hwm'] / MIB:.0f} MiB, live {r['live'] / MIB:.0f} MiB; "
+                  f"state {r['state'] / r['owned']:.0f} B/owned floe ({parts})", flush=True)
+
+
+if __name__ == "__main__":
+    main()
