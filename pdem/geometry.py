@@ -372,6 +372,37 @@ def _serpentine_order(pts: np.ndarray, x0: float, y0: float, row: float) -> np.n
     return np.lexsort((x, r))
 
 
+#: Clip every Voronoi cell with the domain (shapely.intersection), not only those that
+#: cross its boundary (the reference for tests; same vertices, slower).
+_CLIP_ALL = False
+
+
+def _clip_cells(parts: np.ndarray, rect) -> tuple[np.ndarray, np.ndarray]:
+    """The Voronoi cells clipped to the rectangle rect, and which lay inside it (these
+    are not clipped: a cell's bounds inside the rectangle leave it as it is)."""
+    if _CLIP_ALL:
+        return shapely.intersection(parts, rect), np.zeros(len(parts), dtype=bool)
+    x0, y0, x1, y1 = shapely.bounds(rect)
+    b = shapely.bounds(parts)
+    inside = (b[:, 0] >= x0) & (b[:, 1] >= y0) & (b[:, 2] <= x1) & (b[:, 3] <= y1)
+    cells = parts.copy()
+    cross = ~inside
+    cells[cross] = shapely.intersection(parts[cross], rect)
+    return cells, inside
+
+
+def _as_clipped(coords: np.ndarray, offsets: np.ndarray, inside: np.ndarray) -> np.ndarray:
+    """The open rings (CSR) of the cells left unclipped, each started at its second
+    vertex, as shapely.intersection (GEOS) writes a polygon it leaves whole, so the
+    vertices are those of clipping every cell (tests/test_benchmark_fields.py)."""
+    counts = np.diff(offsets)
+    start = np.repeat(offsets[:-1], counts)
+    k = np.arange(len(coords)) - start
+    shift = np.repeat(inside.astype(np.int64), counts)
+    src = start + (k + shift) % np.repeat(counts, counts)
+    return coords[src]
+
+
 def voronoi_field(
     domain: tuple[float, float] = (1000.0, 1000.0),
     n_floes: int | None = None,
@@ -417,19 +448,22 @@ def voronoi_field(
     pts = pts[_serpentine_order(pts, x0, y0, np.sqrt(lx * ly / n))]
     rect = shapely.box(x0, y0, x0 + lx, y0 + ly)
     if n == 1:
-        cells = np.array([rect])
+        cells, inside = np.array([rect]), np.zeros(1, dtype=bool)
     else:
         vor = shapely.voronoi_polygons(shapely.multipoints(pts), extend_to=rect, ordered=True)
-        cells = shapely.intersection(shapely.get_parts(vor), rect)
+        cells, inside = _clip_cells(shapely.get_parts(vor), rect)
     if len(cells) != n or not (shapely.get_type_id(cells) == 3).all():
         raise RuntimeError(f"Voronoi tessellation gave {len(cells)} cells for {n} seeds")
     coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(cells), return_index=True)
+    del cells
     # Drop each ring's closing vertex.
     last = np.r_[ring[1:] != ring[:-1], True]
     coords = coords[~last]
     ring = ring[~last]
     offsets = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(ring, minlength=n), out=offsets[1:])
+    if inside.any():
+        coords = _as_clipped(coords, offsets, inside)
     tol = REL_TOL * max(lx, ly)
     offsets, verts, kept = _csr_orient_clean(offsets, np.ascontiguousarray(coords), tol)
     if np.any(kept < 3):

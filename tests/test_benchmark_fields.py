@@ -60,6 +60,20 @@ def test_same_field_as_packed_floes():
     assert np.array_equal(g.x, h.x) and np.array_equal(g.theta, h.theta)
 
 
+@pytest.mark.parametrize("n", [1, 3, 5000])
+def test_voronoi_clips_only_boundary_cells(monkeypatch, n):
+    """voronoi_field clips only the cells crossing the domain's boundary: the same
+    vertices and shared edges, bit for bit, as clipping every cell (GEOS as oracle)."""
+    import pdem.geometry as geometry
+
+    kw = {"domain": (7e4, 5e4), "n_floes": n, "seed": 3, "origin": (-2e4, 1e3)}
+    fast = geometry.voronoi_field(**kw)
+    monkeypatch.setattr(geometry, "_CLIP_ALL", True)
+    ref = geometry.voronoi_field(**kw)
+    for k in ("offsets", "verts", "edge_i", "edge_j", "edge_p0", "edge_p1"):
+        assert np.array_equal(getattr(fast, k), getattr(ref, k)), k
+
+
 def test_no_deep_overlap(floes):
     frac = overlap_fractions(floes)
     # A compressed pack: most floes overlap a neighbour slightly ...
