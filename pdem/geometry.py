@@ -451,7 +451,10 @@ def voronoi_field(
         cells, inside = np.array([rect]), np.zeros(1, dtype=bool)
     else:
         vor = shapely.voronoi_polygons(shapely.multipoints(pts), extend_to=rect, ordered=True)
-        cells, inside = _clip_cells(shapely.get_parts(vor), rect)
+        parts = shapely.get_parts(vor)
+        del vor  # the parts are copies: one set of cells held at a time
+        cells, inside = _clip_cells(parts, rect)
+        del parts
     if len(cells) != n or not (shapely.get_type_id(cells) == 3).all():
         raise RuntimeError(f"Voronoi tessellation gave {len(cells)} cells for {n} seeds")
     coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(cells), return_index=True)
