@@ -10,8 +10,9 @@ For each field size (strong scaling: --sizes, total floes; weak scaling: --weak 
 N floes per rank, so N * P floes) every rank builds the same packed Voronoi field
 as benchmarks/step.py does (10 km^2 mean floe area, basin of side sqrt(n * 10e6)
 m, walls on all four sides, centroids nudged by N(0, 0.01 sqrt(10e6)) m, angles by
-N(0, 0.01), velocities u, v ~ N(0, 0.05) m/s, ridging preset, uniform 5 m/s wind
-toward -y, fixed time step --dt so the work per step is steady). The field is
+N(0, 0.01) (less for sliver cells and their neighbours: fields.nudge_scale),
+velocities u, v ~ N(0, 0.05) m/s, ridging preset, uniform 5 m/s wind toward -y,
+fixed time step --dt so the work per step is steady). The field is
 split with pdem.parallel.setup.decompose (parallel.halo_skin = --skin m), a few
 warm-up steps compile the Numba kernels, then --steps steps are timed between
 two comm.Barrier() calls with time.perf_counter.

@@ -8,7 +8,8 @@ work per step is steady) and prints the median floe-steps per second (compare
 ../shared/PEERS.md).
 
 Floes are nudged and turned a little so that neighbours overlap, as in a
-compressed pack (x, y += N(0, 0.01 sqrt(10e6)) m, theta += N(0, 0.01)), and
+compressed pack (x, y += N(0, 0.01 sqrt(10e6)) m, theta += N(0, 0.01), less for
+sliver cells and their neighbours: benchmarks/fields.py nudge_scale), and
 given small random velocities (u, v ~ N(0, 0.05) m/s); a few warm-up steps
 compile the Numba kernels before timing.
 
