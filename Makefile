@@ -13,7 +13,8 @@ MPIRUN := mpirun --allow-run-as-root --oversubscribe
 PDEMRUN := MPIRUN="$(MPIRUN)" tools/pdemrun
 MPI_TEST_TIMEOUT ?= 1200
 
-.PHONY: setup shear run uniaxial reanalysis test test-slurm test-serial test-mpi lint bench lock clean \
+.PHONY: setup shear run uniaxial reanalysis test test-slurm test-serial test-mpi test-mpi-more lint \
+	bench lock clean \
 	clean-output
 
 setup: $(STAMP)
@@ -36,7 +37,7 @@ uniaxial: setup
 reanalysis: setup
 	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
 
-test: setup lint test-slurm test-serial test-mpi
+test: setup lint test-slurm test-serial test-mpi test-mpi-more
 
 lint: setup
 	$(VENV)/bin/ruff check .
@@ -55,6 +56,15 @@ test-serial: setup
 # -m mpi4py aborts every rank when one raises; --timeout ends a job whose ranks hang.
 test-mpi: setup
 	$(MPIRUN) --timeout $(MPI_TEST_TIMEOUT) -n 2 $(PY) -m mpi4py -m pytest -q -p no:cacheprovider --color=no -m mpi
+
+# Beyond two ranks (oversubscribed, under a minute): a fracturing cover whose floes
+# migrate, bitwise the one-rank run, and a floe that skips a subdomain, on 3 and 4 ranks.
+MANY_RANK_TESTS := tests/test_many_ranks.py tests/test_exchange.py::test_migrate_too_far_raises
+test-mpi-more: setup
+	for n in 3 4; do \
+	  $(MPIRUN) --timeout $(MPI_TEST_TIMEOUT) -n $$n $(PY) -m mpi4py -m pytest -q \
+	    -p no:cacheprovider --color=no -m "mpi or mpi_many" $(MANY_RANK_TESTS) || exit 1; \
+	done
 
 bench: setup
 	$(PY) benchmarks/contact_geometry.py
