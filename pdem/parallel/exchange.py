@@ -56,6 +56,7 @@ _EXACT = 2**53
 _TAG_GHOST = 11
 _TAG_MIGRATE = 12
 _TAG_VIEW = 13
+_KIND = {_TAG_GHOST: "ghost", _TAG_MIGRATE: "migrate", _TAG_VIEW: "view"}
 
 # STATE: the per-floe arrays that change in a step (pdem.fields, kind "state"), the
 # columns of the incremental update (FloeExchange.view); everything else is fixed per gid
@@ -227,7 +228,16 @@ class FloeExchange:
         self.halo = float(halo)
         self.n_total = None if n_total is None else int(n_total)
         self.neighbours = decomposition.neighbours(self.rank)
+        self.reset_traffic()
         self.reset_view()
+
+    def reset_traffic(self) -> None:
+        """Zero the sent-message counters: ``traffic[kind] = [messages, bytes]`` this
+        rank sent since, per kind ("ghost", "migrate", "view": neighbour messages,
+        headers of 16 bytes included; "alltoall": a re-cut's migration, one message
+        per other rank, payload only). Integer adds per exchange, not per floe."""
+        self.traffic: dict[str, list[int]] = {
+            k: [0, 0] for k in ("ghost", "migrate", "view", "alltoall")}
 
     def reset_view(self) -> None:
         """Forget the cached local view (the next :meth:`view` sends everything)."""
@@ -276,6 +286,10 @@ class FloeExchange:
         reqs = [comm.Irecv(recv[r], source=r, tag=tag + 100) for r in nbrs if recv[r].size]
         reqs += [comm.Isend(bufs[r], dest=r, tag=tag + 100) for r in nbrs if bufs[r].size]
         MPI.Request.Waitall(reqs)
+        full = [bufs[r].size for r in nbrs if bufs[r].size]
+        count = self.traffic[_KIND[tag]]
+        count[0] += len(nbrs) + len(full)
+        count[1] += 16 * len(nbrs) + 8 * sum(full)
         return recv, {r: int(head_in[r][1]) for r in nbrs}
 
     # ---- operations --------------------------------------------------------------------
@@ -343,6 +357,9 @@ class FloeExchange:
         if anywhere:
             out = [send.get(r, np.zeros(0)) for r in range(self.comm.Get_size())]
             got = self.comm.alltoall(out)
+            count = self.traffic["alltoall"]
+            count[0] += self.comm.Get_size() - 1
+            count[1] += 8 * sum(o.size for r, o in enumerate(out) if r != self.rank)
             recv = {r: np.asarray(got[r], dtype=np.float64) for r in peers}
             flags = {r: 0 for r in peers}
         else:
