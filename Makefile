@@ -1,6 +1,7 @@
 # pdem: two commands on a fresh machine (see README.md)
 #   make shear  set up whatever is missing, then run the main job (drivers/shear.py) on 2 ranks
-#   make test   set up whatever is missing, then every test on 1 rank and the MPI tests on 2
+#   make test   set up whatever is missing, then every test on 1 rank, the MPI tests on 2
+#               and a few on 3 and 4 (test-mpi-more)
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
