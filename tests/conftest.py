@@ -2,8 +2,8 @@
 
 Tests marked ``mpi`` run on any number of ranks; ``make test`` runs the whole
 suite on one rank, then the ``mpi`` tests again on two, then (``make
-test-mpi-more``) the ``mpi_many`` tests and a 3-rank exchange test on 3 and on 4. Under MPI a failing
-test prints its report and aborts the job, so no rank waits forever in a
+test-mpi-more``) the ``mpi_many`` tests and a 3-rank exchange test on 3 and on 4.
+Under MPI a failing test prints its report and aborts the job, so no rank waits forever in a
 collective that a failed rank will never reach.
 """
 
