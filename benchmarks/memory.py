@@ -43,7 +43,7 @@ ROOT = Path(__file__).resolve().parent.parent
 MIB = 2.0**20
 
 
-def _status() -> dict[str, int]:
+def status() -> dict[str, int]:
     """VmRSS and VmHWM of this process (bytes)."""
     out = {}
     with open("/proc/self/status") as f:
@@ -71,13 +71,13 @@ def child(preset: str, n: int, steps: int) -> None:
     from pdem.simulation import Simulation
 
     comm = MPI.COMM_WORLD
-    base = _status()["VmRSS"]
+    base = status()["VmRSS"]
     cfg = apply_overrides(get_preset(preset), [f"domain.n_floes={n}"])
     floes = cases.initial_floes(cfg)
     b = cfg.bond
     bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
              if b.enabled else None)
-    setup = _status()["VmHWM"]
+    setup = status()["VmHWM"]
     exchange = None
     if comm.Get_size() > 1:
         from pdem.parallel.setup import decompose
@@ -89,13 +89,13 @@ def child(preset: str, n: int, steps: int) -> None:
                      comm=comm if comm.Get_size() > 1 else None, exchange=exchange, bonds=bonds)
     for _ in range(steps):
         sim.step()
-    st = _status()
+    st = status()
     live = st["VmRSS"]
     try:  # hand the freed heap back to the kernel: what the run really keeps
         import ctypes
 
         ctypes.CDLL("libc.so.6").malloc_trim(0)
-        live = _status()["VmRSS"]
+        live = status()["VmRSS"]
     except (OSError, AttributeError):
         pass
     row = {"preset": preset, "n": n, "ranks": comm.Get_size(), "owned": sim.floes.n,

@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from fields import MEAN_AREA, nudge, nudge_scale
+from memory import status
 from mpi4py import MPI
 from step import state_nbytes
 
@@ -33,17 +34,6 @@ from pdem.parallel.setup import decompose
 from pdem.simulation import Simulation
 
 MIB = 2.0**20
-
-
-def status() -> dict[str, int]:
-    """VmRSS and VmHWM of this process (bytes)."""
-    out = {}
-    with open("/proc/self/status") as f:
-        for line in f:
-            key, _, val = line.partition(":")
-            if key in ("VmRSS", "VmHWM"):
-                out[key] = int(val.split()[0]) * 1024
-    return out
 
 
 def bench(n: int, steps: int, dt: float, skin: float, comm) -> dict:
