@@ -17,7 +17,10 @@ land pieces, the (floe, piece) candidates and the land contacts per step.
 ``--case fram_strait`` times the ``fram_strait`` preset's field instead (drivers/
 fram_strait.py: the GSHHS coasts, the seeded floes, the wide sample forcing) against
 the same floes and forcing with no land at all (open sides), after ``--spin-up``
-untimed seconds of model time, so that the floes have reached the coast.
+untimed seconds of model time, so that the floes have reached the coast; then the land
+run's floes in their state after that (on the coast), stepped on with their land and
+with the land removed: the same field at the same moment, whose floe–floe contacts
+differ only by what the coast holds in place over the timed steps.
 """
 
 import argparse
@@ -130,6 +133,22 @@ def fram_strait(a) -> None:
           f"({spin * with_land.dt:g} s of model time)")
     report(t_land, t_none, st, a.steps, "no land, open sides")
     floe_contacts(with_land, without)
+    # the same field in the same state: the land run's floes after the spin-up and the
+    # timed steps, stepped on from there with their land and without it
+    same_land = Simulation(with_land.floes.copy(), cfg, walls=cases.basin_walls(cfg),
+                           land=land, **flows)
+    same_none = Simulation(with_land.floes.copy(), cfg, walls=cases.basin_walls(cfg), **flows)
+    for s in (same_land, same_none):
+        s.time = with_land.time
+    for _ in range(a.warm):
+        same_land.step()
+        same_none.step()
+    st = land_watch(same_land)
+    t_land, t_none = timed([same_land, same_none], a.steps, 0)
+    print(f"the same floes in the same state (the land run's after {spin + a.steps} steps), "
+          f"{a.warm} steps then {a.steps} timed:")
+    report(t_land, t_none, st, a.steps, "the land removed")
+    floe_contacts(same_land, same_none)
 
 
 def main(argv=None) -> None:
