@@ -100,22 +100,16 @@ def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, owned, out_f
 
 
 @njit(cache=True)
-def _advance(key_a, key_b, nold, k, a, b):
-    """The first row k' >= k of the sorted keys key_a, key_b[:nold] with (key_a, key_b)
-    >= (a, b), and whether it is (a, b) (a merge join's step)."""
-    while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
-        k += 1
-    return k, k < nold and key_a[k] == a and key_b[k] == b
-
-
-@njit(cache=True)
 def mark_known(gid, pi, pj, npairs, key_a, key_b, nold, known):
     """known[p] = 1 when pair p (oriented, sorted by global ids) is in the sorted table
     key_a, key_b[:nold] (the last step's contacts), else 0."""
     k = 0
     for p in range(npairs):
-        k, found = _advance(key_a, key_b, nold, k, gid[pi[p]], gid[pj[p]])
-        known[p] = 1 if found else 0
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+            k += 1
+        known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0
 
 
 @njit(cache=True)
@@ -134,11 +128,16 @@ def keep_owned_pairs(pi, pj, npairs, owned):
 @njit(cache=True)
 def mark_separated(gid, pi, pj, npairs, key_a, key_b, code, nold, out):
     """out[p] = the edge code that separated pair p (oriented, sorted by global ids) at
-    the last step, from the sorted table key_a, key_b, code[:nold]; -1 when not there."""
+    the last step, from the sorted table key_a, key_b, code[:nold]; -1 when not there.
+    The merge join is mark_known's, written out: a helper returning (row, found) cost
+    three times as much (1.9 against 0.66 ms a step at 16,000 floes)."""
     k = 0
     for p in range(npairs):
-        k, found = _advance(key_a, key_b, nold, k, gid[pi[p]], gid[pj[p]])
-        out[p] = code[k] if found else -1
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+            k += 1
+        out[p] = code[k] if (k < nold and key_a[k] == a and key_b[k] == b) else -1
 
 
 @njit(cache=True)
