@@ -92,6 +92,18 @@ def timed(sims: list[Simulation], steps: int, warm: int) -> list[float]:
     return [w / steps for w in wall]
 
 
+def compared(with_land: Simulation, without: Simulation, untimed: int,
+             steps: int) -> tuple[float, float, dict]:
+    """Step both `untimed` steps, then time `steps` in turn: (s a step with land,
+    without, the land contacts' stats of the timed steps)."""
+    for _ in range(untimed):
+        with_land.step()
+        without.step()
+    st = land_watch(with_land)
+    t_land, t_none = timed([with_land, without], steps, 0)
+    return t_land, t_none, st
+
+
 def report(t_land: float, t_none: float, st: dict, steps: int, without: str) -> None:
     """Print the two step times (s), their ratio and the land contacts' share."""
     print(f"step with land    {1e3 * t_land:8.3f} ms")
@@ -123,11 +135,7 @@ def fram_strait(a) -> None:
                            **flows)
     without = Simulation(floes.copy(), cfg, walls=cases.basin_walls(cfg), **flows)
     spin = max(int(a.spin_up / with_land.dt), a.warm)
-    for _ in range(spin):
-        with_land.step()
-        without.step()
-    st = land_watch(with_land)
-    t_land, t_none = timed([with_land, without], a.steps, 0)
+    t_land, t_none, st = compared(with_land, without, spin, a.steps)
     print(f"fram_strait: {floes.n} floes, {land.n} land pieces (land.max_piece_size "
           f"{cfg.land.max_piece_size:g} m), {a.steps} steps after {spin} "
           f"({spin * with_land.dt:g} s of model time)")
@@ -140,11 +148,7 @@ def fram_strait(a) -> None:
     same_none = Simulation(with_land.floes.copy(), cfg, walls=cases.basin_walls(cfg), **flows)
     for s in (same_land, same_none):
         s.time = with_land.time
-    for _ in range(a.warm):
-        same_land.step()
-        same_none.step()
-    st = land_watch(same_land)
-    t_land, t_none = timed([same_land, same_none], a.steps, 0)
+    t_land, t_none, st = compared(same_land, same_none, a.warm, a.steps)
     print(f"the same floes in the same state (the land run's after {spin + a.steps} steps), "
           f"{a.warm} steps then {a.steps} timed:")
     report(t_land, t_none, st, a.steps, "the land removed")
@@ -172,11 +176,7 @@ def main(argv=None) -> None:
                            land=land)
     bottom = config.apply_overrides(cfg, ['domain.walls=["left", "right", "bottom", "top"]'])
     without = Simulation(floes.copy(), bottom, walls=cases.basin_walls(bottom), wind=wind)
-    for _ in range(a.warm):
-        with_land.step()
-        without.step()
-    st = land_watch(with_land)
-    t_land, t_none = timed([with_land, without], a.steps, 0)
+    t_land, t_none, st = compared(with_land, without, a.warm, a.steps)
     print(f"field: {floes.n} floes in a {a.size / 1e3:g} km basin (ridging preset), "
           f"{land.n} land pieces (land.max_piece_size {a.piece:g} m, {land.n_bodies} "
           f"bodies), {a.steps} steps after {a.warm}")

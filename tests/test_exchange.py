@@ -229,7 +229,8 @@ def test_migration_stress(comm):
 def test_migrate_too_far_raises(comm):
     size, rank = comm.Get_size(), comm.Get_rank()
     if size < 3:
-        pytest.skip("a non-neighbour subdomain needs at least 3 ranks")
+        pytest.skip("a non-neighbour subdomain needs at least 3 ranks (make test-mpi-more "
+                    "runs it on 3 and 4)")
     f = global_field()
     halo = halo_of(f)
     d = Decomposition.uniform(BOUNDS, (size, 1))
