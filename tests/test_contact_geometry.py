@@ -302,3 +302,56 @@ def test_a_run_with_remembered_separating_edges_is_the_run_without(monkeypatch):
     assert kept.contact_stats.n_contacts > 50
     for name in ("x", "y", "theta", "u", "v", "omega"):
         np.testing.assert_array_equal(getattr(kept.floes, name), getattr(fresh.floes, name))
+
+
+def test_clip_convex_is_edge_by_edge_sutherland_hodgman_bit_for_bit():
+    """clip_convex skips the edge lines that leave the polygon whole (a bounding-disc
+    test with a margin, or the cut's own signs) and lets its buffers take turns: its
+    overlap polygons must be those of clip_by_line applied edge by edge, to the bit,
+    for every kind of pair, near the origin and 1e6 m from it."""
+    from pdem.kernels.clip import clip_by_line, clip_convex
+
+    def reference(a, b):
+        na, nb = len(a), len(b)
+        px, py, qx, qy = (np.zeros(na + nb + 1) for _ in range(4))
+        pt, qt = np.zeros(na + nb + 1, int), np.zeros(na + nb + 1, int)
+        px[:na], py[:na], pt[:na] = a[:, 0], a[:, 1], np.arange(na)
+        m = na
+        for k in range(nb):
+            e = b[(k + 1) % nb] - b[k]
+            m = clip_by_line(px, py, pt, m, b[k, 0], b[k, 1], e[0], e[1], na + k, qx, qy, qt)
+            if m == 0:
+                break
+        return m, px[:m].copy(), py[:m].copy(), pt[:m].copy()
+
+    def tangent_cases(seed, count):
+        """A big square B with one edge line at R (1 + d) from A's vertex mean c, across
+        A's farthest vertex (at R): the disc test's edge cases."""
+        rng = np.random.default_rng(seed)
+        for k in range(count):
+            a = random_convex(rng)
+            c = a.mean(axis=0)
+            far = a[np.argmax(np.hypot(*(a - c).T))]
+            n = (far - c) / np.hypot(*(far - c))
+            d = (-1e-6, -1e-9, -1e-12, 0.0, 1e-12, 1e-9, 1e-6)[k % 7]
+            o = c + n * np.hypot(*(far - c)) * (1 + d)
+            t = np.array([-n[1], n[0]])
+            sq = np.array([o - 5 * t, o + 5 * t, o + 5 * t - 10 * n, o - 5 * t - 10 * n])
+            yield "tangent", a, sq[::-1] if Polygon(sq).exterior.is_ccw is False else sq
+
+    checked = 0
+    cases = list(pair_cases(11, 140)) + list(tangent_cases(12, 70))
+    for kind, a, b in cases:
+        for shift in (0.0, 1e6):
+            a2, b2 = a + shift, b + shift
+            na, nb = len(a2), len(b2)
+            bufs = [np.zeros(na + nb + 1) for _ in range(2)] + [np.zeros(na + nb + 1, int)]
+            bufs += [np.zeros(na + nb + 1) for _ in range(2)] + [np.zeros(na + nb + 1, int)]
+            m = clip_convex(a2[:, 0].copy(), a2[:, 1].copy(), na, b2[:, 0].copy(),
+                            b2[:, 1].copy(), nb, *bufs)
+            mr, rx, ry, rt = reference(a2, b2)
+            assert m == mr, kind
+            assert np.array_equal(bufs[0][:m], rx) and np.array_equal(bufs[1][:m], ry), kind
+            assert np.array_equal(bufs[2][:m], rt), kind
+            checked += m > 0
+    assert checked > 100  # most cases overlap

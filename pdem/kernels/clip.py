@@ -67,24 +67,104 @@ def clip_by_line(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
 
 
 @njit(cache=True)
+def _clip_into(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
+    """clip_by_line's cut of polygon p, written to q (p is left as it was); returns
+    the vertex count of q (which may be below 3), or -1 when every vertex of p is on
+    the kept side (the cut changes nothing: p is the result)."""
+    mq = 0
+    nout = 0
+    d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
+    dk = d0
+    for k in range(m):
+        k1 = k + 1 if k + 1 < m else 0
+        dk1 = d0 if k1 == 0 else ex * (py[k1] - oy) - ey * (px[k1] - ox)
+        if dk >= 0.0:
+            qx[mq] = px[k]
+            qy[mq] = py[k]
+            qt[mq] = pt[k]
+            mq += 1
+            if dk1 < 0.0:
+                t = dk / (dk - dk1)
+                if t > 0.0:
+                    qx[mq] = px[k] + t * (px[k1] - px[k])
+                    qy[mq] = py[k] + t * (py[k1] - py[k])
+                    qt[mq] = tag
+                    mq += 1
+                else:
+                    qt[mq - 1] = tag
+        else:
+            nout += 1
+            if dk1 >= 0.0:
+                t = dk / (dk - dk1)
+                if t < 1.0:
+                    qx[mq] = px[k] + t * (px[k1] - px[k])
+                    qy[mq] = py[k] + t * (py[k1] - py[k])
+                    qt[mq] = pt[k]
+                    mq += 1
+        dk = dk1
+    return -1 if nout == 0 else mq
+
+
+@njit(cache=True)
 def clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt):
     """Overlap polygon of convex CCW polygons A and B; returns its vertex count m.
 
     px, py, pt / qx, qy, qt: two work buffers of length >= na + nb + 1; the
     overlap polygon (CCW) ends in buffer p: vertex k in (px[k], py[k]) and
     pt[k] the tag of edge k -> k+1. m == 0 means no overlap of positive area.
+
+    Sutherland–Hodgman, A clipped by each edge line of B in turn, with the same
+    arithmetic as clip_by_line (so the same bits), but an edge line that leaves
+    every vertex of the polygon inside changes nothing and is skipped: decided first
+    from A's bounding disc about its vertex mean (c, R), with a margin far above
+    rounding (the polygon stays inside A's disc), else by the cut's own signs (the
+    result then stays in its buffer); the two buffers take turns instead of copying back.
     """
     m = na
+    cx = 0.0
+    cy = 0.0
     for k in range(na):
         px[k] = ax[k]
         py[k] = ay[k]
         pt[k] = k
+        cx += ax[k]
+        cy += ay[k]
+    cx /= na
+    cy /= na
+    r2 = 0.0
+    for k in range(na):
+        r2 = max(r2, (ax[k] - cx) * (ax[k] - cx) + (ay[k] - cy) * (ay[k] - cy))
+    # disc radius with slack for the rounding of the cuts and of the signs
+    rho0 = r2 ** 0.5 * (1.0 + 1e-9) + 1e-13 * (abs(cx) + abs(cy))
+    in_p = True  # the polygon is in buffer p (else in q)
     for b in range(nb):
         b1 = b + 1 if b + 1 < nb else 0
-        m = clip_by_line(px, py, pt, m, bx[b], by[b], bx[b1] - bx[b], by[b1] - by[b], na + b,
-                         qx, qy, qt)
-        if m == 0:
+        ox = bx[b]
+        oy = by[b]
+        ex = bx[b1] - ox
+        ey = by[b1] - oy
+        # signed distance of c from the edge line, times |e|
+        dc = ex * (cy - oy) - ey * (cx - ox)
+        rho = rho0 + 1e-9 * (abs(cx - ox) + abs(cy - oy))
+        if dc * dc > (ex * ex + ey * ey) * rho * rho:
+            if dc > 0.0:
+                continue  # the disc, so the polygon, is on the kept side
+            return 0  # ... on the other side: no overlap
+        if in_p:
+            mq = _clip_into(px, py, pt, m, ox, oy, ex, ey, na + b, qx, qy, qt)
+        else:
+            mq = _clip_into(qx, qy, qt, m, ox, oy, ex, ey, na + b, px, py, pt)
+        if mq == -1:
+            continue  # every vertex kept: the polygon stays where it is
+        if mq < 3:
             return 0
+        m = mq
+        in_p = not in_p
+    if not in_p:
+        for k in range(m):
+            px[k] = qx[k]
+            py[k] = qy[k]
+            pt[k] = qt[k]
     return m
 
 
