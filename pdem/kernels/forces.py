@@ -170,6 +170,8 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
     seam_x, seam_y (m; None: none): B's shift into A's frame across a periodic seam
     (pdem.periodic), the frame of the contact point.
     """
+    lh_last = -1.0
+    c_energy = 0.0
     for p in range(n):
         for c_ in range(NFCOL):
             out[p, c_] = 0.0
@@ -211,7 +213,14 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
         if law == YOUNGS:
             k_lin = _linear_stiffness(law, k_ne, modulus, _pair_length(
                 mass[a], inertia[a], mass[b] if b >= 0 else 0.0, inertia[b] if b >= 0 else 0.0))
-        c, me = _law(law, k_ne, m, ell if ell > 0.0 else h, s, k_lin)
+        if law == ENERGY:  # c = m k_ne lh^(4-3m) again only when lh changes (same bits)
+            lh = ell if ell > 0.0 else h
+            if lh != lh_last:
+                c_energy, _ = _law(law, k_ne, m, lh, s, k_lin)
+                lh_last = lh
+            c, me = c_energy, m
+        else:
+            c, me = _law(law, k_ne, m, ell if ell > 0.0 else h, s, k_lin)
         # The dashpot η dV/dt, taken implicitly in the pair's normal velocity
         # over the kick (docs/model.md §5): η_dt = η / (1 + kick η S inv_m) -> η as dt -> 0.
         eta_dt = eta / (1.0 + kick * eta * s * inv_m)
@@ -311,8 +320,7 @@ def contact_forces(geom, n, ia, ib, x, y, u, v, omega, mass, inertia, vp, dsx, d
             out[p, EV2] = 2.0 * inv_m * (c / me) * ve ** me
         if ridging and me > 1.0:
             f_cap = k_r * h * s + k_np * vrc[p] + k_np * vp[p]
-            v_y = (f_cap / (c * s)) ** (1.0 / (me - 1.0))
-            v_eval = min(v_eval, v_y)
+            v_eval = min_root(v_eval, f_cap / (c * s), me - 1.0)  # min(v_eval, V_y)
         out[p, DTC] = _critical_step(_elastic_slope(v_eval, c, me, s) * s + k_t, 0.0, inv_m)
 
 
@@ -357,6 +365,20 @@ def _approach_linear(h, s, k_lin, k_r, ridging):
 
 
 @njit(cache=True)
+def min_root(cap, q, k):
+    """min(cap, q^(1/k)) (q >= 0), the root taken as ``q ** (1/k)`` (so the same bits as
+    min(cap, q ** (1.0 / k)), and for k = 3 as min(cap, q ** (1.0 / 3.0))) but skipped for
+    k = 2 and 3 when q exceeds cap^k by far more than rounding (the root is then above
+    cap, the min is cap): a pow saved per contact or pair."""
+    if (k == 3.0 and cap < math.inf and q > cap * cap * cap * (1.0 + 1e-12)) or (
+            k == 2.0 and cap < math.inf and q > cap * cap * (1.0 + 1e-12)):
+        return cap
+    if k == 3.0:
+        return min(q ** (1.0 / 3.0), cap)
+    return min(q ** (1.0 / k), cap)
+
+
+@njit(cache=True)
 def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
     """Critical step of a contact that two bodies closing at `speed` (m/s) could form.
 
@@ -372,13 +394,10 @@ def _approach_step(h, s, inv_m, speed, kh, v_yield, m, kappa, k_s, reach_dt):
     e = 0.5 * speed * speed / inv_m
     if e <= 0.0:
         return 1e300
-    if m == 3.0:
-        v_max = (e / kh) ** (1.0 / 3.0)
-    else:
-        v_max = (e / kh) ** (1.0 / m)
-    v_max = min(v_max, v_yield)
+    cap = v_yield
     if reach_dt > 0.0:
-        v_max = min(v_max, speed * reach_dt * s)
+        cap = min(cap, speed * reach_dt * s)
+    v_max = min_root(cap, e / kh, m)
     width = v_max / s
     wk = width ** 0.5 if kappa == 1.5 else width ** (kappa - 1.0)
     k_t = k_s * (s / h) * wk
