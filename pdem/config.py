@@ -331,6 +331,63 @@ class Gridded:
     fields: tuple[str, ...] = _f((), "-", "fields to write; empty: all", choices=GRID_FIELDS)
 
 
+# ---- thermodynamics (issue 19, growth and melt; docs/thermodynamics.md)
+
+
+@dataclass(frozen=True)
+class Thermo:
+    """Growth and melt of the floes: a zero-layer thermodynamic step at its own interval."""
+
+    enabled: bool = _f(False, "-", "grow and melt the floes every thermo.interval (zero-layer "
+                       "Semtner 1976 basal balance, surface and lateral melt, removal of floes "
+                       "below the minimum size; docs/thermodynamics.md)")
+    interval: float = _pos(3600.0, "s", "simulated time between thermodynamic steps (each "
+                           "integrates one interval, the forcing held at its start)")
+    air_temperature: float = _pos(258.15, "K", "air temperature T_air where no file gives it")
+    air_temperature_file: str = _f("", "-", "netCDF file of a gridded air temperature in K "
+                                   "(e.g. ERA5 t2m), placed by [geo], sampled at the centroids "
+                                   "at each thermodynamic step; empty: air_temperature",
+                                   empty_ok=True)
+    air_temperature_variable: str = _f("", "-", "its variable; empty: standard_name "
+                                       "air_temperature or t2m, tas, T2", empty_ok=True)
+    ocean_heat_flux: float = _f(2.0, "W/m^2", "ocean heat flux F_o into the ice base where no "
+                                "file gives it (> 0 melts)")
+    ocean_heat_flux_file: str = _f("", "-", "netCDF file of a gridded ocean heat flux in W m-2 "
+                                   "(placed by [geo]); empty: ocean_heat_flux", empty_ok=True)
+    ocean_heat_flux_variable: str = _f("", "-", "its variable; empty: standard_name "
+                                       "upward_sea_ice_basal_heat_flux or a common name",
+                                       empty_ok=True)
+    k_i: float = _pos(2.03, "W/(m K)", "thermal conductivity of the ice k_i")
+    latent_heat: float = _pos(3.34e5, "J/kg", "latent heat of fusion of the ice L_f")
+    t_freeze: float = _pos(271.35, "K", "freezing temperature of sea water T_f (the ice base)")
+    t_melt: float = _pos(273.15, "K", "melting temperature of the ice surface T_m")
+    surface_exchange: float = _nonneg(0.0, "W/(m^2 K)", "surface melt gamma (T_air - T_m) / "
+                                      "(rho_i L_f) where T_air > T_m; 0: no surface melt")
+    lateral_melt: str = _f("constant", "-", "lateral melt rate: constant (lateral_melt_rate) "
+                           "or perovich (m1 dT^m2 of water_temperature_excess, Maykut and "
+                           "Perovich 1987)", choices=("constant", "perovich"))
+    lateral_melt_rate: float = _nonneg(0.0, "m/s", "constant: lateral melt rate w_lat; 0: none")
+    water_temperature_excess: float = _nonneg(0.0, "K", "perovich: dT, the water temperature "
+                                              "above freezing")
+    lateral_m1: float = _nonneg(1.6e-6, "m/(s K^m2)", "perovich: m1 of w_lat = m1 dT^m2")
+    lateral_m2: float = _nonneg(1.36, "1", "perovich: m2 of w_lat = m1 dT^m2")
+    min_area: float = _nonneg(100.0, "m^2", "a floe whose area falls below this is removed "
+                              "(and reported)")
+    min_thickness: float = _nonneg(0.05, "m", "a floe whose thickness falls below this is "
+                                   "removed (and reported)")
+
+
+def _thermo_checks(cfg, source, fail):
+    """The rules of [thermo] (docs/thermodynamics.md)."""
+    t = cfg.thermo
+    if not t.enabled:
+        return
+    if t.t_melt < t.t_freeze:
+        fail("thermo", "t_melt", f">= thermo.t_freeze = {_num(t.t_freeze)} K")
+    if t.lateral_melt == "perovich" and t.lateral_m1 > 0 and not t.water_temperature_excess > 0:
+        fail("thermo", "water_temperature_excess", '> 0 when thermo.lateral_melt = "perovich"')
+
+
 def _md(doc):
     return dict(doc=doc, units="-")
 
@@ -353,6 +410,7 @@ class Config:
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
     grid: Gridded = field(default_factory=Gridded, metadata=_md("gridded fields"))
+    thermo: Thermo = field(default_factory=Thermo, metadata=_md("growth and melt"))
 
 
 _SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}
@@ -744,6 +802,7 @@ def _cross_checks(cfg, source):
                           f'not give one for floes from a file)',
                           key="contact.design_floe_size", value=None, source=source)
     _seeding_checks(cfg, source, fail)
+    _thermo_checks(cfg, source, fail)  # [thermo]
     for sec in ("wind", "current"):
         if getattr(cfg, sec).kind == "file" and not getattr(cfg, sec).path:
             fail(sec, "path", f'non-empty when {sec}.kind = "file"')

@@ -188,4 +188,7 @@ def record(sim: DiagnosticsState) -> dict[str, float | int]:
     }
     if land:  # only in a run with land: the records of other runs keep their names
         rec["n_land_contacts"] = int(counts[5])
+    thermo = getattr(sim, "thermo", None)
+    if thermo is not None:  # thermo.enabled: the ice volume budget (pdem.thermo)
+        rec.update(thermo.record(sim))
     return rec

@@ -233,6 +233,12 @@ class Simulation:
         self.ridged_ice = RidgedIce() if thicken else None
         self.bond_stats = BondStats()
         self.bonds = self._bond_mechanics(bonds)
+        # thermo.enabled: growth and melt at its own interval (pdem.thermo)
+        self.thermo = None
+        if config.thermo.enabled:
+            from pdem.thermo import Thermodynamics
+
+            self.thermo = Thermodynamics(config)
         d = config.drag
         self.c_air = 0.5 * d.c_a * d.rho_a if d.enabled else 0.0
         self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
@@ -402,6 +408,8 @@ class Simulation:
             extra = None
             if sim.ridged_ice is not None:  # ridged ice changes thickness and footprint
                 extra = ridged_series(g)  # ice_thickness, ice_area, shift_x, shift_y
+            if sim.thermo is not None:  # so do growth and melt
+                extra = ridged_series(g)
             out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega, extra)
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:
@@ -560,6 +568,8 @@ class Simulation:
         # The kick spans the middle of the last drift to the middle of this one
         # (pdem.kernels.integrate): ½ (dt_prev + dt), exactly dt for a fixed step.
         kick = 0.5 * (self.dt_prev + dt) if self._verlet else dt
+        if self.thermo is not None:  # growth and melt when an interval has passed
+            self.thermo.step_if_due(self)
         fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
         if self.ridged_ice is not None:
             self.ridged_ice.consolidate(self, fx, fy, mz)
@@ -910,6 +920,8 @@ class Simulation:
             f = self.floes
             self.wind.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
             self.current.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
+        if self.thermo is not None:  # bad thermodynamic forcing fails here too
+            self.thermo.check(self, t_end)
         handlers = self._install_signals()
         try:
             self._fire()

@@ -38,6 +38,14 @@ UNITS = {
     "n_unstable_steps": "1",
     "ice_volume": "m3",
     "ridged_overlap_volume": "m3",
+    # thermo.enabled: the ice volume budget (pdem.thermo.Thermodynamics.record)
+    "thermo_time": "s",
+    "thermo_growth": "m3",
+    "thermo_melt": "m3",
+    "thermo_lateral_melt": "m3",
+    "thermo_removed": "m3",
+    "thermo_removed_area": "m2",
+    "thermo_n_removed": "1",
 }
 
 #: The force the floes exert on the wall of each side (N, x and y; 0 where there is

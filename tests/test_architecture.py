@@ -43,7 +43,7 @@ LAYERS = (
                "pdem.periodic", "pdem.units", "pdem.floefile", "pdem.landfile")),
     ("io", ("pdem.output",)),
     ("step", ("pdem.mechanics", "pdem.bonds", "pdem.landcontact", "pdem.ridging",
-              "pdem.diagnostics", "pdem.parallel", "pdem.parallel.*")),
+              "pdem.diagnostics", "pdem.parallel", "pdem.parallel.*", "pdem.thermo")),
     ("run", ("pdem.checkpoint", "pdem.stop", "pdem.catch_signals", "pdem.simulation")),
     ("products", ("pdem.snapshots", "pdem.plotting", "pdem.movie", "pdem.vtkhdf",
                   "pdem.gridding", "pdem.gridsource", "pdem.gridfile", "pdem.fileinfo",

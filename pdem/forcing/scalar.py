@@ -44,55 +44,62 @@ LENGTH_UNITS = {"m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1
 _AXIS_UNITS = {"km": 1e3, "m": 1.0, "meter": 1.0, "metre": 1.0, "meters": 1.0, "metres": 1.0}
 
 
-def _find(ds, path, variable: str) -> str:
+def _find(ds, path, variable: str, spec=None) -> str:
+    what, standard, common, key = spec or ("thickness", THICKNESS_STANDARD_NAME,
+                                           THICKNESS_NAMES, "ice.thickness_variable")
     names = list(ds.data_vars)
     if variable:
         if variable not in ds.data_vars:
-            raise ForcingError(f"{path}: variable {variable!r} (ice.thickness_variable) not "
+            raise ForcingError(f"{path}: variable {variable!r} ({key}) not "
                                f"found; the file has {', '.join(names) or 'no variables'}",
                                path=str(path), variable=variable)
         return variable
     for n in names:
-        if _text(ds[n].attrs.get("standard_name")) == THICKNESS_STANDARD_NAME:
+        if _text(ds[n].attrs.get("standard_name")) == standard:
             return n
-    for n in THICKNESS_NAMES:
+    for n in common:
         if n in ds.data_vars:
             return n
-    raise ForcingError(f"{path}: no thickness variable found: looked for standard_name "
-                       f"{THICKNESS_STANDARD_NAME} and the names {', '.join(THICKNESS_NAMES)}; "
+    raise ForcingError(f"{path}: no {what} variable found: looked for standard_name "
+                       f"{standard} and the names {', '.join(common)}; "
                        f"the file has {', '.join(names) or 'no variables'} (set "
-                       f"ice.thickness_variable)", path=str(path), variable=None)
+                       f"{key})", path=str(path), variable=None)
 
 
-def open_scalar(path, variable: str = "", *, start_date: str) -> FieldFiles:
+def open_scalar(path, variable: str = "", *, start_date: str, quantity=None) -> FieldFiles:
     """The thickness variable of one netCDF file (found by name or standard_name
     sea_ice_thickness when ``variable`` is empty), as a FieldFiles whose two
-    components are that variable (in m). Raises ForcingError naming the file."""
+    components are that variable (in m). Raises ForcingError naming the file.
+    quantity: another scalar (pdem.forcing.thermal.QUANTITIES): (what, standard_name,
+    common names, variable key, file key, units -> factor, units in words)."""
     import xarray as xr
 
+    what, standard, common, key, file_key, units_table, unit_words = quantity or (
+        "thickness", THICKNESS_STANDARD_NAME, THICKNESS_NAMES, "ice.thickness_variable",
+        "ice.thickness_file", LENGTH_UNITS, "a length")
     try:
         paths = expand_paths(str(path))
     except ForcingError as e:
-        raise ForcingError(f"{e.path}: no such thickness file (ice.thickness_file)",
+        raise ForcingError(f"{e.path}: no such {what} file ({file_key})",
                            path=e.path) from None
     if len(paths) != 1:
-        raise ForcingError(f"{path}: names {len(paths)} files; a thickness field is one file",
+        raise ForcingError(f"{path}: names {len(paths)} files; a {what} field is one file",
                            path=str(path))
     p = paths[0]
     try:
         ds = xr.open_dataset(p, decode_times=False, mask_and_scale=True, cache=False)
     except (OSError, ValueError) as e:
         raise ForcingError(f"{p}: cannot open as netCDF: {e}", path=str(p)) from e
-    name = _find(ds, p, variable)
+    name = _find(ds, p, variable, (what, standard, common, key))
     da = ds[name]
     if da.dtype.kind not in "iuf":
         raise ForcingError(f"{p}: variable {name!r} holds {da.dtype} values, not numbers",
                            path=str(p), variable=name)
     units = str(da.attrs.get("units", "")).strip()
-    if units not in LENGTH_UNITS:
-        raise ForcingError(f"{p}: variable {name!r} has units {units!r}, not a length pdem "
-                           f"knows ({', '.join(LENGTH_UNITS)})", path=str(p), variable=name,
-                           value=units)
+    if units not in units_table:
+        raise ForcingError(f"{p}: variable {name!r} has units {units!r}, not {unit_words} "
+                           f"pdem knows ({', '.join(units_table)})", path=str(p),
+                           variable=name, value=units)
     tdim = _dim_of(da, TIME_NAMES, "time", "T")
     lat = _dim_of(da, LAT_NAMES, "latitude", None)
     lon = _dim_of(da, LON_NAMES, "longitude", None)
@@ -142,9 +149,9 @@ def open_scalar(path, variable: str = "", *, start_date: str) -> FieldFiles:
                                variable=tdim)
         slices = [(0, k) for k in range(times.size)]
         dates = list(dd)
-    return FieldFiles(paths=[p], u_name=name, v_name=name, kind="thickness", dims=(row, col),
+    return FieldFiles(paths=[p], u_name=name, v_name=name, kind=what, dims=(row, col),
                       axis_a=axis_a, axis_b=axis_b, geographic=geographic, frame="grid",
-                      factor=LENGTH_UNITS[units], times=times, slices=slices, time_dim=tdim,
+                      factor=units_table[units], times=times, slices=slices, time_dim=tdim,
                       depth_dim=None, depth_index=0, crs_attrs=crs_attrs, datasets=[ds],
                       dates=dates)
 
