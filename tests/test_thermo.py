@@ -276,15 +276,18 @@ def test_presets_leave_thermodynamics_off():
 
 def field_cfg(path, *sets):
     return config.apply_overrides(config.preset("ridging"), [
-        "domain.n_floes=24", "domain.size=[16e3, 16e3]", "wind.speed=8.0", "time.dt=2.0",
+        "domain.n_floes=36", "domain.size=[24e3, 12e3]", "wind.speed=8.0",
         f"geo.origin_lonlat=[{ORIGIN[0]}, {ORIGIN[1]}]", "thermo.enabled=true",
-        "thermo.interval=20.0", f"thermo.air_temperature_file={str(path)!r}",
-        "thermo.ocean_heat_flux=300.0", "thermo.lateral_melt_rate=0.4",
-        "thermo.min_area=5e6", *sets])
+        "thermo.interval=2.0", f"thermo.air_temperature_file={str(path)!r}",
+        "thermo.ocean_heat_flux=300.0", "thermo.lateral_melt_rate=0.1",
+        "thermo.min_area=3.041e6", *sets])  # three at once, one after ~4 s
 
 
 def field_run(cfg, comm, steps):
     floes = cases.initial_floes(cfg)
+    rng = np.random.default_rng(7)  # the same on every rank: the floes collide at once
+    floes.u[:] = rng.normal(0.0, 0.3, floes.n)
+    floes.v[:] = rng.normal(0.0, 0.3, floes.n)
     exchange = None
     if comm.Get_size() > 1:
         from pdem.parallel.setup import decompose
@@ -309,11 +312,12 @@ def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm,
         write_t2m(path, t0=262.0)
     comm.Barrier()
     cfg = field_cfg(path)
-    steps = 150
+    steps = 100
     ref, ref_recs = field_run(cfg, MPI.COMM_SELF, steps)
     sim, recs = field_run(cfg, comm, steps)
-    assert ref_recs[-1]["thermo_n_removed"] > 0, "nothing removed: the test exercises less"
-    assert ref_recs[-1]["n_contacts"] > 0
+    # three removed at the first thermodynamic step, one more in contact later
+    assert ref_recs[-1]["thermo_n_removed"] > ref_recs[0]["thermo_n_removed"] > 0
+    assert min(r["n_contacts"] for r in ref_recs) > 0  # ghosts in contact all along
     assert recs == ref_recs
     mine = sim.floes
     idx = np.searchsorted(ref.floes.gid, mine.gid)
