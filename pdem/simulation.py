@@ -763,6 +763,15 @@ class Simulation:
         path = checkpoint_path(ck["output"], self.iteration)
         if faulty:
             path = path.with_name(path.stem + ".faulty.h5")
+        if self.thermo is not None and self.thermo.n_removed_all:  # not in a checkpoint yet
+            from pdem.checkpoint import CheckpointError
+
+            raise CheckpointError(
+                f"{path}: thermo removed {self.thermo.n_removed_all} floes below "
+                f"thermo.min_area or thermo.min_thickness, and a checkpoint of a run that "
+                f"lost floes is not supported yet (docs/thermodynamics.md, Limitations): run "
+                f"without checkpoints, or keep every floe (thermo.min_area = "
+                f"thermo.min_thickness = 0, no floe melting away)", path=path)
         write_checkpoint(self, path, keep=0 if faulty else ck["keep"], faulty=faulty,
                          output=ck["output"], run_id=ck["run_id"])
         ck["last_wall"] = wallclock.perf_counter()

@@ -91,6 +91,7 @@ class Thermodynamics:
                                                                         "ocean_heat_flux")
         self.p, self.cnt = new_partials(N_ROWS)
         self.n_removed = 0  # floes removed on this rank so far
+        self.n_removed_all = 0  # floes removed on every rank so far (the same on all)
         self.buf = Workspace()
 
     def check(self, sim: ThermoState, t_end: float) -> None:
@@ -137,6 +138,7 @@ class Thermodynamics:
             gone_all = np.concatenate(sim.comm.allgather(gone))
         else:
             gone_all = gone
+        self.n_removed_all += len(gone_all)
         if len(gone):
             sim.floes = f.take(remove == 0)
         if len(gone_all):

@@ -327,3 +327,17 @@ def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm,
                                       err_msg=name)
     total = comm.allreduce(mine.n)
     assert total == ref.floes.n
+
+
+def test_a_checkpoint_after_floes_were_removed_is_refused_naming_why(tmp_path):
+    from pdem.checkpoint import CheckpointError
+
+    cfg = thermo_cfg("thermo.air_temperature=271.35", "thermo.lateral_melt_rate=5e-3",
+                     "thermo.min_area=1e5")
+    sim = Simulation(budget_floes(), cfg)
+    sim.enable_checkpoints(tmp_path / "out.h5", signals=False)
+    sim.write_checkpoint()  # every floe still there
+    sim.run(3 * HOUR + 600.0, progress=False)
+    assert sim.floes.n == 4
+    with pytest.raises(CheckpointError, match=r"thermo removed 1 floes below thermo.min_area"):
+        sim.write_checkpoint()
