@@ -138,7 +138,7 @@ def test_lateral_melt_shrinks_a_square_by_the_offset_of_its_sides():
     assert rec["thermo_melt"] == rec["thermo_lateral_melt"]  # T_air = T_f: no basal change
 
 
-def write_t2m(path, units="K", t0=262.0):
+def write_t2m(path, units="K", t0=262.0, name="t2m", slope=3e-4):
     """A t2m field on a projected EPSG:3413 grid (a CF grid_mapping), linear in the model
     plane: t0 + 3e-4 x (K, x in m), so bilinear interpolation is exact; two times."""
     to = Transformer.from_crs(CRS.from_epsg(4326), CRS("EPSG:3413"), always_xy=True)
@@ -146,8 +146,8 @@ def write_t2m(path, units="K", t0=262.0):
     gx = x0 + np.arange(-10e3, 60e3, 5e3)
     gy = y0 + np.arange(-10e3, 60e3, 5e3)
     xx, _ = np.meshgrid(gx, gy)
-    t2m = t0 + 3e-4 * (xx - x0)
-    xr.Dataset({"t2m": (("time", "y", "x"), np.stack([t2m, t2m]),
+    t2m = t0 + slope * (xx - x0)
+    xr.Dataset({name: (("time", "y", "x"), np.stack([t2m, t2m]),
                         {"units": units, "grid_mapping": "crs"}),
                 "crs": ((), 0, CRS("EPSG:3413").to_cf())},
                coords={"time": ("time", [0.0, 240.0], {"units": "hours since 2000-01-01"}),
@@ -213,6 +213,17 @@ def test_the_air_temperature_of_the_file_sets_each_floe_s_growth(budget_run):
         h = basal_thickness(h, a, b, HOUR)
     assert f.h[0] == pytest.approx(h, rel=1e-12)
     assert f.h[0] > 0.402 and f.h[1] < 2.5 and f.h[2] < 4.0
+
+
+def test_an_ocean_heat_flux_file_melts_each_floe_at_its_own_rate(tmp_path):
+    path = write_t2m(tmp_path / "f.nc", units="W m-2", t0=10.0, name="fbot", slope=1e-3)
+    floes = floes_of([square(1e3, 1e3, 2e3), square(20e3, 1e3, 2e3)], 2.0)
+    sim = Simulation(floes, thermo_cfg("thermo.air_temperature=275.0",
+                                       f"thermo.ocean_heat_flux_file={str(path)!r}"))
+    run(sim, 6)
+    f = sim.floes  # 12 and 31 W m-2 at x = 2 and 21 km: linear melt at T_s = T_f
+    np.testing.assert_allclose(f.h, 2.0 - (10.0 + 1e-3 * f.x) * 6 * HOUR / (RHO * L_F),
+                               rtol=1e-13)
 
 
 def test_a_removed_floe_breaks_its_bonds():
