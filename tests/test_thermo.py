@@ -352,3 +352,26 @@ def test_a_checkpoint_after_floes_were_removed_is_refused_naming_why(tmp_path):
     assert sim.floes.n == 4
     with pytest.raises(CheckpointError, match=r"thermo removed 1 floes below thermo.min_area"):
         sim.write_checkpoint()
+
+
+def test_an_output_file_holds_the_budget_and_the_changing_floes(tmp_path):
+    from pdem import experiments
+    from pdem.output import open_output
+
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        "domain.n_floes=8", "domain.size=[8e3, 8e3]", "wind.speed=0.0", "time.t_end=30.0",
+        "time.diagnostics_interval=10.0", "output.snapshot_interval=10.0",
+        "thermo.enabled=true", "thermo.interval=5.0", "thermo.lateral_melt_rate=5.0",
+        "thermo.air_temperature=250.0", "thermo.min_area=5.5e6"])
+    recs = experiments.run(cfg, output=tmp_path / "run.h5")
+    assert recs[-1]["thermo_n_removed"] > 0 and recs[-1]["thermo_lateral_melt"] > 0
+    ds = open_output(tmp_path / "run.h5")
+    h = ds["ice_thickness"].values  # (time, floe)
+    assert np.all(np.isfinite(h[0])) and np.isnan(h[-1]).sum() == recs[-1]["thermo_n_removed"]
+    assert np.all(h[-1][np.isfinite(h[-1])] > h[0][np.isfinite(h[-1])])  # grown at 250 K
+    area = ds["ice_area"].values
+    assert np.all(area[-1][np.isfinite(area[-1])] < area[0][np.isfinite(area[-1])])
+    diag = xr.open_dataset(tmp_path / "run.h5", group="diagnostics")
+    assert diag["thermo_removed"].attrs["units"] == "m3"
+    np.testing.assert_array_equal(diag["thermo_growth"].values, [r["thermo_growth"]
+                                                                  for r in recs])
