@@ -299,6 +299,11 @@ def field_run(cfg, comm, steps):
     rng = np.random.default_rng(7)  # the same on every rank: the floes collide at once
     floes.u[:] = rng.normal(0.0, 0.3, floes.n)
     floes.v[:] = rng.normal(0.0, 0.3, floes.n)
+    bonds = None
+    if cfg.bond.enabled:  # frozen before the decomposition, as pdem.experiments does
+        from pdem.bonds import freeze
+
+        bonds = freeze(floes, cfg.bond.freeze_tolerance)
     exchange = None
     if comm.Get_size() > 1:
         from pdem.parallel.setup import decompose
@@ -306,7 +311,7 @@ def field_run(cfg, comm, steps):
         floes, exchange = decompose(floes, cfg, comm)
     sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
                      wind=flow_from_config(cfg.wind, cfg.domain.size), comm=comm,
-                     exchange=exchange)
+                     exchange=exchange, bonds=bonds)
     recs = []
     for k in range(steps):
         sim.step()
@@ -316,19 +321,24 @@ def field_run(cfg, comm, steps):
 
 
 @pytest.mark.mpi
-def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm,
-                                                                          mpi_tmp_path):
+@pytest.mark.parametrize("sets", [(), ("bond.enabled=true", "bond.sigma_n=1e6")],
+                         ids=["colliding", "bonded"])
+def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm, mpi_tmp_path,
+                                                                          sets):
     path = mpi_tmp_path / "t2m.nc"
     if comm.Get_rank() == 0:
         write_t2m(path, t0=262.0)
     comm.Barrier()
-    cfg = field_cfg(path)
+    cfg = field_cfg(path, *sets)
     steps = 100
     ref, ref_recs = field_run(cfg, MPI.COMM_SELF, steps)
     sim, recs = field_run(cfg, comm, steps)
-    # three removed at the first thermodynamic step, one more in contact later
+    # three removed at the first thermodynamic step, one more later
     assert ref_recs[-1]["thermo_n_removed"] > ref_recs[0]["thermo_n_removed"] > 0
-    assert min(r["n_contacts"] for r in ref_recs) > 0  # ghosts in contact all along
+    if sets:  # the removed floes' bonds broke, on whichever rank holds them
+        assert ref_recs[-1]["n_broken_bonds"] > ref_recs[0]["n_broken_bonds"] > 0
+    else:  # ghosts in contact all along
+        assert min(r["n_contacts"] for r in ref_recs) > 0
     assert recs == ref_recs
     mine = sim.floes
     idx = np.searchsorted(ref.floes.gid, mine.gid)
@@ -336,8 +346,7 @@ def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm,
     for name in ("x", "y", "u", "v", "omega", "h", "area", "mass", "inertia", "radius"):
         np.testing.assert_array_equal(getattr(mine, name), getattr(ref.floes, name)[idx],
                                       err_msg=name)
-    total = comm.allreduce(mine.n)
-    assert total == ref.floes.n
+    assert comm.allreduce(mine.n) == ref.floes.n
 
 
 def test_a_checkpoint_after_floes_were_removed_is_refused_naming_why(tmp_path):
