@@ -112,6 +112,8 @@ def pair_geometry(
     by = np.empty(nmax)
     px, py, pt, qx, qy, qt = clip_buffers(nbuf)
     ncontact = 0
+    last_i = -1  # A's vertices are loaded once for its run of pairs (pairs sorted by A)
+    na = 0
     for p in range(npairs):
         for c in range(NCOL):
             out[p, c] = 0.0
@@ -127,7 +129,9 @@ def pair_geometry(
         if seam_x is not None:
             oxb = ox - seam_x[p]
             oyb = oy - seam_y[p]
-        na = _load(offsets, verts, i, ox, oy, ax, ay)
+        if i != last_i:
+            na = _load(offsets, verts, i, ox, oy, ax, ay)
+            last_i = i
         nb = _load(offsets, verts, j, oxb, oyb, bx, by)
         skip = known is not None and known[p] != 0
         if sep_out is not None:
