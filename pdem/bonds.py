@@ -252,6 +252,36 @@ class BondTable:
         self.state[:k] = self.state[: self.n][mask]
         self.n = k
 
+    # -- refreezing (pdem.welding): bonds added during the run ------------------------
+    def insert(self, key_a: np.ndarray, key_b: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Merge new bonds (keys not in the table) into it, sorted by key; returns the
+        mask over the merged rows of those that were there before."""
+        n = self.n
+        ka = np.concatenate([self.key_a[:n], key_a])
+        kb_ = np.concatenate([self.key_b[:n], key_b])
+        st = np.concatenate([self.state[:n], rows])
+        order = np.lexsort((kb_, ka))
+        old = order < n
+        m = len(ka)
+        if m > self.key_a.shape[0]:
+            cap = max(m + m // 2, 16)
+            self.key_a = np.zeros(cap, dtype=np.int64)
+            self.key_b = np.zeros(cap, dtype=np.int64)
+            self.state = np.zeros((cap, kb.NBCOL))
+        self.key_a[:m] = ka[order]
+        self.key_b[:m] = kb_[order]
+        self.state[:m] = st[order]
+        self.n = m
+        return old
+
+
+def _widen(before: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """The mask `before` (over the rows before an insert) carried onto the merged rows
+    (`old`: which merged rows were there before)."""
+    out = np.zeros(len(old), dtype=bool)
+    out[np.flatnonzero(old)] = before
+    return out
+
 
 @dataclass
 class BondStats:
@@ -289,6 +319,9 @@ class BondMechanics:
         self._lookup_size = 1
         # domain.periodic: a bond across the seam sees B's image next to A
         self.periods = periods(config)
+        # refreezing: which rows of the table the last step's results refer to, after
+        # bonds were welded in since (None: all; add_bonds)
+        self._old_rows: np.ndarray | None = None
 
     def _gid_lookup(self, f: FloeSet) -> tuple[np.ndarray, int]:
         """A dense map gid -> index in the local floes f (-1: absent), rebuilt only
@@ -325,8 +358,9 @@ class BondMechanics:
         intact = res[:, kb.FAILED] == 0  # the rows the table kept, in its order
         mine = (owned[ia] != 0)[intact]
         r = res[intact][mine]
-        ids = t.state[: t.n, kb.BID][mine].astype(np.int64)
-        f = t.state[: t.n, kb.STRENGTH][mine]
+        rows = t.state[: t.n] if self._old_rows is None else t.state[: t.n][self._old_rows]
+        ids = rows[:, kb.BID][mine].astype(np.int64)
+        f = rows[:, kb.STRENGTH][mine]
         tension = np.maximum(r[:, kb.SIG_N], 0.0) * self.scale
         shear = r[:, kb.SIG_S] * self.scale
         ratio = self.cohesion / self.sigma_n  # C = ratio σ̄_n
@@ -358,7 +392,15 @@ class BondMechanics:
             return (-1, -1, np.inf)
         k = int(np.argmin(dtc))
         t = self.table
+        if self._old_rows is not None:  # bonds welded since: the row k of the step's
+            k = int(np.flatnonzero(self._old_rows)[k])
         return (int(t.key_a[k]), int(t.key_b[k]), float(dtc[k]))
+
+    def add_bonds(self, key_a: np.ndarray, key_b: np.ndarray, rows: np.ndarray) -> None:
+        """Refreezing (pdem.welding): merge bonds formed after this step's forces into
+        the table; the step's results (needed_strength, stiffest) keep to the old rows."""
+        old = self.table.insert(key_a, key_b, rows)
+        self._old_rows = old if self._old_rows is None else _widen(self._old_rows, old)
 
     def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
         """Sorted keys of the intact bonds (pairs that feel no contact force)."""
@@ -373,6 +415,7 @@ class BondMechanics:
         owned: int8 per floe (None: all); dt (s): the step (the dashpot's decay)."""
         f = floes
         t = self.table
+        self._old_rows = None
         ia = self._get("ia", t.n, np.int64)
         ib = self._get("ib", t.n, np.int64)
         lookup, size = self._gid_lookup(f)

@@ -233,6 +233,13 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
                                                       "y": net.vertex_xy[:, 1].copy()})
             ids, times = failed_bonds(sim)
             out.write_table("failed_bond", sim.time, {"bond": ids, "time_broken": times})
+        weld = getattr(sim, "welding", None)
+        if weld is not None:  # refreezing: the contacts' freezing clocks, the welded bonds
+            c = weld.clock
+            ka, kb_, st = _gather_table(comm, c.key_a[: c.n].copy(), c.key_b[: c.n].copy(),
+                                        c.state[: c.n].copy())
+            out.write_table("weld_clock", sim.time, _table_columns(ka, kb_, st, ("clock",)))
+            out.write_table("welded_bond", sim.time, weld.table())
     rank0 = comm is None or comm.Get_rank() == 0
     if rank0 and output is not None:
         if keep > 0:

@@ -331,6 +331,37 @@ class Gridded:
     fields: tuple[str, ...] = _f((), "-", "fields to write; empty: all", choices=GRID_FIELDS)
 
 
+# ---------------------------------------------------------------- refreezing (welding)
+@dataclass(frozen=True)
+class Weld:
+    """Refreezing: floes in contact long enough under freezing air bond (docs/refreezing.md)."""
+
+    enabled: bool = _f(False, "-", "floes that stay in contact for weld.freezing_time_s of "
+                       "freezing bond along their overlap chord (false: the paper)")
+    freezing_time_s: float = _pos(3600.0, "s", "time in contact that freezes a pair together "
+                                  "(at weld.reference_cooling_k below the freezing point "
+                                  "when weld.air_temperature is set)")
+    air_temperature: str = _f("none", "-", "freezing conditions: none (always freezing, the "
+                              "freezing time alone), constant (weld.air_temperature_c)",
+                              choices=("none", "constant"))
+    air_temperature_c: float = _f(-10.0, "degC", "air temperature of weld.air_temperature = "
+                                  "constant", -100.0, 50.0)
+    freezing_point_c: float = _f(-1.8, "degC", "freezing point of sea water", -10.0, 0.0)
+    reference_cooling_k: float = _pos(10.0, "K", "cooling below the freezing point at which "
+                                      "weld.freezing_time_s and weld.strength_time_s apply "
+                                      "(the freezing clock runs at (T_f - T_air) / this)")
+    strength_initial: float = _f(0.1, "1", "strength of a new bond as a fraction of "
+                                 "bond.sigma_n (and C)", 0.0, 1.0, lo_open=True)
+    strength_time_s: float = _nonneg(86400.0, "s", "time frozen over which a new bond "
+                                     "reaches full strength (0: at once)")
+    strength_law: str = _f("linear", "-", "growth of the strength with the time frozen: "
+                           "linear (full at strength_time_s) or exponential (e-folding time "
+                           "strength_time_s)", choices=("linear", "exponential"))
+
+
+# ---------------------------------------------------------------- end refreezing (welding)
+
+
 def _md(doc):
     return dict(doc=doc, units="-")
 
@@ -353,6 +384,7 @@ class Config:
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
     grid: Gridded = field(default_factory=Gridded, metadata=_md("gridded fields"))
+    weld: Weld = field(default_factory=Weld, metadata=_md("refreezing (welding) of floes"))
 
 
 _SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}
@@ -758,6 +790,21 @@ def _cross_checks(cfg, source):
     if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
         fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
              'and a floe is not cut against land)')
+    _weld_checks(cfg, fail)
+
+
+def _weld_checks(cfg, fail):
+    """The rules of [weld] (docs/refreezing.md)."""
+    w = cfg.weld
+    if not w.enabled:
+        return
+    if w.air_temperature == "constant" and not w.air_temperature_c < w.freezing_point_c:
+        fail("weld", "air_temperature_c", f"< weld.freezing_point_c = "
+             f"{_num(w.freezing_point_c)} degC (air above freezing refreezes nothing: "
+             f"turn weld.enabled off)")
+    if cfg.contact.ridged_ice == "thickness" and cfg.contact.ridging:
+        fail("weld", "enabled", 'false with contact.ridged_ice = "thickness" (a welded '
+             'face is anchored where ridging would move ice)')
 
 def _seeding_checks(cfg, source, fail):
     """The rules of the seeded fields and thickness laws (docs/seeding.md)."""

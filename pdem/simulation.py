@@ -233,6 +233,7 @@ class Simulation:
         self.ridged_ice = RidgedIce() if thicken else None
         self.bond_stats = BondStats()
         self.bonds = self._bond_mechanics(bonds)
+        self.welding = self._welding()  # weld.enabled: refreezing (pdem.welding)
         d = config.drag
         self.c_air = 0.5 * d.c_a * d.rho_a if d.enabled else 0.0
         self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
@@ -296,8 +297,12 @@ class Simulation:
         return int(self._unstable[1])
 
     def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
-        if not self.config.bond.enabled:
+        if not self.config.bond.enabled and not self.config.weld.enabled:
             return None
+        if network is None and not self.config.bond.enabled:  # refreezing alone
+            from pdem.welding import empty_network
+
+            network = empty_network()
         if network is None:
             if self.exchange is not None:
                 raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
@@ -308,6 +313,14 @@ class Simulation:
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
+
+    def _welding(self):
+        """weld.enabled: the refreezing of this rank's contacts (pdem.welding.Welding)."""
+        if not self.config.weld.enabled:
+            return None
+        from pdem.welding import Welding
+
+        return Welding(self.config, self.bonds.network.n, self.comm)
 
     def config_text(self) -> str:
         """The run's configuration as TOML (pdem.config.dump)."""
@@ -373,6 +386,8 @@ class Simulation:
             rank0 = self.comm is None or self.comm.Get_rank() == 0
             self.bonds.failed_ids = [int(i) for i in fb["bond"]] if rank0 else []
             self.bonds.failed_times = [float(x) for x in fb["time_broken"]] if rank0 else []
+        if self.welding is not None and "weld_clock" in ckpt.tables:  # refreezing
+            self.welding.restore(ckpt.tables["weld_clock"], ckpt.tables["welded_bond"], own)
 
     def add_callback(self, fn: Callable[[Simulation], None], schedule, *,
                      at_end: bool = True) -> None:
@@ -408,6 +423,10 @@ class Simulation:
                 ids, times = failed_bonds(sim)
                 out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
                                 {"time_broken": "s"})
+            if sim.welding is not None:  # refreezing: every bond welded so far
+                out.write_table("welded_bond", sim.time, sim.welding.table(),
+                                {"time_welded": "s", "x0": "m", "y0": "m", "x1": "m",
+                                 "y1": "m"})
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()
@@ -561,6 +580,9 @@ class Simulation:
         # (pdem.kernels.integrate): ½ (dt_prev + dt), exactly dt for a fixed step.
         kick = 0.5 * (self.dt_prev + dt) if self._verlet else dt
         fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
+        if self.welding is not None:  # refreezing: long contacts become bonds
+            self.welding.step(self.time, dt, self._local, self._owned, self.mechanics,
+                              self.bonds)
         if self.ridged_ice is not None:
             self.ridged_ice.consolidate(self, fx, fy, mz)
         f = self.floes
@@ -595,6 +617,8 @@ class Simulation:
                 tables.append((self.bonds.table, False))
             if m.land is not None:
                 tables.append((m.land.pairs, True))
+            if self.welding is not None:
+                tables.append((self.welding.clock, False))
             self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
