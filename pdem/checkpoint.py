@@ -333,7 +333,8 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
 
             land = read_land(h["land"])
         for name in ("contact", "wall_contact", "land_contact", "bond_state", "bond_network",
-                     "bond_vertex", "failed_bond"):
+                     "bond_vertex", "failed_bond",
+                     "weld_clock", "welded_bond"):  # refreezing (pdem.welding)
             if name in h:
                 tables[name] = {k: h[name][k][...] for k in h[name] if k not in
                                 ("time", "row_size", "row")}  # row: the netCDF dimension

@@ -267,3 +267,32 @@ def test_welding_is_the_same_bits_on_one_and_two_ranks(comm):
         across = [(a, b) for a, b in zip(rec["gid_a"], rec["gid_b"], strict=True)
                   if not any(a in o and b in o for o in owners)]
         assert across, "no welded bond straddles the ranks: the test exercises nothing"
+
+
+def test_a_restart_continues_the_clocks_and_the_welded_bonds_bit_for_bit(tmp_path):
+    from pdem.checkpoint import _checkpoints, read_checkpoint
+    from pdem.experiments import run
+
+    def cfg(*sets):
+        return config.apply_overrides(field_config(), [
+            "output.snapshot_interval=10", "time.diagnostics_interval=5", *sets])
+
+    ref = tmp_path / "ref.h5"
+    records = run(cfg("time.t_end=40"), output=ref)
+    out = tmp_path / "run.h5"
+    run(cfg("time.t_end=30", "output.checkpoint_interval=20"), output=out)
+    first = _checkpoints(out)[0]
+    ck = read_checkpoint(first)
+    assert len(ck.tables["welded_bond"]["bond"]) > 0  # welded before the checkpoint
+    assert np.any(ck.tables["weld_clock"]["clock"] > 0)  # and clocks running
+    continued = run(cfg("time.t_end=40"), output=out, restart=first)
+    assert continued[-1] == records[-1]
+    import pdem
+
+    for name in ("welded_bond", "broken_bond"):
+        ta, tb = pdem.open_table(ref, name), pdem.open_table(out, name)
+        for k in ta.variables:
+            np.testing.assert_array_equal(ta[k].values, tb[k].values, err_msg=f"{name}/{k}")
+    da, db = pdem.open_output(ref), pdem.open_output(out)
+    for k in ("x", "y", "theta", "u", "v", "omega"):
+        np.testing.assert_array_equal(da[k].values, db[k].values)
