@@ -13,6 +13,8 @@ the full floe state, plus the pair state as gathered tables:
 - ``/bond_state``: every intact bond's row (corners in both body frames,
   intact ends, strength); ``/bond_network``: the frozen network as built (for
   lead statistics); ``/failed_bond``: failed bond ids and failure times;
+- with refreezing (pdem.welding): ``/weld_clock`` the contacts' freezing clocks and
+  ``/welded_bond`` the welds (the network then holds the welded bonds too);
 - root attributes: ``checkpoint_format``, the model time, the step count, the
   next step dt, the callbacks' next due times (JSON), the config (TOML), and
   ``faulty`` (a checkpoint written when a numerical fault stopped the run).

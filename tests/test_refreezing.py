@@ -296,3 +296,37 @@ def test_a_restart_continues_the_clocks_and_the_welded_bonds_bit_for_bit(tmp_pat
     da, db = pdem.open_output(ref), pdem.open_output(out)
     for k in ("x", "y", "theta", "u", "v", "omega"):
         np.testing.assert_array_equal(da[k].values, db[k].values)
+
+
+def test_a_pair_welds_across_a_periodic_seam_as_in_the_basin():
+    """The same closing pair in the middle of an x-periodic basin and across its seam:
+    the same weld (time, body-frame row to round-off) and the same motion after it."""
+    length = 5000.0
+
+    def closing(xa, xb):
+        def sq(x0):
+            return np.array([[x0, 1000.0], [x0 + SIDE, 1000.0], [x0 + SIDE, 1000.0 + SIDE],
+                             [x0, 1000.0 + SIDE]])
+
+        f = FloeSet.from_field(field_from_polygons([sq(xa), sq(xb)], thickness=1.0),
+                               density=920.0)
+        f.u[:] = [0.002, -0.002]
+        cfg = config.apply_overrides(config.Config(), [
+            f"domain.size=[{length}, {length}]", "domain.walls=[]", "domain.periodic=['x']",
+            "drag.enabled=false", f"time.dt={DT}", "weld.enabled=true",
+            "weld.freezing_time_s=0.1", "weld.strength_time_s=0"])
+        sim = Simulation(f, cfg)
+        for _ in range(200):
+            sim.step()
+        return sim
+
+    inside = closing(1000.0, 1000.0 + SIDE + 0.01)
+    seam = closing(length - SIDE, 0.01)  # B's left face 0.01 m past A's across x = L
+    ra, rb = inside.welding.table(), seam.welding.table()
+    assert len(ra["bond"]) == len(rb["bond"]) == 1
+    assert ra["time_welded"][0] == rb["time_welded"][0]
+    assert rb["x0"][0] == pytest.approx(ra["x0"][0] + length - 1000.0 - SIDE, abs=1e-9)
+    np.testing.assert_allclose(seam.bonds.table.state[0], inside.bonds.table.state[0],
+                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(seam.floes.u, inside.floes.u, rtol=1e-6)  # a stiff bond
+    assert inside.floes.u[0] < 0 < inside.floes.u[1]  # held by the bond, not closing
