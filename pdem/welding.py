@@ -97,6 +97,8 @@ class Welding:
             due_m = due_m[owned[mech.ia[due_m]] != 0]
             m = len(due_m)
             due[:m] = due_m
+        if m == 0 and self.comm is None:
+            return 0
         rows = np.zeros((m, kb.NBCOL))
         ends = np.zeros((m, 4))
         if m:
