@@ -76,6 +76,14 @@ class Welding:
         #: every bond welded so far (the same on every rank): WELD_COLUMNS
         self.record: dict[str, list] = {c: [] for c in WELD_COLUMNS}
         self._buf = Workspace()
+        #: the air temperature (K) where a field gives it: any object with sample(x, y,
+        #: t, out) (out[:] = T_air at the points (x, y), m, at time t, s; the same value
+        #: for the same point on every rank, as pdem.forcing's gridded fields are); None:
+        #: weld.air_temperature's constant rate. With it the clocks and the strengths
+        #: run at r = max(0, T_f − T_air)/ΔT_ref, T_air the mean of the pair's centroids.
+        self.air = None
+        self.t_freeze_k = float(w.freezing_point_c) + 273.15
+        self.cooling = float(w.reference_cooling_k)
 
     def step(self, time: float, dt: float, local: FloeSet, owned: np.ndarray | None,
              mech: ContactMechanics, bonds: BondMechanics) -> int:
@@ -86,12 +94,28 @@ class Welding:
         of bonds welded (all ranks)."""
         inc = self.rate * dt
         t = bonds.table
-        if t.n and inc > 0.0:
-            kw.grow_strength(t.state, t.n, self.first_id, inc, self.tau, self.s0, self.law)
         pairs, n = mech.pairs, mech.n
         self.clock.update(pairs.key_a, pairs.key_b, n)
         due = self._buf.get("due", n, np.int64)
-        m = kw.tick(self.clock.state[:, 0], n, inc, self.freezing_time, due) if inc > 0 else 0
+        if self.air is not None:  # a rate per pair and per bond from the air's field
+            nf = local.n
+            temp = self._buf.get("temp", nf)
+            self.air.sample(local.x[:nf], local.y[:nf], time, temp[:nf])
+            if t.n:
+                lookup, size = bonds._gid_lookup(local)
+                incs = self._buf.get("incs", t.n)
+                kw.bond_increments(t.key_a, t.key_b, t.n, lookup, size, temp, self.t_freeze_k,
+                                   self.cooling, dt, incs)
+                kw.grow_strength(t.state, t.n, self.first_id, 0.0, self.tau, self.s0,
+                                 self.law, incs)
+            m = kw.tick_field(self.clock.state[:, 0], n, mech.ia, mech.ib, temp,
+                              self.t_freeze_k, self.cooling, dt, self.freezing_time, due)
+        else:
+            if t.n and inc > 0.0:
+                kw.grow_strength(t.state, t.n, self.first_id, inc, self.tau, self.s0,
+                                 self.law)
+            m = kw.tick(self.clock.state[:, 0], n, inc, self.freezing_time, due) \
+                if inc > 0 else 0
         if m and owned is not None:  # the rank owning floe A builds the bond
             due_m = due[:m]
             due_m = due_m[owned[mech.ia[due_m]] != 0]

@@ -176,6 +176,31 @@ def test_colder_air_freezes_sooner():
     assert (k_w - k_c + 1) * DT == pytest.approx(T_F / 2, abs=1.01 * DT)
 
 
+def test_an_air_temperature_field_sets_the_rate_of_the_clock_and_of_the_strength():
+    """A field at T_f − 20 K (twice ΔT_ref below freezing) freezes in half the time and
+    strengthens twice as fast; one above freezing never welds."""
+    cfg = pair_config()
+    cold, warm = (pair_sim(cfg) for _ in range(2))
+    cold.welding.air = UniformAir(273.15 - 1.8 - 20.0)
+    warm.welding.air = UniformAir(273.15 - 1.8 + 5.0)
+    k_c = k_w = None
+    strength = []
+    for k in range(round((T_F / 2 + TAU / 2 + 1.0) / DT)):
+        cold.step()
+        warm.step()
+        if k_c is None and cold.mechanics.n:
+            k_c = k
+        if cold.bonds.table.n:
+            k_w = k if k_w is None else k_w
+            strength.append(float(cold.bonds.table.state[0, kb.STRENGTH]))
+    assert (k_w - k_c + 1) * DT == pytest.approx(T_F / 2, abs=1.01 * DT)
+    for j, s in enumerate(strength):  # twice the rate: full after TAU / 2
+        assert s == pytest.approx(min(1.0, S0 + (1.0 - S0) * 2.0 * j * DT / TAU), rel=1e-12)
+    assert strength[-1] == 1.0
+    assert warm.bonds.table.n == 0 and warm.bonds.network.n == 0 and warm.mechanics.n == 1
+    assert warm.welding.clock.state[0, 0] == 0.0
+
+
 def test_nothing_refreezes_with_welding_off(welded):
     _, log_on = welded
     k_w = next(k for k, row in enumerate(log_on) if row[2])
@@ -211,7 +236,23 @@ def field_config():
         "weld.air_temperature=constant", "weld.air_temperature_c=-15.0"])
 
 
-def field_run(steps, comm):
+class WavyAir:
+    """An air temperature field (K): T_f − 10 K (1 + ½ sin(2π x / 10 km)), below freezing
+    everywhere and different under every pair (a gridded t2m's part in the clocks)."""
+
+    def sample(self, x, y, t, out):
+        out[:] = 273.15 - 1.8 - 10.0 * (1.0 + 0.5 * np.sin(2 * np.pi * x / 10e3))
+
+
+class UniformAir:
+    def __init__(self, kelvin):
+        self.kelvin = kelvin
+
+    def sample(self, x, y, t, out):
+        out[:] = self.kelvin
+
+
+def field_run(steps, comm, air=None):
     cfg = field_config()
     floes = cases.initial_floes(cfg)
     exchange = None
@@ -222,6 +263,7 @@ def field_run(steps, comm):
     sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg),
                      wind=flow_from_config(cfg.wind, cfg.domain.size), comm=comm,
                      exchange=exchange)
+    sim.welding.air = air
     for _ in range(steps):
         sim.step()
     return sim
@@ -245,10 +287,11 @@ def gathered_bonds(sim, comm):
 
 
 @pytest.mark.mpi
-def test_welding_is_the_same_bits_on_one_and_two_ranks(comm):
+@pytest.mark.parametrize("air", [None, WavyAir()], ids=["constant", "field"])
+def test_welding_is_the_same_bits_on_one_and_two_ranks(comm, air):
     steps = 600
-    ref = field_run(steps, MPI.COMM_SELF)
-    sim = field_run(steps, comm)
+    ref = field_run(steps, MPI.COMM_SELF, air)
+    sim = field_run(steps, comm, air)
     rec = ref.welding.table()
     assert len(rec["bond"]) >= 3, "nothing welded: the test exercises nothing"
     assert ref.diagnostics() == sim.diagnostics()

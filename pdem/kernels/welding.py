@@ -35,6 +35,35 @@ def tick(clock, n, inc, threshold, due):
 
 
 @njit(cache=True)
+def tick_field(clock, n, ia, ib, temp, t_freeze, cooling, dt, threshold, due):
+    """tick with a rate per contact from the air temperature temp (K) at the local
+    floes' centroids: clock[k] += dt max(0, t_freeze − ½(temp[ia[k]] + temp[ib[k]])) /
+    cooling (t_freeze in K, cooling ΔT_ref in K); due[:m] as tick. Returns m."""
+    m = 0
+    for k in range(n):
+        t_air = 0.5 * (temp[ia[k]] + temp[ib[k]])
+        clock[k] += dt * max(0.0, t_freeze - t_air) / cooling
+        if clock[k] >= threshold:
+            due[m] = k
+            m += 1
+    return m
+
+
+@njit(cache=True)
+def bond_increments(key_a, key_b, n, lookup, size, temp, t_freeze, cooling, dt, inc):
+    """inc[p] (s): the freezing time of bond p (keys key_a, key_b) over the step dt at the
+    mean air temperature temp (K) of its floes' centroids (lookup: the dense gid ->
+    local index map of the view, pdem.bonds); 0 for a bond whose floes are not local."""
+    for p in range(n):
+        a = lookup[key_a[p]] if 0 <= key_a[p] < size else -1
+        b = lookup[key_b[p]] if 0 <= key_b[p] < size else -1
+        if a < 0 or b < 0:
+            inc[p] = 0.0
+            continue
+        inc[p] = dt * max(0.0, t_freeze - 0.5 * (temp[a] + temp[b])) / cooling
+
+
+@njit(cache=True)
 def reset_clocks(key_a, key_b, n, clock, da, db, m):
     """clock[k] = 0 for the rows k < n of the sorted keys (key_a, key_b) that are among
     the m sorted keys (da, db) (a merge join)."""
@@ -118,13 +147,18 @@ def weld_rows(geom, rows_idx, m, ia, ib, x, y, theta, shift_x, shift_y, h, seam_
 
 
 @njit(cache=True)
-def grow_strength(st, n, first_id, inc, tau, s0, law):
+def grow_strength(st, n, first_id, inc, tau, s0, law, incs=None):
     """The welded bonds (bond id >= first_id) among the n rows st[:n] strengthen by
-    inc (s) of freezing: linear, s += (1 − s0) inc / tau up to 1; exponential,
-    1 − s decays by exp(−inc / tau); tau = 0: full strength (1) at once."""
+    inc (s) of freezing (or incs[p] per row, when given): linear, s += (1 − s0) inc /
+    tau up to 1; exponential, 1 − s decays by exp(−inc / tau); tau = 0: full strength
+    (1) at once."""
     for p in range(n):
         if st[p, kb.BID] < first_id:
             continue
+        if incs is not None:
+            inc = incs[p]
+            if inc <= 0.0:
+                continue
         s = st[p, kb.STRENGTH]
         if tau <= 0.0:
             s = 1.0
