@@ -421,12 +421,17 @@ class Simulation:
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:
                 ids, times = failed_bonds(sim)
+                welded = None
+                if sim.welding is not None:  # /broken_bond: the bonds of /bond (frozen)
+                    frozen = ids < sim.welding.first_id
+                    welded = (ids[~frozen], times[~frozen])
+                    ids, times = ids[frozen], times[frozen]
                 out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
                                 {"time_broken": "s"})
-            if sim.welding is not None:  # refreezing: every bond welded so far
-                out.write_table("welded_bond", sim.time, sim.welding.table(),
-                                {"time_welded": "s", "x0": "m", "y0": "m", "x1": "m",
-                                 "y1": "m"})
+                if welded is not None:  # refreezing: every bond welded so far, when broken
+                    out.write_table("welded_bond", sim.time, sim.welding.table(*welded),
+                                    {"time_welded": "s", "time_broken": "s", "x0": "m",
+                                     "y0": "m", "x1": "m", "y1": "m"})
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()

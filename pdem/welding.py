@@ -187,10 +187,19 @@ class Welding:
         if len(welded["bond"]):  # the network read back holds the welded bonds too
             self.first_id = int(np.min(welded["bond"]))
 
-    def table(self) -> dict[str, np.ndarray]:
-        """The welded bonds so far (WELD_COLUMNS; ids, gids int64, the rest float64)."""
+    def table(self, failed_ids: np.ndarray | None = None,
+              failed_times: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The welded bonds so far (WELD_COLUMNS; ids, gids int64, the rest float64), and
+        with the failed bonds' ids and times (s; pdem.diagnostics.failed_bonds) a column
+        time_broken (s; NaN: intact)."""
         out = {}
         for c in WELD_COLUMNS:
             dtype = np.int64 if c in ("bond", "gid_a", "gid_b") else np.float64
             out[c] = np.asarray(self.record[c], dtype=dtype)
+        if failed_ids is not None:
+            broken = np.full(len(out["bond"]), np.nan)
+            at = np.asarray(failed_ids, dtype=np.int64) - self.first_id
+            ok = (at >= 0) & (at < len(broken))
+            broken[at[ok]] = np.asarray(failed_times)[ok]
+            out["time_broken"] = broken
         return out

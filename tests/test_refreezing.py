@@ -373,3 +373,26 @@ def test_a_pair_welds_across_a_periodic_seam_as_in_the_basin():
                                rtol=0, atol=1e-9)
     np.testing.assert_allclose(seam.floes.u, inside.floes.u, rtol=1e-6)  # a stiff bond
     assert inside.floes.u[0] < 0 < inside.floes.u[1]  # held by the bond, not closing
+
+
+def test_the_output_records_the_welds_and_their_failures(tmp_path):
+    """Weak welds in a field under wind: /welded_bond holds every weld with its face and
+    when it broke; /broken_bond keeps to the bonds of /bond, so its readers still work."""
+    import pdem
+    from pdem.experiments import run
+    from pdem.plotting import cover_segments
+
+    cfg = config.apply_overrides(field_config(), [
+        "output.snapshot_interval=10", "time.diagnostics_interval=5", "time.t_end=40",
+        "bond.sigma_n=200.0", "weld.strength_initial=0.01", "weld.freezing_time_s=5.0"])
+    out = tmp_path / "weld.h5"
+    records = run(cfg, output=out)
+    w = pdem.table_at(pdem.open_table(out, "welded_bond"), -1)
+    broken = np.isfinite(w["time_broken"].values)
+    assert w.sizes["row"] > 0 and broken.any(), "no weld broke: the test exercises nothing"
+    assert records[-1]["n_broken_bonds"] == int(broken.sum())
+    np.testing.assert_array_equal(w["bond"].values, np.arange(w.sizes["row"]))  # ids 0, 1, ..
+    assert np.all(w["time_broken"].values[broken] >= w["time_welded"].values[broken])
+    assert np.all(w["gid_a"].values < w["gid_b"].values)
+    assert pdem.table_at(pdem.open_table(out, "broken_bond"), -1).sizes["row"] == 0
+    assert len(cover_segments(out)["leads"]) == 0  # /bond is empty: no frozen cover
