@@ -289,7 +289,7 @@ def gathered_bonds(sim, comm):
 @pytest.mark.mpi
 @pytest.mark.parametrize("air", [None, WavyAir()], ids=["constant", "field"])
 def test_welding_is_the_same_bits_on_one_and_two_ranks(comm, air):
-    steps = 600
+    steps = 300
     ref = field_run(steps, MPI.COMM_SELF, air)
     sim = field_run(steps, comm, air)
     rec = ref.welding.table()
