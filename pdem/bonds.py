@@ -392,7 +392,7 @@ class BondMechanics:
             return (-1, -1, np.inf)
         k = int(np.argmin(dtc))
         t = self.table
-        if self._old_rows is not None:  # bonds welded since: the row k of the step's
+        if self._old_rows is not None:  # bonds welded since: where the step's row k is
             k = int(np.flatnonzero(self._old_rows)[k])
         return (int(t.key_a[k]), int(t.key_b[k]), float(dtc[k]))
 
