@@ -390,11 +390,11 @@ class BondMechanics:
         dtc = res[intact, kb.BDTC]
         if not len(dtc):
             return (-1, -1, np.inf)
-        k = int(np.argmin(dtc))
+        k = j = int(np.argmin(dtc))
         t = self.table
-        if self._old_rows is not None:  # bonds welded since: where the step's row k is
-            k = int(np.flatnonzero(self._old_rows)[k])
-        return (int(t.key_a[k]), int(t.key_b[k]), float(dtc[k]))
+        if self._old_rows is not None:  # bonds welded since: where the step's row j is
+            k = int(np.flatnonzero(self._old_rows)[j])
+        return (int(t.key_a[k]), int(t.key_b[k]), float(dtc[j]))
 
     def add_bonds(self, key_a: np.ndarray, key_b: np.ndarray, rows: np.ndarray) -> None:
         """Refreezing (pdem.welding): merge bonds formed after this step's forces into

@@ -396,3 +396,25 @@ def test_the_output_records_the_welds_and_their_failures(tmp_path):
     assert np.all(w["gid_a"].values < w["gid_b"].values)
     assert pdem.table_at(pdem.open_table(out, "broken_bond"), -1).sizes["row"] == 0
     assert len(cover_segments(out)["leads"]) == 0  # /bond is empty: no frozen cover
+
+
+def test_a_step_that_welds_keeps_its_bond_results_on_the_bonds_it_computed():
+    """needed_strength and stiffest after a step that welded refer to the bonds that
+    step's forces computed, not to the rows welded in after them."""
+    cfg = field_config()
+    sim = Simulation(cases.initial_floes(cfg), cfg, walls=cases.basin_walls(cfg),
+                     wind=flow_from_config(cfg.wind, cfg.domain.size))
+    checked = 0
+    while checked < 3 and sim.iteration < 400:
+        before = set(sim.bonds.table.state[: sim.bonds.table.n, kb.BID].astype(int).tolist())
+        sim.step()
+        t = sim.bonds.table
+        now = t.state[: t.n, kb.BID].astype(int)
+        if before and len(now) > len(before):  # welded this step, with bonds before
+            ids, need = sim.bonds.needed_strength()
+            assert set(ids.tolist()) == before and np.all(need >= 0)
+            a, b, _ = sim.bonds.stiffest()
+            k = np.flatnonzero((t.key_a[: t.n] == a) & (t.key_b[: t.n] == b))
+            assert len(k) == 1 and int(now[k[0]]) in before
+            checked += 1
+    assert checked == 3
