@@ -13,6 +13,8 @@ the full floe state, plus the pair state as gathered tables:
 - ``/bond_state``: every intact bond's row (corners in both body frames,
   intact ends, strength); ``/bond_network``: the frozen network as built (for
   lead statistics); ``/failed_bond``: failed bond ids and failure times;
+- with refreezing (pdem.welding): ``/weld_clock`` the contacts' freezing clocks and
+  ``/welded_bond`` the welds (the network then holds the welded bonds too);
 - root attributes: ``checkpoint_format``, the model time, the step count, the
   next step dt, the callbacks' next due times (JSON), the config (TOML), and
   ``faulty`` (a checkpoint written when a numerical fault stopped the run).
@@ -233,6 +235,13 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
                                                       "y": net.vertex_xy[:, 1].copy()})
             ids, times = failed_bonds(sim)
             out.write_table("failed_bond", sim.time, {"bond": ids, "time_broken": times})
+        weld = getattr(sim, "welding", None)
+        if weld is not None:  # refreezing: the contacts' freezing clocks, the welded bonds
+            c = weld.clock
+            ka, kb_, st = _gather_table(comm, c.key_a[: c.n].copy(), c.key_b[: c.n].copy(),
+                                        c.state[: c.n].copy())
+            out.write_table("weld_clock", sim.time, _table_columns(ka, kb_, st, ("clock",)))
+            out.write_table("welded_bond", sim.time, weld.table())
     rank0 = comm is None or comm.Get_rank() == 0
     if rank0 and output is not None:
         if keep > 0:
@@ -326,7 +335,8 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
 
             land = read_land(h["land"])
         for name in ("contact", "wall_contact", "land_contact", "bond_state", "bond_network",
-                     "bond_vertex", "failed_bond"):
+                     "bond_vertex", "failed_bond",
+                     "weld_clock", "welded_bond"):  # refreezing (pdem.welding)
             if name in h:
                 tables[name] = {k: h[name][k][...] for k in h[name] if k not in
                                 ("time", "row_size", "row")}  # row: the netCDF dimension

@@ -239,6 +239,7 @@ class Simulation:
             from pdem.thermo import Thermodynamics
 
             self.thermo = Thermodynamics(config)
+        self.welding = self._welding()  # weld.enabled: refreezing (pdem.welding)
         d = config.drag
         self.c_air = 0.5 * d.c_a * d.rho_a if d.enabled else 0.0
         self.c_water = 0.5 * d.c_w * d.rho_w if d.enabled else 0.0
@@ -302,8 +303,12 @@ class Simulation:
         return int(self._unstable[1])
 
     def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
-        if not self.config.bond.enabled:
+        if not self.config.bond.enabled and not self.config.weld.enabled:
             return None
+        if network is None and not self.config.bond.enabled:  # refreezing alone
+            from pdem.welding import empty_network
+
+            network = empty_network()
         if network is None:
             if self.exchange is not None:
                 raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
@@ -314,6 +319,14 @@ class Simulation:
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
+
+    def _welding(self):
+        """weld.enabled: the refreezing of this rank's contacts (pdem.welding.Welding)."""
+        if not self.config.weld.enabled:
+            return None
+        from pdem.welding import Welding
+
+        return Welding(self.config, self.bonds.network.n, self.comm)
 
     def config_text(self) -> str:
         """The run's configuration as TOML (pdem.config.dump)."""
@@ -379,6 +392,8 @@ class Simulation:
             rank0 = self.comm is None or self.comm.Get_rank() == 0
             self.bonds.failed_ids = [int(i) for i in fb["bond"]] if rank0 else []
             self.bonds.failed_times = [float(x) for x in fb["time_broken"]] if rank0 else []
+        if self.welding is not None and "weld_clock" in ckpt.tables:  # refreezing
+            self.welding.restore(ckpt.tables["weld_clock"], ckpt.tables["welded_bond"], own)
 
     def add_callback(self, fn: Callable[[Simulation], None], schedule, *,
                      at_end: bool = True) -> None:
@@ -414,8 +429,17 @@ class Simulation:
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:
                 ids, times = failed_bonds(sim)
+                welded = None
+                if sim.welding is not None:  # /broken_bond: the bonds of /bond (frozen)
+                    frozen = ids < sim.welding.first_id
+                    welded = (ids[~frozen], times[~frozen])
+                    ids, times = ids[frozen], times[frozen]
                 out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
                                 {"time_broken": "s"})
+                if welded is not None:  # refreezing: every bond welded so far, when broken
+                    out.write_table("welded_bond", sim.time, sim.welding.table(*welded),
+                                    {"time_welded": "s", "time_broken": "s", "x0": "m",
+                                     "y0": "m", "x1": "m", "y1": "m"})
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()
@@ -571,6 +595,9 @@ class Simulation:
         if self.thermo is not None:  # growth and melt when an interval has passed
             self.thermo.step_if_due(self)
         fx, fy, mz, self.contact_stats, self.bond_stats = self._forces(dt, kick)
+        if self.welding is not None:  # refreezing: long contacts become bonds
+            self.welding.step(self.time, dt, self._local, self._owned, self.mechanics,
+                              self.bonds)
         if self.ridged_ice is not None:
             self.ridged_ice.consolidate(self, fx, fy, mz)
         f = self.floes
@@ -605,6 +632,8 @@ class Simulation:
                 tables.append((self.bonds.table, False))
             if m.land is not None:
                 tables.append((m.land.pairs, True))
+            if self.welding is not None:
+                tables.append((self.welding.clock, False))
             self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
