@@ -9,6 +9,7 @@
     pdem movie ...                 pdem.movie.main      (pdem movie --help)
     pdem grid ...                  pdem.gridding.main   (pdem grid --help)
     pdem vtk ...                   pdem.vtkhdf.main     (pdem vtk --help)
+    pdem fsd ...                   pdem.lifecycle.main  (pdem fsd --help)
     pdem [--log-level LEVEL] [--version] COMMAND ...
 
 ``pdem run`` runs a preset of pdem.config through its experiment module
@@ -30,7 +31,8 @@ from pathlib import Path
 __all__ = ["main"]
 
 #: Subcommands handled by other modules' main(argv): command -> module.
-DELEGATED = {"movie": "pdem.movie", "grid": "pdem.gridding", "vtk": "pdem.vtkhdf"}
+DELEGATED = {"movie": "pdem.movie", "grid": "pdem.gridding", "vtk": "pdem.vtkhdf",
+             "fsd": "pdem.lifecycle"}
 COMMANDS = ("run", "info", "plot", *DELEGATED)
 
 
@@ -99,6 +101,7 @@ def _commands_text() -> str:
         "  movie FILE -o MP4 ...     a movie of a run (pdem.movie)",
         "  grid FILE ...             gridded fields of a run (pdem.gridding)",
         "  vtk FILE ...              a ParaView VTKHDF file of a run (pdem.vtkhdf)",
+        "  fsd FILE [-o PNG]         the floe-size distribution of a run (pdem.lifecycle)",
         "",
         "Under MPI: mpirun -n 2 pdem run shear (docs/parallel.md).",
     ])

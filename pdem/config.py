@@ -17,7 +17,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 __all__ = [
-    "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo", "Ice",
+    "PRESETS", "Bond", "Config", "ConfigError", "Contact", "Domain", "Drag", "Flow", "Geo",
+    "Grains", "Ice",
     "Land", "Output", "Parallel", "Time", "apply_overrides", "describe_range", "dump", "from_dict",
     "load", "loads",
     "preset", "reference", "save", "to_dict", "validate",
@@ -331,6 +332,29 @@ class Gridded:
     fields: tuple[str, ...] = _f((), "-", "fields to write; empty: all", choices=GRID_FIELDS)
 
 
+# --- breakable floes (issue 19): [grains] ------------------------------------------
+
+
+@dataclass(frozen=True)
+class Grains:
+    """Breakable floes: every floe a cluster of bonded convex grains (docs/lifecycle.md)."""
+
+    enabled: bool = _f(False, "-", "build every floe as a Voronoi tessellation of convex "
+                       "grains at grain_size, bonded along their shared faces with the "
+                       "[bond] law; a floe splits where its bonds fail")
+    grain_size: float = _pos(1000.0, "m", "spacing of the grain seeds (a jittered square "
+                             "lattice): grains of about grain_size^2 area")
+    seed: int = _f(0, "1", "random seed of the seed lattice's jitter (one generator per "
+                   "floe, keyed by this and the floe id)", 0)
+    jitter: float = _f(0.25, "1", "largest seed displacement from its lattice point, a "
+                       "fraction of grain_size", 0.0, 0.25)
+    max_grains: int = _f(1_000_000, "1", "refuse a field that would have more grains than "
+                         "this (before anything is built)", 1)
+    fsd_min_area: float | None = _pos(None, "m^2", "smallest floe area of the fitted "
+                                      "power-law exponent of the floe-size distribution; "
+                                      "unset: 4 grain_size^2")
+
+
 def _md(doc):
     return dict(doc=doc, units="-")
 
@@ -353,6 +377,7 @@ class Config:
     parallel: Parallel = field(default_factory=Parallel, metadata=_md("MPI decomposition"))
     output: Output = field(default_factory=Output, metadata=_md("output file"))
     grid: Gridded = field(default_factory=Gridded, metadata=_md("gridded fields"))
+    grains: Grains = field(default_factory=Grains, metadata=_md("breakable floes"))
 
 
 _SECTIONS = {f.name: f.type for f in fields(Config) if f.name != "name"}
@@ -758,6 +783,21 @@ def _cross_checks(cfg, source):
     if cfg.land.path and c.ridged_ice == "thickness" and c.ridging:
         fail("contact", "ridged_ice", '"overlap" when land.path is set (land is not cut, '
              'and a floe is not cut against land)')
+    _grains_checks(cfg, fail)
+
+
+def _grains_checks(cfg, fail):
+    """[grains] (breakable floes, docs/lifecycle.md): the grain count is bounded before
+    anything is built (the floes cover at most the basin)."""
+    g = cfg.grains
+    if not g.enabled:
+        return
+    lx, ly = cfg.domain.size
+    most = lx * ly / g.grain_size ** 2
+    if most > g.max_grains:
+        fail("grains", "grain_size", f">= sqrt(Lx Ly / grains.max_grains) = "
+             f"{_num(math.sqrt(lx * ly / g.max_grains))} m (the {_num(lx)} x {_num(ly)} m "
+             f"basin could hold {most:.3g} grains; raise grains.max_grains to allow more)")
 
 def _seeding_checks(cfg, source, fail):
     """The rules of the seeded fields and thickness laws (docs/seeding.md)."""

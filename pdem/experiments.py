@@ -235,8 +235,11 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
                           f"land.initial_floes = clip)")
         cases.check_clear_of_land(floes, polygons, cfg.land.path)
         b = cfg.bond
-        bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
-                        periods(cfg)) if b.enabled else None)
+        if cfg.grains.enabled:  # breakable floes: every floe a cluster of bonded grains
+            floes, bonds = _grains(cfg, floes)
+        else:
+            bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
+                            periods(cfg)) if b.enabled else None)
     n_floes = floes.n
     exchange = None
     if comm is not None:
@@ -300,6 +303,20 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         for old in foreign_checkpoints(output, run_id) if run_id else []:
             old.unlink(missing_ok=True)
     return records
+
+
+def _grains(cfg: Config, floes):
+    """grains.enabled: the floes cut into bonded grains (pdem.grains; docs/lifecycle.md),
+    centroids wrapped along periodic axes, and their bonds."""
+    from pdem.grains import grain_bonds, grain_floes
+
+    g = cfg.grains
+    source = cfg.domain.floe_file if cfg.domain.layout == "file" else \
+        f"domain.layout = {cfg.domain.layout!r}"
+    grains = grain_floes(floes, g.grain_size, seed=g.seed, jitter=g.jitter,
+                         max_grains=g.max_grains, source=f"grains of {source}")
+    wrap_floes(grains, periods(cfg))
+    return grains, grain_bonds(grains, cfg)
 
 
 def _attach_grid(sim: Simulation, cfg: Config, output, overwrite: bool, ckpt):

@@ -74,6 +74,8 @@ _DIMS = {
              "vertex_y": ("vertex",), None: ("piece",)},
 }
 _TABLE_DIMS = {"time": ("time",), "row_size": ("time",), None: ("row",)}
+#: /snapshot series of breakable floes (pdem.grains): the floe of each grain
+FLOE_LABEL = "floe_id"
 _VALUE_DIMS = {None: ("floe",)}
 # attributes of HDF5 dimension scales and of netCDF-C's bookkeeping: not copied on a
 # restart (object references into the old file), not shown by the readers
@@ -704,6 +706,34 @@ class OutputFile:
             g["row"].resize((start + n,))
         self.flush()
 
+    # -- breakable floes (issue 19; docs/lifecycle.md) ------------------------------
+
+    def write_floe_labels(self, gid: Any, labels: Any) -> None:
+        """The floe of every owned grain at the last snapshot (collective; after its
+        write_snapshot): /snapshot/floe_id (time, floe) int64, the smallest global id
+        of the grain's connected component of intact bonds (pdem.grains.floe_labels);
+        -1 where no rank wrote. gid: this rank's global ids, increasing."""
+        gid = self._check_gid(gid)
+        labels = np.ascontiguousarray(labels, dtype=np.int64)
+        if labels.shape != gid.shape:
+            raise ValueError(f"labels must have shape {gid.shape} like gid, got {labels.shape}")
+        snap = self._h5["snapshot"]
+        k = snap["time"].shape[0]
+        if k == 0:
+            raise RuntimeError(f"{self.partial}: write_floe_labels before any write_snapshot")
+        n = self.n_floes
+        if FLOE_LABEL not in snap:
+            d = snap.create_dataset(FLOE_LABEL, shape=(k, n), maxshape=(None, n),
+                                    chunks=(1, min(n, 1 << 20)), dtype="i8", fillvalue=-1,
+                                    dcpl=_early())
+            _label(d, "1", "floe of the grain: smallest global id of its connected "
+                   "component of intact bonds")
+            self._georeference(snap)
+            self._dimensions(snap)
+        start, count = _runs(gid)
+        self._put(snap[FLOE_LABEL], start, count, labels, row=(k - 1,))
+        self.flush()
+
     # -- closing ---------------------------------------------------------------
 
     def flush(self) -> None:
@@ -809,7 +839,9 @@ def open_output(path: str | os.PathLike) -> xr.Dataset:
         unit = g["vertex_xy"].attrs["units"]
         data = {n: _var(("time", "floe")[: s[n].ndim], s[n]) for n in s
                 if n != "time" and not is_dimension(s[n])}
-        data |= {n: _var("floe", g[n]) for n in _STATIC}
+        data |= {n: _var("floe", g[n]) for n in _STATIC if n not in data}
+        if FLOE_LABEL in s:  # breakable floes: floe_id is the series, the parent beside it
+            data["parent_floe_id"] = _var("floe", g[FLOE_LABEL])
         data["vertex_x"] = xr.Variable("vertex", xy[:, 0], {"units": unit,
                                        "long_name": "polygon vertex x relative to the centroid"})
         data["vertex_y"] = xr.Variable("vertex", xy[:, 1], {"units": unit,

@@ -296,15 +296,21 @@ class Simulation:
         return int(self._unstable[1])
 
     def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
-        if not self.config.bond.enabled:
+        grains = self.config.grains.enabled  # breakable floes: bonded grains (pdem.grains)
+        if not (self.config.bond.enabled or grains):
             return None
         if network is None:
             if self.exchange is not None:
                 raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
                                  "freeze of the whole floe field, before decomposing)")
             b = self.config.bond
-            network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
-                             self.config.domain.seed, self.periods)
+            if grains:  # the floes passed are the grains (pdem.grains.grain_floes)
+                from pdem.grains import grain_bonds
+
+                network = grain_bonds(self.floes, self.config)
+            else:
+                network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
+                                 self.config.domain.seed, self.periods)
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
@@ -408,6 +414,11 @@ class Simulation:
                 ids, times = failed_bonds(sim)
                 out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
                                 {"time_broken": "s"})
+            if sim.config.grains.enabled:  # breakable floes: the floe of every grain now
+                from pdem.grains import floe_labels
+
+                labels = floe_labels(sim.bonds.network, ids, out.n_floes)
+                out.write_floe_labels(g.gid, labels[g.gid])
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()

@@ -43,11 +43,11 @@ LAYERS = (
                "pdem.periodic", "pdem.units", "pdem.floefile", "pdem.landfile")),
     ("io", ("pdem.output",)),
     ("step", ("pdem.mechanics", "pdem.bonds", "pdem.landcontact", "pdem.ridging",
-              "pdem.diagnostics", "pdem.parallel", "pdem.parallel.*")),
+              "pdem.diagnostics", "pdem.parallel", "pdem.parallel.*", "pdem.grains")),
     ("run", ("pdem.checkpoint", "pdem.stop", "pdem.catch_signals", "pdem.simulation")),
     ("products", ("pdem.snapshots", "pdem.plotting", "pdem.movie", "pdem.vtkhdf",
                   "pdem.gridding", "pdem.gridsource", "pdem.gridfile", "pdem.fileinfo",
-                  "pdem.gates")),
+                  "pdem.gates", "pdem.lifecycle")),
     ("experiments", ("pdem.cases", "pdem.memory", "pdem.experiments")),
     ("command", ("pdem.cli", "pdem.command", "pdem.__main__", "pdem.runs", "pdem.runs.*")),
 )
