@@ -21,9 +21,9 @@ import shapely
 from pdem.bonds import BondNetwork, freeze
 from pdem.config import Config, ConfigError
 from pdem.floes import FloeSet
-from pdem.geometry import field_from_polygons
+from pdem.geometry import FloeField, GeometryError, csr_from_list
 from pdem.kernels import bonds as kb
-from pdem.kernels.grains import component_labels
+from pdem.kernels.grains import clip_convex_polygon, component_labels
 from pdem.periodic import periods
 
 __all__ = ["MARGIN", "floe_labels", "grain_bonds", "grain_floes", "lattice_seeds"]
@@ -32,6 +32,22 @@ __all__ = ["MARGIN", "floe_labels", "grain_bonds", "grain_floes", "lattice_seeds
 #: with a jitter of at most a quarter spacing, every grain holds a disc of radius
 #: MARGIN × spacing about its seed (no slivers, no tiny time steps).
 MARGIN = 0.25
+#: Vertices of a grain closer than EPS × the lattice spacing are merged.
+EPS = 1e-9
+
+
+def _check_tiling(grains: FloeSet, src: np.ndarray, floes: FloeSet, source: str) -> None:
+    """GeometryError naming the first floe whose grains do not add up to the area of
+    their piece (to 1e-9 relative) or that has a grain without positive area: a
+    tessellation gone wrong."""
+    total = np.bincount(src, weights=grains.area, minlength=floes.n)
+    bad = np.flatnonzero(np.abs(total - floes.area) > 1e-9 * floes.area)
+    bad = np.union1d(bad, src[grains.area <= 0.0])
+    if len(bad):
+        i = int(bad[0])
+        raise GeometryError(source, int(floes.floe_id[i]), f"its grains cover "
+                            f"{total[i]:.12g} m^2 of its piece {i} of {floes.area[i]:.12g} "
+                            f"m^2", "floe")
 
 
 def lattice_seeds(bounds: tuple[float, float, float, float], grain_size: float,
@@ -49,20 +65,27 @@ def lattice_seeds(bounds: tuple[float, float, float, float], grain_size: float,
     return np.stack([gx.ravel(), gy.ravel()], axis=1) + d, min(sx, sy)
 
 
-def _piece_grains(piece: shapely.Polygon, seeds: np.ndarray) -> list[np.ndarray]:
-    """The Voronoi cells of seeds (all inside the convex piece) clipped to it, in seed
-    order; the piece itself for fewer than two seeds. Each is convex (a convex cell
-    cut by a convex piece) and open (no repeated first vertex)."""
+def _piece_grains(piece: np.ndarray, seeds: np.ndarray, eps: float) -> list[np.ndarray]:
+    """The Voronoi cells of seeds (all inside the convex CCW piece (k, 2), m) cut by it
+    (pdem.kernels.grains.clip_convex_polygon: a convex cell cut by a convex piece is
+    convex), in seed order; the piece itself for fewer than two seeds. eps (m): vertices
+    closer are merged."""
     if len(seeds) < 2:
-        return [np.asarray(piece.exterior.coords)[:-1]]
-    cells = shapely.voronoi_polygons(shapely.multipoints(seeds), extend_to=piece,
-                                     ordered=True)
-    clipped = shapely.intersection(np.asarray(cells.geoms), piece)
+        return [piece]
+    box = shapely.box(*piece.min(axis=0), *piece.max(axis=0))
+    cells = shapely.voronoi_polygons(shapely.multipoints(seeds), extend_to=box, ordered=True)
+    bx, by = np.ascontiguousarray(piece[:, 0]), np.ascontiguousarray(piece[:, 1])
     out = []
-    for g in clipped:
-        if not isinstance(g, shapely.Polygon):  # a cell holds its seed: never empty
-            g = max(getattr(g, "geoms", [g]), key=lambda p: p.area)
-        out.append(np.asarray(g.exterior.coords)[:-1])
+    for cell in cells.geoms:
+        c = np.asarray(cell.exterior.coords)[:-1]
+        if not shapely.is_ccw(cell.exterior):
+            c = c[::-1]
+        size = len(c) + len(piece) + 1
+        px, py, qx, qy = (np.empty(size) for _ in range(4))
+        m = clip_convex_polygon(np.ascontiguousarray(c[:, 0]), np.ascontiguousarray(c[:, 1]),
+                                len(c), bx, by, len(piece), eps, px, py, qx, qy)
+        if m >= 3:  # a cell holds its seed, MARGIN x spacing inside the piece
+            out.append(np.stack([px[:m], py[:m]], axis=1))
     return out
 
 
@@ -88,8 +111,8 @@ def grain_floes(floes: FloeSet, grain_size: float, *, seed: int = 0, jitter: flo
         raise ConfigError(f"{source}: grains.jitter = {jitter!r} must lie in [0, 0.25]",
                           key="grains.jitter", value=jitter, source=source)
     verts = floes.world_vertices()
-    pieces = np.array([shapely.Polygon(verts[floes.offsets[i]:floes.offsets[i + 1]])
-                       for i in range(floes.n)], dtype=object)
+    rings = [verts[floes.offsets[i]:floes.offsets[i + 1]] for i in range(floes.n)]
+    pieces = np.array([shapely.Polygon(r) for r in rings], dtype=object)
     if max_grains is not None:
         expected = float(np.sum(floes.area)) / grain_size ** 2
         if expected > max_grains:
@@ -112,12 +135,17 @@ def grain_floes(floes: FloeSet, grain_size: float, *, seed: int = 0, jitter: flo
             inner = shapely.buffer(pieces[i], -MARGIN * spacing)
             keep = shapely.contains(inner, pts) if not inner.is_empty else \
                 np.zeros(len(seeds), dtype=bool)
-            for g in _piece_grains(pieces[i], seeds[keep]):
-                polys.append(g)
-                src.append(i)
-    field = field_from_polygons(polys, thickness=floes.h[np.asarray(src)], source=source)
-    s = np.asarray(src, dtype=np.int64)[field.floe_id]  # each grain's source piece
+            grains = _piece_grains(rings[i], seeds[keep], EPS * spacing)
+            polys.extend(grains)
+            src.extend([i] * len(grains))
+    offsets, gv = csr_from_list(polys)
+    b = shapely.bounds(pieces)
+    field = FloeField(bounds=(b[:, 0].min(), b[:, 1].min(), b[:, 2].max(), b[:, 3].max()),
+                      offsets=offsets, verts=gv, thickness=floes.h[np.asarray(src)],
+                      floe_id=np.arange(len(polys)), source=source)
+    s = np.asarray(src, dtype=np.int64)  # each grain's source piece
     out = FloeSet.from_field(field, density=floes.density)
+    _check_tiling(out, s, floes, source)
     out.floe_id[:] = floes.floe_id[s]
     out.omega[:] = floes.omega[s]
     out.u[:] = floes.u[s] - floes.omega[s] * (out.y - floes.y[s])

@@ -48,7 +48,8 @@ def stretch_config(load_ratio: float, *extra: str) -> config.Config:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """The floe below (load ratio 0.5) and above (2) its strength, run to 15 s (it splits between 5 and 10 s)."""
+    """The floe below (load ratio 0.5) and above (2) its strength, run to 15 s (it
+    splits between 5 and 10 s)."""
     d = tmp_path_factory.mktemp("grains")
     out = {}
     for name, ratio in (("below", 0.5), ("above", 2.0)):
@@ -88,8 +89,9 @@ def test_grains_tile_every_floe_with_convex_pieces():
     ell = [(0, 0), (3000, 0), (3000, 1000), (1000, 1000), (1000, 3000), (0, 3000)]
     c, s = np.cos(0.4), np.sin(0.4)
     sq = np.array([[0, 0], [1500, 0], [1500, 1500], [0, 1500]]) @ np.array([[c, s], [-s, c]])
+    sq = sq + np.array([4000.0, 500.0])
     tiny = [(6000, 0), (6200, 0), (6100, 150)]  # smaller than a grain: one grain
-    polys = [shapely.Polygon(ell), shapely.Polygon(sq + [4000, 500]), shapely.Polygon(tiny)]
+    polys = [shapely.Polygon(ell), shapely.Polygon(sq), shapely.Polygon(tiny)]
     floes = FloeSet.from_field(field_from_polygons(polys, thickness=[1.0, 2.0, 0.5]))
     floes.u[:], floes.v[:], floes.omega[:] = 0.1, -0.05, 2e-4
     g = grain_floes(floes, 300.0, seed=3)
@@ -143,6 +145,19 @@ def test_grain_bonds_join_the_grains_of_one_floe_and_freeze_covers_only_with_bon
     assert net.length.sum() == pytest.approx((perimeter - 2 * 4000.0) / 2, rel=1e-9)
 
 
+def test_every_floe_of_a_voronoi_cover_keeps_its_area_and_stays_a_floe_of_its_own():
+    cfg = config.apply_overrides(config.Config(), ["domain.size=[20000, 20000]",
+                                                   "domain.n_floes=200"])
+    floes = cases.initial_floes(cfg)
+    g = grain_floes(floes, 1000.0)
+    assert g.n > 1.5 * floes.n
+    areas = np.bincount(g.floe_id, weights=g.area)
+    assert np.all(np.abs(areas - floes.area) <= 1e-12 * floes.area)
+    labels = floe_labels(grain_bonds(g, cfg), np.zeros(0, np.int64), g.n)
+    assert len(np.unique(labels)) == floes.n
+    assert np.array_equal(np.unique(g.floe_id[np.unique(labels)]), np.arange(floes.n))
+
+
 def test_floe_labels_are_the_connected_components_of_the_intact_bonds():
     cfg = config.apply_overrides(config.Config(), ["domain.size=[3000, 2000]",
                                                    "domain.n_floes=3"])
@@ -157,14 +172,14 @@ def test_floe_labels_are_the_connected_components_of_the_intact_bonds():
 
 
 def test_bad_grain_settings_are_refused_naming_the_key():
-    with pytest.raises(ConfigError, match="grains.grain_size") as e:
+    with pytest.raises(ConfigError, match=r"grains\.grain_size") as e:
         config.apply_overrides(config.Config(), ["grains.enabled=true", "grains.grain_size=10"])
     assert e.value.key == "grains.grain_size"
-    with pytest.raises(ConfigError, match="grains.jitter"):
+    with pytest.raises(ConfigError, match=r"grains\.jitter"):
         config.apply_overrides(config.Config(), ["grains.jitter=0.4"])
     floes = cases.initial_floes(config.apply_overrides(config.Config(), [
         "domain.size=[2000, 1000]", "domain.n_floes=1"]))
-    with pytest.raises(ConfigError, match="grains.max_grains") as e:
+    with pytest.raises(ConfigError, match=r"grains\.max_grains") as e:
         grain_floes(floes, 10.0, max_grains=1000)
     assert e.value.key == "grains.max_grains"
 
