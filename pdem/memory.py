@@ -88,8 +88,16 @@ class MemoryLimitError(ValueError):
 def _n_floes(cfg: Config) -> int:
     """The floes the config will build: two squares, n_floes Voronoi cells, or for a
     power-law seeded field (pdem.seeding) the ice area C Lx Ly over the law's mean
-    area (an upper bound: land takes part of the basin)."""
+    area (an upper bound: land takes part of the basin); with grains.enabled, the
+    grains (an upper bound too)."""
     d = cfg.domain
+    if cfg.grains.enabled:  # breakable floes: the grains are the floes (pdem.grains), at
+        # most one per floe plus the ice area over grain_size^2
+        from dataclasses import replace
+
+        c = 1.0 if d.concentration is None else d.concentration
+        whole = _n_floes(replace(cfg, grains=replace(cfg.grains, enabled=False)))
+        return whole + math.ceil(c * d.size[0] * d.size[1] / cfg.grains.grain_size ** 2)
     if d.layout == "two_squares":
         return 2
     if d.concentration is not None and d.size_law == "power_law":
@@ -134,7 +142,7 @@ def estimate(cfg: Config, n_ranks: int, ranks_on_node: int) -> dict:
     if n_ranks < 1 or not 1 <= ranks_on_node <= n_ranks:
         raise ValueError(f"need 1 <= ranks_on_node <= n_ranks, got {ranks_on_node}, {n_ranks}")
     n = _n_floes(cfg)
-    bonded = bool(cfg.bond.enabled)
+    bonded = bool(cfg.bond.enabled or cfg.grains.enabled)
     local = n / n_ranks + _ghosts(cfg, n, n_ranks)
     run = RUN_PER_FLOE[bonded] * local
     peak = MARGIN * (OVERHEAD + max(SETUP_PER_FLOE[bonded] * n, KEEP_PER_FLOE[bonded] * n + run))
