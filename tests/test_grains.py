@@ -235,6 +235,15 @@ def test_the_floe_size_distribution_command_writes_a_table_and_a_figure(runs, tm
     assert fsd_main([str(tmp_path / "missing.h5")]) == 2
 
 
+def test_a_restart_continues_the_pieces_with_the_same_bits(runs, tmp_path):
+    path = tmp_path / "above.h5"
+    cfg = config.apply_overrides(stretch_config(2.0), ["output.checkpoint_interval=5"])
+    experiments.run(cfg, output=path, comm=MPI.COMM_SELF)
+    after = sorted(tmp_path.glob("above.ckpt-*.h5"))[1]  # t = 10 s: 42 bonds broken
+    experiments.run(cfg, output=path, restart=after, comm=MPI.COMM_SELF)
+    assert np.array_equal(read(path)["floe_id"], read(runs["above"])["floe_id"])
+
+
 @pytest.mark.mpi
 def test_the_pieces_are_the_same_on_any_number_of_ranks(runs, comm, mpi_tmp_path):
     experiments.run(stretch_config(2.0), output=mpi_tmp_path / "many.h5", comm=comm)
