@@ -25,6 +25,7 @@ from pdem.geometry import field_from_polygons
 from pdem.grains import floe_labels, grain_bonds, grain_floes
 from pdem.lifecycle import floe_size_distribution
 from pdem.lifecycle import main as fsd_main
+from pdem.simulation import Simulation
 
 LX, LY, GRAIN, WIND = 2000.0, 1000.0, 250.0, 20.0
 BASE = [f"domain.size=[{LX}, {LY}]", "domain.n_floes=1", "domain.walls=[]",
@@ -136,6 +137,9 @@ def test_grain_bonds_join_the_grains_of_one_floe_and_freeze_covers_only_with_bon
     assert np.array_equal(net.rows[:, 0], np.arange(net.n))  # bond ids renumbered
     labels = floe_labels(net, np.zeros(0, np.int64), g.n)
     assert len(np.unique(labels)) == 2
+    on = config.apply_overrides(cfg, ["grains.enabled=true", "grains.grain_size=250"])
+    sim = Simulation(g, on)  # given the grains alone, it bonds them as grain_bonds does
+    assert np.array_equal(sim.bonds.network.rows, net.rows)
     frozen = grain_bonds(g, config.apply_overrides(cfg, ["bond.enabled=true"]))
     assert np.any(g.floe_id[frozen.gid_a] != g.floe_id[frozen.gid_b])
     assert len(np.unique(floe_labels(frozen, np.zeros(0, np.int64), g.n))) == 1
