@@ -95,34 +95,43 @@ def floe_size_distribution(path: str | os.PathLike,
                      exponent=np.asarray(alpha), min_area=lo)
 
 
+def _truncated_count(a: np.ndarray, lo: float, hi: float, alpha: float, n: int) -> np.ndarray:
+    """N(>= a) of n floes drawn from n(A) ~ A^-alpha on [lo, hi]."""
+    if abs(alpha - 1.0) < 1e-12:
+        return n * np.log(hi / a) / np.log(hi / lo)
+    e = 1.0 - alpha
+    return n * (a ** e - hi ** e) / (lo ** e - hi ** e)
+
+
 def plot_fsd(fig: Any, sizes: FloeSizes, title: str = "") -> None:
     """Two panels on a matplotlib Figure: the number of floes of area >= A against A
     (km^2, log-log) at the first, middle and last snapshots, with the fitted law of the
-    last (N(>= A) ~ A^(1 - alpha)) over its range; and the exponent and the number of
-    floes over time (h)."""
+    last over its range (the truncated law's N(>= A)); and the exponent and the number
+    of floes over time (s, or h for runs of two hours or more)."""
     ax, bx = fig.subplots(1, 2)
+    hours = len(sizes.time) and sizes.time[-1] >= 7200.0
+    scale, unit = (3600.0, "h") if hours else (1.0, "s")
     k_all = sorted({0, len(sizes.time) // 2, len(sizes.time) - 1})
     for k in k_all:
-        a = sizes.areas[k] / 1e6
-        ax.step(a, np.arange(1, len(a) + 1), where="post",
-                label=f"t = {sizes.time[k] / 3600:.3g} h ({len(a)} floes)")
+        a = sizes.areas[k][::-1] / 1e6  # ascending: N(>= A) = len(a) - j on (a[j-1], a[j]]
+        ax.plot(a, np.arange(len(a), 0, -1), "o-", ms=3, drawstyle="steps-pre",
+                label=f"t = {sizes.time[k] / scale:.4g} {unit} ({len(a)} floes)")
     k = k_all[-1]
     alpha, a = sizes.exponent[k], sizes.areas[k]
     if np.isfinite(alpha):
-        lo = sizes.min_area
-        fit = np.geomspace(lo, a[0], 20)
-        n_lo = np.count_nonzero(a >= lo)
-        ax.plot(fit / 1e6, n_lo * (fit / lo) ** (1.0 - alpha), "k--",
-                label=f"fit, alpha = {alpha:.3g}")
+        lo, hi = sizes.min_area, float(a[0])
+        fit = np.geomspace(max(lo, float(a[a >= lo][-1])), hi, 40)[:-1]
+        count = _truncated_count(fit, lo, hi, alpha, int(np.count_nonzero(a >= lo)))
+        ax.plot(fit / 1e6, count, "k--", label=f"fit, alpha = {alpha:.3g}")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("floe area A (km$^2$)")
     ax.set_ylabel("floes of area >= A")
     ax.legend(fontsize=8)
-    t = sizes.time / 3600
+    t = sizes.time / scale
     bx.plot(t, sizes.exponent, "o-", color="C3", ms=3)
-    bx.set_xlabel("time (h)")
-    bx.set_ylabel("fitted exponent alpha", color="C3")
+    bx.set_xlabel(f"time ({unit})")
+    bx.set_ylabel(f"fitted exponent alpha (A >= {sizes.min_area:.3g} m$^2$)", color="C3")
     cx = bx.twinx()
     cx.plot(t, sizes.n_floes, "s-", color="C0", ms=3)
     cx.set_ylabel("number of floes", color="C0")
