@@ -55,7 +55,8 @@ def runs(tmp_path_factory):
     out = {}
     for name, ratio in (("below", 0.5), ("above", 2.0)):
         out[name] = d / f"{name}.h5"
-        experiments.run(stretch_config(ratio), output=out[name], comm=MPI.COMM_SELF)
+        experiments.run(stretch_config(ratio, "output.checkpoint_interval=5"),
+                        output=out[name], comm=MPI.COMM_SELF)
     return out
 
 
@@ -239,13 +240,14 @@ def test_the_floe_size_distribution_command_writes_a_table_and_a_figure(runs, tm
     assert fsd_main([str(tmp_path / "missing.h5")]) == 2
 
 
-def test_a_restart_continues_the_pieces_with_the_same_bits(runs, tmp_path):
-    path = tmp_path / "above.h5"
-    cfg = config.apply_overrides(stretch_config(2.0), ["output.checkpoint_interval=5"])
-    experiments.run(cfg, output=path, comm=MPI.COMM_SELF)
-    after = sorted(tmp_path.glob("above.ckpt-*.h5"))[1]  # t = 10 s: 42 bonds broken
+def test_a_restart_continues_the_pieces_with_the_same_bits(runs):
+    path = runs["above"]
+    before = read(path)["floe_id"]
+    after = sorted(path.parent.glob("above.ckpt-*.h5"))[1]  # t = 10 s: 42 bonds broken
+    cfg = stretch_config(2.0, "output.checkpoint_interval=5")
     experiments.run(cfg, output=path, restart=after, comm=MPI.COMM_SELF)
-    assert np.array_equal(read(path)["floe_id"], read(runs["above"])["floe_id"])
+    assert np.array_equal(read(path)["floe_id"], before)
+    assert len(np.unique(before[-1])) > len(np.unique(before[2]))  # it broke after 10 s
 
 
 @pytest.mark.mpi
