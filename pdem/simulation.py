@@ -303,9 +303,10 @@ class Simulation:
         return int(self._unstable[1])
 
     def _bond_mechanics(self, network: BondNetwork | None) -> BondMechanics | None:
-        if not self.config.bond.enabled and not self.config.weld.enabled:
+        grains = self.config.grains.enabled  # breakable floes: bonded grains (pdem.grains)
+        if not (self.config.bond.enabled or grains or self.config.weld.enabled):
             return None
-        if network is None and not self.config.bond.enabled:  # refreezing alone
+        if network is None and not (self.config.bond.enabled or grains):  # refreezing alone
             from pdem.welding import empty_network
 
             network = empty_network()
@@ -314,8 +315,13 @@ class Simulation:
                 raise ValueError("with bond.enabled on several ranks, pass bonds= (pdem.bonds."
                                  "freeze of the whole floe field, before decomposing)")
             b = self.config.bond
-            network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
-                             self.config.domain.seed, self.periods)
+            if grains:  # the floes passed are the grains (pdem.grains.grain_floes)
+                from pdem.grains import grain_bonds
+
+                network = grain_bonds(self.floes, self.config)
+            else:
+                network = freeze(self.floes, b.freeze_tolerance, b.weibull_modulus,
+                                 self.config.domain.seed, self.periods)
         mech = BondMechanics(self.config, network, BondTable.select(network, self.floes.gid))
         self.bond_stats = BondStats(n_bonds=int(np.isin(network.gid_a, self.floes.gid).sum()))
         return mech
@@ -429,6 +435,7 @@ class Simulation:
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:
                 ids, times = failed_bonds(sim)
+                failed_ids = ids  # every failed bond, frozen or welded (floe labels)
                 welded = None
                 if sim.welding is not None:  # /broken_bond: the bonds of /bond (frozen)
                     frozen = ids < sim.welding.first_id
@@ -440,6 +447,11 @@ class Simulation:
                     out.write_table("welded_bond", sim.time, sim.welding.table(*welded),
                                     {"time_welded": "s", "time_broken": "s", "x0": "m",
                                      "y0": "m", "x1": "m", "y1": "m"})
+            if sim.config.grains.enabled:  # breakable floes: the floe of every grain now
+                from pdem.grains import floe_labels
+
+                labels = floe_labels(sim.bonds.network, failed_ids, out.n_floes)
+                out.write_floe_labels(g.gid, labels[g.gid])
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()

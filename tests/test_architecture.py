@@ -44,11 +44,11 @@ LAYERS = (
     ("io", ("pdem.output",)),
     ("step", ("pdem.mechanics", "pdem.bonds", "pdem.landcontact", "pdem.ridging",
               "pdem.diagnostics", "pdem.parallel", "pdem.parallel.*", "pdem.thermo",
-              "pdem.welding")),
+              "pdem.welding", "pdem.grains")),
     ("run", ("pdem.checkpoint", "pdem.stop", "pdem.catch_signals", "pdem.simulation")),
     ("products", ("pdem.snapshots", "pdem.plotting", "pdem.movie", "pdem.vtkhdf",
                   "pdem.gridding", "pdem.gridsource", "pdem.gridfile", "pdem.fileinfo",
-                  "pdem.gates")),
+                  "pdem.gates", "pdem.lifecycle")),
     ("experiments", ("pdem.cases", "pdem.memory", "pdem.experiments")),
     ("command", ("pdem.cli", "pdem.command", "pdem.__main__", "pdem.runs", "pdem.runs.*")),
 )
