@@ -60,7 +60,8 @@ test-mpi: setup
 
 # Beyond two ranks (oversubscribed, under a minute): a fracturing cover whose floes
 # migrate, bitwise the one-rank run, and a floe that skips a subdomain, on 3 and 4 ranks.
-MANY_RANK_TESTS := tests/test_many_ranks.py tests/test_exchange.py::test_migrate_too_far_raises
+MANY_RANK_TESTS := tests/test_many_ranks.py tests/test_exchange.py::test_migrate_too_far_raises \
+	tests/test_load_balance.py
 test-mpi-more: setup
 	for n in 3 4; do \
 	  $(MPIRUN) --timeout $(MPI_TEST_TIMEOUT) -n $$n $(PY) -m mpi4py -m pytest -q \

@@ -11,7 +11,9 @@ Fields (a Voronoi cover of --n floes of the jammed region, in a --side m basin):
 For each field and grid, the rebalancer (pdem.parallel.rebalance, min_width = the halo
 2 R_max + skin, threshold parallel.imbalance_threshold = 0.1) re-cuts the uniform
 decomposition from the global centroids, as Simulation does at a rebalance step;
-printed: max/mean of the owned floe counts before and after. With --run STEPS
+printed: max/mean of the owned floe counts before and after, with the rebalancer's
+jagged cuts (x cuts, then each column at its own y quantiles: the default) and with
+one set of y cuts for all columns (jagged=False, the per-axis cuts of before). With --run STEPS
 (under mpirun -n 4) the fields are also run that many steps on 4 ranks with
 parallel.rebalance_every = 10 (the ridging preset, fixed dt 1e-4 s, no wind, walls),
 and the max/mean after the run is printed.
@@ -54,8 +56,10 @@ def static(kind: str, n: int, side: float, skin: float) -> None:
     for dims in ((4, 1), (2, 2)):
         d = Decomposition.uniform((0.0, 0.0, side, side), dims)
         new, _ = rebalance(d, f.x, f.y, 0.1, min_width=halo)
+        axis, _ = rebalance(d, f.x, f.y, 0.1, min_width=halo, jagged=False)
         print(f"| {kind} | {f.n:,} | {dims[0]} x {dims[1]} | {ratio(d.loads(f.x, f.y)):.2f} | "
-              f"{ratio(new.loads(f.x, f.y)):.3f} | {halo / 1e3:.2f} km |")
+              f"{ratio(new.loads(f.x, f.y)):.3f} | {ratio(axis.loads(f.x, f.y)):.3f} | "
+              f"{halo / 1e3:.2f} km |")
 
 
 def run(kind: str, n: int, side: float, skin: float, steps: int) -> None:
@@ -82,7 +86,8 @@ def run(kind: str, n: int, side: float, skin: float, steps: int) -> None:
             log = [(r["step"], round(r["imbalance_before"], 3), round(r["imbalance_after"], 3))
                    for r in sim.rebalance_log]
             print(f"run {kind} {dims}: {steps} steps, owned {counts}, max/mean "
-                  f"{ratio(counts):.3f}; log (step, before, after) {log}")
+                  f"{ratio(counts):.3f}; log (step, before, after) {log}; jagged "
+                  f"{sim.exchange.decomposition.jagged}")
         ex.close()
 
 
@@ -97,8 +102,9 @@ def main() -> None:
         for kind in ("strip", "corner"):
             run(kind, a.n, a.side, a.skin, a.run)
         return
-    print("| field | floes | grid | max/mean, uniform cuts | max/mean, rebalanced | halo |")
-    print("|---|---|---|---|---|---|")
+    print("| field | floes | grid | max/mean, uniform cuts | max/mean, rebalanced (jagged) | "
+          "max/mean, rebalanced per axis | halo |")
+    print("|---|---|---|---|---|---|---|")
     for kind in ("strip", "corner"):
         static(kind, a.n, a.side, a.skin)
 

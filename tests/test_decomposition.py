@@ -120,7 +120,8 @@ def test_mpi_choice_kept_where_it_fits():
     x, y = clustered_points(3000, seed=4)
     for n in (1, 2, 4, 6, 8):
         d = choose_decomposition(BOUNDS, n, x, y, halo=900.0)
-        assert d == Decomposition.balanced(BOUNDS, choose_dims(n), x, y, min_width=900.0)
+        assert d == Decomposition.balanced(BOUNDS, choose_dims(n), x, y, min_width=900.0,
+                                           jagged=True)
 
 
 @pytest.mark.parametrize(

@@ -2,10 +2,18 @@
 
 The basin ``bounds = (xmin, ymin, xmax, ymax)`` (m) is cut into a grid of
 ``dims = (px, py)`` rectangular subdomains by ``x_cuts`` (px + 1 increasing
-positions, ``xmin`` first, ``xmax`` last) and ``y_cuts`` (py + 1). It is a true
-Cartesian grid: every column shares the same x cuts and every row the same y
-cuts, so each rank has at most 8 neighbours and a halo exchange touches only
-them.
+positions, ``xmin`` first, ``xmax`` last) and ``y_cuts``. Two kinds of grid:
+
+* a *tensor* grid: ``y_cuts`` is py + 1 positions shared by every column, so each
+  rank has at most 8 neighbours (its 3 x 3 stencil);
+* a *jagged* grid: ``y_cuts`` is px tuples of py + 1 positions, column ``ix``
+  cut by its own ``y_cuts[ix]`` (x cuts first, then each column at its own
+  quantiles: :meth:`Decomposition.balanced` with ``jagged=True``, what
+  :func:`choose_decomposition` and :func:`rebalance` use). Rows no longer line up,
+  so a rank's neighbours across x are every box of the next column within the
+  halo in y (:meth:`Decomposition.neighbours`), possibly more than 3 a side.
+
+A halo exchange touches only the neighbours.
 
 Conventions (every rank computes the same answers from the same inputs):
 
@@ -24,7 +32,9 @@ Conventions (every rank computes the same answers from the same inputs):
   ``box(r)``, so the test is the distance to the rectangle. With
   ``halo = 2 R_max + skin`` every floe that can touch an owned floe is present.
 * Subdomains must be at least ``halo`` wide along every axis that is cut, so a
-  ghost always comes from one of the 8 neighbours (:func:`validate`).
+  ghost always comes from a neighbour: one of the 8 of a tensor grid, on a
+  jagged grid the rank above and below and the boxes of the columns either side
+  within ``halo`` in y (:func:`validate`).
 * A periodic axis (``periodic = (px_periodic, py_periodic)``, domain.periodic)
   wraps the grid: the first and last slabs along it are neighbours (with one slab
   a rank is its own neighbour there, which needs no message), its basin sides are
@@ -257,34 +267,49 @@ def _spread(inner: np.ndarray, lo: float, hi: float, min_width: float, axis: str
     return c[1:-1]
 
 
+def _checked_cuts(name: str, cuts: Any, n: int, lo: float, hi: float) -> tuple[float, ...]:
+    c = tuple(float(v) for v in cuts)
+    if len(c) != n + 1:
+        raise ValueError(f"{name} needs {n + 1} values for {n} slabs, got {len(c)}")
+    if c[0] != lo or c[-1] != hi:
+        raise ValueError(f"{name} must start at {lo} and end at {hi}: {c}")
+    if not (np.diff(c) > 0).all():
+        raise ValueError(f"{name} must be strictly increasing: {c}")
+    return c
+
+
 @dataclass(frozen=True)
 class Decomposition:
-    """A Cartesian block grid over the basin; see the module docstring for conventions.
+    """A block grid over the basin; see the module docstring for conventions.
 
     ``bounds`` (xmin, ymin, xmax, ymax) in m, ``dims`` (px, py), ``x_cuts``
-    (px + 1 floats, strictly increasing, xmin ... xmax) and ``y_cuts`` (py + 1).
-    Cuts are stored as tuples so a decomposition is immutable and ``==``
-    compares bit for bit.
+    (px + 1 floats, strictly increasing, xmin ... xmax) and ``y_cuts``: py + 1
+    floats shared by every column (a tensor grid), or px tuples of py + 1 floats,
+    column ``ix`` cut by ``y_cuts[ix]`` (a jagged grid; columns that are all the
+    same are stored as one tuple, so a grid has one form and ``==`` compares bit
+    for bit). Cuts are stored as tuples so a decomposition is immutable.
     """
 
     bounds: tuple[float, float, float, float]
     dims: tuple[int, int]
     x_cuts: tuple[float, ...]
-    y_cuts: tuple[float, ...]
+    y_cuts: tuple[float, ...] | tuple[tuple[float, ...], ...]
     periodic: tuple[bool, bool] = (False, False)
 
     def __post_init__(self) -> None:
         b = _check_bounds(self.bounds)
         d = _check_dims(self.dims)
-        xc = tuple(float(v) for v in self.x_cuts)
-        yc = tuple(float(v) for v in self.y_cuts)
-        for name, cuts, n, lo, hi in (("x", xc, d[0], b[0], b[2]), ("y", yc, d[1], b[1], b[3])):
-            if len(cuts) != n + 1:
-                raise ValueError(f"{name}_cuts needs {n + 1} values for {n} slabs, got {len(cuts)}")
-            if cuts[0] != lo or cuts[-1] != hi:
-                raise ValueError(f"{name}_cuts must start at {lo} and end at {hi}: {cuts}")
-            if not (np.diff(cuts) > 0).all():
-                raise ValueError(f"{name}_cuts must be strictly increasing: {cuts}")
+        xc = _checked_cuts("x_cuts", self.x_cuts, d[0], b[0], b[2])
+        given = tuple(self.y_cuts)
+        if given and all(isinstance(c, tuple | list | np.ndarray) for c in given):
+            if len(given) != d[0]:
+                raise ValueError(f"jagged y_cuts needs one tuple of cuts per column "
+                                 f"({d[0]}), got {len(given)}")
+            cols = tuple(_checked_cuts(f"y_cuts[{i}]", c, d[1], b[1], b[3])
+                         for i, c in enumerate(given))
+            yc: Any = cols[0] if len(set(cols)) == 1 else cols
+        else:
+            yc = _checked_cuts("y_cuts", given, d[1], b[1], b[3])
         object.__setattr__(self, "bounds", b)
         object.__setattr__(self, "dims", d)
         object.__setattr__(self, "x_cuts", xc)
@@ -293,6 +318,17 @@ class Decomposition:
         if len(per) != 2:
             raise ValueError(f"periodic must be two flags (x, y), got {self.periodic!r}")
         object.__setattr__(self, "periodic", per)
+
+    @property
+    def jagged(self) -> bool:
+        """Whether the columns have y cuts of their own (else one set for all)."""
+        return bool(self.y_cuts) and isinstance(self.y_cuts[0], tuple)
+
+    def column_y_cuts(self, ix: int) -> tuple[float, ...]:
+        """The py + 1 y cuts (m) of column ``ix``."""
+        if not 0 <= int(ix) < self.dims[0]:
+            raise ValueError(f"column {ix} outside 0..{self.dims[0] - 1}")
+        return self.y_cuts[int(ix)] if self.jagged else self.y_cuts  # type: ignore[return-value]
 
     # ---- construction -------------------------------------------------------------
     @classmethod
@@ -319,24 +355,29 @@ class Decomposition:
         previous: Decomposition | None = None,
         min_width: float = 0.0,
         periodic: Sequence[bool] | None = None,
+        jagged: bool = False,
     ) -> Decomposition:
-        """Cuts at weighted quantiles of the global centroid distribution, per axis.
+        """Cuts at weighted quantiles of the global centroid distribution.
 
         ``x_cuts`` split the x marginal of ``weights`` (default 1 per floe, i.e.
         floe counts; pass a cost per floe to balance cost) into px equal-weight
-        slabs, ``y_cuts`` the y marginal into py slabs; every slab is at least
-        ``min_width`` (m, e.g. the halo) wide, or :class:`DecompositionError` says
-        the halo is wider than a subdomain. A cut lies midway between two distinct centroid
-        coordinates, so no floe sits on it (unless ``min_width`` had to move it).
+        slabs. ``y_cuts``: with ``jagged=False`` the y marginal of the whole field
+        into py slabs (a tensor grid, cuts per axis); with ``jagged=True`` each
+        column's own floes (those whose x falls in it, by the ownership rule) into
+        py slabs (a jagged grid; the same as the tensor grid where px or py is 1).
+        Every slab is at least ``min_width`` (m, e.g. the halo) wide, or
+        :class:`DecompositionError` says the halo is wider than a subdomain. A cut
+        lies midway between two distinct centroid coordinates, so no floe sits on
+        it (unless ``min_width`` had to move it).
 
         Deterministic: the same global arrays give the same cuts bit for bit on
         every rank, whatever their order. The caller must pass the *global*
         arrays, identical on every rank (e.g. from :func:`allgather_centroids`).
-        Where an axis cannot be balanced (fewer distinct coordinates than slabs,
-        or zero total weight) its cuts are kept from ``previous`` (the
-        decomposition in force, same bounds and dims) or else made uniform.
-        ``periodic`` (x, y flags): the periodic axes; default those of ``previous``,
-        else none.
+        Where an axis (or a column) cannot be balanced (fewer distinct coordinates
+        than slabs, or zero total weight) its cuts are kept from ``previous`` (the
+        decomposition in force, same bounds and dims; its column of the same index)
+        or else made uniform. ``periodic`` (x, y flags): the periodic axes; default
+        those of ``previous``, else none.
         """
         b, d = _check_bounds(bounds), _check_dims(dims)
         x, y = _points(x, y)
@@ -347,18 +388,27 @@ class Decomposition:
         if periodic is None:
             periodic = previous.periodic if previous is not None else (False, False)
         periodic = tuple(bool(v) for v in periodic)
-        fallback = previous if previous is not None else cls.uniform(b, d, periodic)
-        cuts = []
-        for axis, v, n, lo, hi, old in (
-            ("x", x, d[0], b[0], b[2], fallback.x_cuts),
-            ("y", y, d[1], b[1], b[3], fallback.y_cuts),
-        ):
-            inner = _quantile_cuts(v, w, lo, hi, n) if n > 1 else np.empty(0)
+        uniform = cls.uniform(b, d, periodic)
+        fallback = previous if previous is not None else uniform
+
+        def axis_cuts(axis, v, wv, n, lo, hi, old):
+            inner = _quantile_cuts(v, wv, lo, hi, n) if n > 1 else np.empty(0)
             if inner is None:
                 inner = np.asarray(old[1:-1])
             inner = _spread(inner, lo, hi, min_width, axis)
-            cuts.append((lo, *inner.tolist(), hi))
-        return cls(b, d, cuts[0], cuts[1], periodic)
+            return (lo, *inner.tolist(), hi)
+
+        xc = axis_cuts("x", x, w, d[0], b[0], b[2], fallback.x_cuts)
+        if not jagged or d[0] == 1 or d[1] == 1:
+            old = uniform.y_cuts if fallback.jagged else fallback.y_cuts
+            return cls(b, d, xc, axis_cuts("y", y, w, d[1], b[1], b[3], old), periodic)
+        column = np.searchsorted(np.asarray(xc[1:-1]), x, side="right")
+        cols = []
+        for ix in range(d[0]):
+            sel = column == ix
+            cols.append(axis_cuts(f"y (column {ix})", y[sel], w[sel], d[1], b[1], b[3],
+                                  fallback.column_y_cuts(ix)))
+        return cls(b, d, xc, tuple(cols), periodic)
 
     # ---- grid ---------------------------------------------------------------------
     @property
@@ -383,13 +433,24 @@ class Decomposition:
     def box(self, rank: int) -> tuple[float, float, float, float]:
         """Subdomain rectangle ``(x0, y0, x1, y1)`` of ``rank``."""
         ix, iy = self.coords(rank)
-        return self.x_cuts[ix], self.y_cuts[iy], self.x_cuts[ix + 1], self.y_cuts[iy + 1]
+        yc = self.column_y_cuts(ix)
+        return self.x_cuts[ix], yc[iy], self.x_cuts[ix + 1], yc[iy + 1]
 
-    def neighbours(self, rank: int) -> list[int]:
-        """The up to 8 ranks around ``rank`` in the grid, sorted, not itself; along a
-        periodic axis the grid wraps (the first and last slabs are neighbours)."""
+    def neighbours(self, rank: int, halo: float | None = None) -> list[int]:
+        """The ranks a floe of ``rank`` can be a ghost of or migrate to, sorted, not
+        itself; along a periodic axis the grid wraps (the first and last slabs are
+        neighbours).
+
+        Tensor grid: the up to 8 ranks of its 3 x 3 stencil (``halo`` is not used).
+        Jagged grid: the ranks above and below in its column and every box of the
+        columns either side whose y range comes within ``halo`` (m) of its own
+        (through the seam of a periodic y too); ``halo`` None takes the smallest box
+        height, the widest halo :func:`validate` allows, so the list holds for any
+        halo that fits. The relation is symmetric, as the exchange needs."""
         ix, iy = self.coords(rank)
         px, py = self.dims
+        if self.jagged:
+            return self._jagged_neighbours(ix, iy, halo)
         if not any(self.periodic):
             return sorted(
                 self.rank_of(i, j)
@@ -406,6 +467,35 @@ class Decomposition:
                 if self.periodic[1]:
                     j %= py
                 if 0 <= i < px and 0 <= j < py and (i, j) != (ix, iy):
+                    out.add(self.rank_of(i, j))
+        return sorted(out)
+
+    def _jagged_neighbours(self, ix: int, iy: int, halo: float | None) -> list[int]:
+        px, py = self.dims
+        if halo is None:
+            halo = min(float(np.diff(self.column_y_cuts(i)).min()) for i in range(px))
+        halo = float(halo)
+        out = set()
+        for dj in (-1, 1):  # the same column: boxes at least one halo tall
+            j = iy + dj
+            if self.periodic[1]:
+                j %= py
+            if 0 <= j < py and j != iy:
+                out.add(self.rank_of(ix, j))
+        own = self.column_y_cuts(ix)
+        lo, hi = own[iy], own[iy + 1]
+        ly = self.bounds[3] - self.bounds[1]
+        shifts = (0.0, -ly, ly) if self.periodic[1] else (0.0,)
+        for di in (-1, 1):  # the columns either side: at least one halo wide
+            i = ix + di
+            if self.periodic[0]:
+                i %= px
+            if not 0 <= i < px or i == ix:
+                continue
+            yc = self.column_y_cuts(i)
+            for j in range(py):
+                gap = min(max(yc[j] + s - hi, lo - (yc[j + 1] + s), 0.0) for s in shifts)
+                if gap <= halo:
                     out.add(self.rank_of(i, j))
         return sorted(out)
 
@@ -428,8 +518,16 @@ class Decomposition:
         """Owning rank (int64) of each centroid; on a cut -> upper, outside -> nearest edge."""
         x, y = _points(x, y)
         ix = np.searchsorted(np.asarray(self.x_cuts[1:-1]), x, side="right")
-        iy = np.searchsorted(np.asarray(self.y_cuts[1:-1]), y, side="right")
-        return (ix + self.dims[0] * iy).astype(np.int64)
+        if not self.jagged:
+            iy = np.searchsorted(np.asarray(self.y_cuts[1:-1]), y, side="right")
+            return (ix + self.dims[0] * iy).astype(np.int64)
+        out = ix.astype(np.int64)
+        for c in range(self.dims[0]):  # column by column: its own y cuts
+            sel = np.flatnonzero(ix == c)
+            if sel.size:
+                inner = np.asarray(self.y_cuts[c][1:-1])
+                out[sel] += self.dims[0] * np.searchsorted(inner, y[sel], side="right")
+        return out
 
     def ghost_mask(self, rank: int, x: Any, y: Any, halo: float) -> np.ndarray:
         """True for floes not owned by ``rank`` whose centroid is within ``halo`` of its box.
@@ -438,7 +536,8 @@ class Decomposition:
         a side on the basin boundary is taken as open, matching ownership of
         centroids outside the basin (identical to the box for centroids inside).
         Along a periodic axis the distance is the shortest through the seam too (the
-        floe's images one period either way).
+        floe's images one period either way). The same on a jagged grid (the box is
+        the rank's box in its column).
         """
         halo = float(halo)
         if not (np.isfinite(halo) and halo >= 0.0):
@@ -489,7 +588,8 @@ def validate(decomposition: Decomposition, halo: float, n_floes: int | None = No
 
     Every subdomain must be at least ``halo`` (= 2 R_max + skin) wide along each
     axis that is cut (px > 1 for x, py > 1 for y; an uncut axis has no
-    neighbour across it), so all ghosts of a rank come from its 8 neighbours.
+    neighbour across it), so all ghosts of a rank come from its neighbours
+    (:meth:`Decomposition.neighbours`: the 8 of a tensor grid).
     With ``n_floes`` given there must be no more ranks than floes.
     """
     d = decomposition
@@ -520,12 +620,13 @@ def _fits(bounds: tuple[float, float, float, float], dims: tuple[int, int], halo
 
 
 def _try(bounds, dims, x, y, weights, halo, periodic=(False, False)) -> Decomposition | None:
-    """The balanced decomposition on ``dims`` when all its cut slabs are >= halo, else None."""
+    """The balanced (jagged) decomposition on ``dims`` when all its cut slabs are >= halo,
+    else None."""
     if not _fits(bounds, dims, halo):
         return None
     try:
         return Decomposition.balanced(bounds, dims, x, y, weights, min_width=halo,
-                                      periodic=periodic)
+                                      periodic=periodic, jagged=True)
     except DecompositionError:  # an exact fit lost to rounding
         return None
 
@@ -583,7 +684,8 @@ def choose_decomposition(
     ``dims`` is ``parallel.dims`` (0 = free). The grids of :func:`factorizations`
     are tried in order (MPI_Dims_create's choice first, then the most square other
     one) and the first whose balanced cuts (:meth:`Decomposition.balanced` with
-    ``min_width = halo``) are all at least one halo wide is returned. Raises
+    ``min_width = halo`` and ``jagged=True``: each column cut at its own y
+    quantiles) are all at least one halo wide is returned. Raises
     :class:`DecompositionError` when ``dims`` does not match ``n_ranks``, when
     there are more ranks than floes, or when no grid fits: the message gives the
     halo (``halo_note``: how it is made, e.g. "2 R_max + skin"), the basin, the
@@ -642,21 +744,25 @@ def rebalance(
     threshold: float,
     weights: Any = None,
     min_width: float = 0.0,
+    jagged: bool = True,
 ) -> tuple[Decomposition, dict[str, Any]]:
     """Re-cut when the imbalance of owned load exceeds ``threshold``.
 
-    Call it every N steps with the global centroids (and costs). Returns the
+    Call it every N steps with the global centroids (and costs). The candidate
+    is :meth:`Decomposition.balanced` (``jagged``: each column cut at its own y
+    quantiles, the default; False: one set of y cuts for all). Returns the
     decomposition to use and a log record ``{"imbalance_before",
     "imbalance_after", "rebalanced", "threshold", "x_cuts", "y_cuts"}`` (the
-    cuts of the returned decomposition). New cuts are adopted only when they
-    lower the imbalance; otherwise the old decomposition is kept.
+    cuts of the returned decomposition; ``y_cuts`` a list of lists, one per
+    column, on a jagged grid). New cuts are adopted only when they lower the
+    imbalance; otherwise the old decomposition is kept.
     """
     d = decomposition
     before = Decomposition.imbalance(d.loads(x, y, weights))
     new, after = d, before
     if before > threshold:
         cand = Decomposition.balanced(
-            d.bounds, d.dims, x, y, weights, previous=d, min_width=min_width
+            d.bounds, d.dims, x, y, weights, previous=d, min_width=min_width, jagged=jagged
         )
         cand_imb = Decomposition.imbalance(cand.loads(x, y, weights))
         if cand_imb < before:
@@ -667,18 +773,23 @@ def rebalance(
         "rebalanced": new is not d,
         "threshold": float(threshold),
         "x_cuts": list(new.x_cuts),
-        "y_cuts": list(new.y_cuts),
+        "y_cuts": [list(c) for c in new.y_cuts] if new.jagged else list(new.y_cuts),
     }
     return new, record
 
 
 def format_rebalance(record: dict[str, Any]) -> str:
-    """One log line for a :func:`rebalance` record."""
+    """One log line for a :func:`rebalance` record (jagged y cuts column by column,
+    separated by ``|``)."""
     what = "rebalanced" if record["rebalanced"] else "kept"
     thr = record.get("threshold")
     thr_s = f" (threshold {thr:.3f})" if thr is not None else ""
     cuts = " ".join(f"{c:.6g}" for c in record["x_cuts"])
-    ycuts = " ".join(f"{c:.6g}" for c in record["y_cuts"])
+    yc = record["y_cuts"]
+    if yc and isinstance(yc[0], list | tuple):
+        ycuts = " | ".join(" ".join(f"{c:.6g}" for c in col) for col in yc)
+    else:
+        ycuts = " ".join(f"{c:.6g}" for c in yc)
     return (
         f"load balance: imbalance {record['imbalance_before']:.3f} -> "
         f"{record['imbalance_after']:.3f}{thr_s}, {what}; x_cuts [{cuts}] y_cuts [{ycuts}]"

@@ -4,7 +4,8 @@ Each rank *owns* the floes whose centroids lie in its subdomain
 (:meth:`Decomposition.owner`) and holds as *ghosts* every other floe within
 ``halo`` metres of its box (:meth:`Decomposition.ghost_mask`). Local arrays are
 always sorted by global id (gid). Per-step operations (:meth:`FloeExchange.migrate`,
-:meth:`FloeExchange.ghosts`) only talk to the up to 8 grid neighbours of a rank:
+:meth:`FloeExchange.ghosts`) only talk to the neighbours of a rank (the up to 8 of a
+tensor grid, :meth:`Decomposition.neighbours`):
 first a small count message, then one float64 buffer per neighbour (possibly
 empty, in which case nothing is sent), with ``Isend``/``Irecv`` on a private
 duplicate of the communicator. Results do not depend on message timing: received
@@ -227,7 +228,7 @@ class FloeExchange:
         self.decomposition = decomposition
         self.halo = float(halo)
         self.n_total = None if n_total is None else int(n_total)
-        self.neighbours = decomposition.neighbours(self.rank)
+        self.neighbours = decomposition.neighbours(self.rank, self.halo)
         self.reset_traffic()
         self.reset_view()
 
@@ -260,7 +261,7 @@ class FloeExchange:
         if decomposition.n_ranks != self.comm.Get_size():
             raise ValueError("redecompose: the new decomposition has another rank count")
         self.decomposition = decomposition
-        self.neighbours = decomposition.neighbours(self.rank)
+        self.neighbours = decomposition.neighbours(self.rank, self.halo)
         self.reset_view()
 
     def close(self) -> None:
