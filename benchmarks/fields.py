@@ -48,15 +48,37 @@ def packed_floes(n: int, seed: int = 1, speed: float = 0.05) -> FloeSet:
 
 
 def nudge(floes: FloeSet, scale: np.ndarray | float, seed: int = 1,
-          speed: float = 0.05) -> FloeSet:
+          speed: float = 0.05, n_total: int | None = None) -> FloeSet:
     """Nudge (x, y += scale N(0, NUDGE sqrt(MEAN_AREA)) m) and turn (theta += scale
-    N(0, TURN)) the floes in place, and give them velocities N(0, speed) m/s."""
+    N(0, TURN)) the floes in place, and give them velocities N(0, speed) m/s.
+    ``n_total``: the floes are a part of a field of n_total floes, gid their index in
+    it; each gets the draws of its gid, as in the whole field (the same bits)."""
     rng = np.random.default_rng(seed)
     size = np.sqrt(MEAN_AREA)
-    floes.x += scale * rng.normal(0.0, NUDGE * size, floes.n)
-    floes.y += scale * rng.normal(0.0, NUDGE * size, floes.n)
-    floes.theta += scale * rng.normal(0.0, TURN, floes.n)
+    n = floes.n if n_total is None else int(n_total)
+    pick = slice(None) if n_total is None else floes.gid
+    floes.x += scale * rng.normal(0.0, NUDGE * size, n)[pick]
+    floes.y += scale * rng.normal(0.0, NUDGE * size, n)[pick]
+    floes.theta += scale * rng.normal(0.0, TURN, n)[pick]
     if speed:
-        floes.u += rng.normal(0.0, speed, floes.n)
-        floes.v += rng.normal(0.0, speed, floes.n)
+        floes.u += rng.normal(0.0, speed, n)[pick]
+        floes.v += rng.normal(0.0, speed, n)[pick]
     return floes
+
+
+def packed_part(n: int, rank: int, n_ranks: int, seed: int = 1,
+                speed: float = 0.05) -> FloeSet:
+    """Rank ``rank``'s part of ``packed_floes(n, seed, speed)`` of ``n_ranks`` parts: the
+    floes whose centroids lie in its x slab (pdem.parallel.field_parts.voronoi_part),
+    built from their slab and its ring only, nudged and turned bit for bit as in the
+    whole field (nudge_scale reads their Voronoi neighbours, all in the ring; the
+    draws are those of their gids). Every floe is in one rank's part; gid = its index
+    in the whole field (pdem.parallel.setup.decompose_parts hands them to owners)."""
+    from pdem.parallel.field_parts import voronoi_part
+
+    side = np.sqrt(n * MEAN_AREA)
+    floes, field, mine = voronoi_part(rank, n_ranks, (side, side), n, seed=seed)
+    scale = nudge_scale(field, floes)[mine]
+    del field
+    floes = floes.take(mine)
+    return nudge(floes, scale, seed, speed, n_total=n)

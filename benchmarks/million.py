@@ -1,15 +1,20 @@
 """Set-up time, step rate and memory of a large packed field (a million floes and more).
 
     mpirun -n P .venv/bin/python -m mpi4py benchmarks/million.py [--sizes 1048576]
-        [--steps 3] [--dt 1e-4] [--skin 100]
+        [--steps 3] [--dt 1e-4] [--skin 100] [--whole]
 
 The field and the Simulation are those of benchmarks/scaling.py (ridging preset,
-walls, wind toward -y; every rank builds the whole packed Voronoi field of
-benchmarks/fields.py, then pdem.parallel.setup.decompose keeps its part). Printed
-on rank 0, max over ranks: the set-up split into Voronoi generation
-(pdem.geometry.voronoi_field), FloeSet.from_field + the nudges, decompose and the
-Simulation's construction, the first step (Numba compilation included unless the
-cache is warm); then the steps/s of --steps timed steps; and per rank, from
+walls, wind toward -y; the packed Voronoi field of benchmarks/fields.py). On one
+rank the whole field is built; on several each rank builds only its part
+(as benchmarks/fields.packed_part: the Voronoi cells of its x slab and a ring, bit for
+bit the whole field's, tests/test_field_parts.py), then
+pdem.parallel.setup.decompose_parts cuts the basin from all centroids and hands the
+floes to their owners; with --whole every rank builds the whole field and
+pdem.parallel.setup.decompose keeps its part (as before). Printed on rank 0, max
+over ranks: the set-up split into Voronoi generation (pdem.geometry.voronoi_field;
+with parts also FloeSet.from_field), FloeSet.from_field + the nudges, decompose and
+the Simulation's construction, the first step (Numba compilation included unless
+the cache is warm); then the steps/s of --steps timed steps; and per rank, from
 /proc/self/status: VmHWM (peak RSS) after the set-up and after the steps, VmRSS
 after malloc_trim(0), and the bytes per owned floe of the step's state arrays
 (benchmarks/step.py state_nbytes: floes, mechanics buffers, pair tables).
@@ -30,28 +35,39 @@ from pdem import config, walls
 from pdem.floes import FloeSet
 from pdem.forcing import UniformFlow
 from pdem.geometry import voronoi_field
-from pdem.parallel.setup import decompose
+from pdem.parallel.field_parts import voronoi_part
+from pdem.parallel.setup import decompose, decompose_parts
 from pdem.simulation import Simulation
 
 MIB = 2.0**20
 
 
-def bench(n: int, steps: int, dt: float, skin: float, comm) -> dict:
+def bench(n: int, steps: int, dt: float, skin: float, comm, whole: bool = False) -> dict:
     """Build, step once, time `steps` steps; this rank's figures."""
     side = float(np.sqrt(n * MEAN_AREA))
     cfg = config.apply_overrides(config.preset("ridging"), [
         f"time.dt={dt!r}", f"domain.size=[{side!r}, {side!r}]", f"parallel.halo_skin={skin!r}"])
     clock = time.perf_counter
+    size, rank = comm.Get_size(), comm.Get_rank()
     t = {"start": clock()}
-    field = voronoi_field(domain=(side, side), n_floes=n, seed=1)
-    t["voronoi"] = clock()
-    floes = FloeSet.from_field(field)
-    nudge(floes, nudge_scale(field, floes))
-    del field
-    t["floes"] = clock()
     exchange = None
-    if comm.Get_size() > 1:
-        floes, exchange = decompose(floes, cfg, comm)
+    if size > 1 and not whole:
+        floes, field, mine = voronoi_part(rank, size, (side, side), n, seed=1)
+        t["voronoi"] = clock()
+        scale = nudge_scale(field, floes)[mine]
+        del field
+        floes = nudge(floes.take(mine), scale, n_total=n)
+        t["floes"] = clock()
+        floes, exchange = decompose_parts(floes, cfg, comm, n)
+    else:
+        field = voronoi_field(domain=(side, side), n_floes=n, seed=1)
+        t["voronoi"] = clock()
+        floes = FloeSet.from_field(field)
+        nudge(floes, nudge_scale(field, floes))
+        del field
+        t["floes"] = clock()
+        if size > 1:
+            floes, exchange = decompose(floes, cfg, comm)
     gc.collect()
     t["decompose"] = clock()
     sim = Simulation(floes, cfg, walls=walls.box((0.0, 0.0, side, side)),
@@ -88,9 +104,11 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3)
     ap.add_argument("--dt", type=float, default=1e-4)
     ap.add_argument("--skin", type=float, default=100.0)
+    ap.add_argument("--whole", action="store_true",
+                    help="every rank builds the whole field (the set-up before parts)")
     a = ap.parse_args()
     for n in a.sizes:
-        rows = comm.gather(bench(n, a.steps, a.dt, a.skin, comm), root=0)
+        rows = comm.gather(bench(n, a.steps, a.dt, a.skin, comm, a.whole), root=0)
         if comm.Get_rank() != 0:
             continue
         mx = {k: max(r[k] for r in rows) for k in

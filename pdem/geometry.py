@@ -403,6 +403,11 @@ def _as_clipped(coords: np.ndarray, offsets: np.ndarray, inside: np.ndarray) -> 
     return coords[src]
 
 
+#: voronoi_field(region=...): the seed points within this many mean floe widths of the
+#: region or of the domain's boundary are tessellated (tests/test_field_parts.py).
+PART_MARGIN = 8.0
+
+
 def voronoi_field(
     domain: tuple[float, float] = (1000.0, 1000.0),
     n_floes: int | None = None,
@@ -411,6 +416,7 @@ def voronoi_field(
     seed: int = 0,
     shrink: float = 0.0,
     origin: tuple[float, float] = (0.0, 0.0),
+    region: tuple[float, float, float, float] | None = None,
 ) -> FloeField:
     """A Voronoi tessellation of the rectangle origin + [0, Lx] x [0, Ly] (m).
 
@@ -424,6 +430,18 @@ def voronoi_field(
     ``shrink`` = s in [0, 1): every cell is scaled by (1 - s) about its
     centroid, so the concentration is (1 - s)^2 (for a target concentration C
     take s = 1 - sqrt(C)). The shared edges are those of the unshrunk tessellation.
+
+    ``region`` = (x0, y0, x1, y1) (m): only the cells whose seed points lie in it
+    (closed), in the whole field's order, each with the vertices of the whole field
+    bit for bit and its index there as floe_id; the shared edges are those among
+    them. All n seed points are drawn (cheap), but only those within PART_MARGIN
+    mean floe widths of the region's x range (at any y) or of the domain's boundary
+    are tessellated: a cell is made of the triangles about its seed (within a few
+    widths), but GEOS's cells (where each ring starts) also depend on the order it
+    built the triangulation in, by x, which needs every point of the x range, and on
+    the hull and the frame of all the points, which the boundary's points fix
+    (tests/test_field_parts.py checks the bits). A region of the full height costs
+    its share of the whole build; a shorter one costs its x range's.
     """
     lx, ly, x0, y0 = _check_domain(domain, origin)
     if (n_floes is None) == (mean_area is None):
@@ -446,31 +464,57 @@ def voronoi_field(
     rng = np.random.default_rng(seed)
     pts = rng.random((n, 2)) * np.array([lx, ly]) + np.array([x0, y0])
     pts = pts[_serpentine_order(pts, x0, y0, np.sqrt(lx * ly / n))]
+    ids = np.arange(n, dtype=np.int64)  # the cells built, by index in the whole field
+    support = None  # the seed points tessellated (None: all)
+    if region is not None:
+        rx0, ry0, rx1, ry1 = (float(v) for v in region)
+        if not (np.isfinite([rx0, ry0, rx1, ry1]).all() and rx0 <= rx1 and ry0 <= ry1):
+            raise ValueError(f"region must be finite (x0, y0, x1, y1) with x0 <= x1, y0 <= y1, "
+                             f"got {region!r}")
+        px, py = pts[:, 0], pts[:, 1]
+        ids = np.flatnonzero((px >= rx0) & (px <= rx1) & (py >= ry0) & (py <= ry1))
+        w = PART_MARGIN * np.sqrt(lx * ly / n)
+        near = (px >= rx0 - w) & (px <= rx1 + w)  # the whole height: see the docstring
+        near |= (px < x0 + w) | (px > x0 + lx - w) | (py < y0 + w) | (py > y0 + ly - w)
+        del px, py
+        if not near.all():
+            support = np.flatnonzero(near)
+        del near
     rect = shapely.box(x0, y0, x0 + lx, y0 + ly)
-    if n == 1:
-        cells, inside = np.array([rect]), np.zeros(1, dtype=bool)
+    sites = pts if support is None else pts[support]
+    del pts
+    if len(sites) == 1:
+        cells, inside = np.array([rect])[ids], np.zeros(len(ids), dtype=bool)
     else:
-        vor = shapely.voronoi_polygons(shapely.multipoints(pts), extend_to=rect, ordered=True)
+        vor = shapely.voronoi_polygons(shapely.multipoints(sites), extend_to=rect, ordered=True)
         parts = shapely.get_parts(vor)
         del vor  # the parts are copies: one set of cells held at a time
+        if len(parts) != len(sites):
+            raise RuntimeError(f"Voronoi tessellation gave {len(parts)} cells for "
+                               f"{len(sites)} seeds")
+        if region is not None:
+            parts = parts[ids if support is None else np.searchsorted(support, ids)]
         cells, inside = _clip_cells(parts, rect)
         del parts
-    if len(cells) != n or not (shapely.get_type_id(cells) == 3).all():
-        raise RuntimeError(f"Voronoi tessellation gave {len(cells)} cells for {n} seeds")
+    del sites
+    m = len(ids)
+    th = th[ids]
+    if len(cells) != m or not (shapely.get_type_id(cells) == 3).all():
+        raise RuntimeError(f"Voronoi tessellation gave {len(cells)} cells for {m} seeds")
     coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(cells), return_index=True)
     del cells
     # Drop each ring's closing vertex.
     last = np.r_[ring[1:] != ring[:-1], True]
     coords = coords[~last]
     ring = ring[~last]
-    offsets = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(ring, minlength=n), out=offsets[1:])
+    offsets = np.zeros(m + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ring, minlength=m), out=offsets[1:])
     if inside.any():
         coords = _as_clipped(coords, offsets, inside)
     tol = REL_TOL * max(lx, ly)
     offsets, verts, kept = _csr_orient_clean(offsets, np.ascontiguousarray(coords), tol)
     if np.any(kept < 3):
-        bad = int(np.flatnonzero(kept < 3)[0])
+        bad = int(ids[np.flatnonzero(kept < 3)[0]])
         raise RuntimeError(f"Voronoi cell {bad} degenerated below 3 vertices")
     ei, ej, p0, p1 = shared_edges(offsets, verts, tol)
     if s > 0.0:
@@ -483,7 +527,7 @@ def voronoi_field(
         offsets=offsets,
         verts=verts,
         thickness=th,
-        floe_id=np.arange(n, dtype=np.int64),
+        floe_id=ids,
         edge_i=ei,
         edge_j=ej,
         edge_p0=p0,
