@@ -14,10 +14,12 @@ pdem.parallel.setup.decompose keeps its part (as before). Printed on rank 0, max
 over ranks: the set-up split into Voronoi generation (pdem.geometry.voronoi_field;
 with parts also FloeSet.from_field), FloeSet.from_field + the nudges, decompose and
 the Simulation's construction, the first step (Numba compilation included unless
-the cache is warm); then the steps/s of --steps timed steps; and per rank, from
-/proc/self/status: VmHWM (peak RSS) after the set-up and after the steps, VmRSS
-after malloc_trim(0), and the bytes per owned floe of the step's state arrays
-(benchmarks/step.py state_nbytes: floes, mechanics buffers, pair tables).
+the cache is warm), in wall seconds and in the CPU seconds of the process (which
+a machine shared with other work does not inflate); then the steps/s of --steps
+timed steps; and per rank, from /proc/self/status: VmHWM (peak RSS) after the
+set-up and after the steps, VmRSS after malloc_trim(0), and the bytes per owned
+floe of the step's state arrays (benchmarks/step.py state_nbytes: floes, mechanics
+buffers, pair tables).
 """
 
 import argparse
@@ -49,34 +51,41 @@ def bench(n: int, steps: int, dt: float, skin: float, comm, whole: bool = False)
         f"time.dt={dt!r}", f"domain.size=[{side!r}, {side!r}]", f"parallel.halo_skin={skin!r}"])
     clock = time.perf_counter
     size, rank = comm.Get_size(), comm.Get_rank()
-    t = {"start": clock()}
+    cpu: dict[str, float] = {}
+
+    def mark(name: str) -> None:  # wall and this process's CPU seconds at a phase's end
+        t[name] = clock()
+        cpu[name] = time.process_time()
+
+    t: dict[str, float] = {}
+    mark("start")
     exchange = None
     if size > 1 and not whole:
         floes, field, mine = voronoi_part(rank, size, (side, side), n, seed=1)
-        t["voronoi"] = clock()
+        mark("voronoi")
         scale = nudge_scale(field, floes)[mine]
         del field
         floes = nudge(floes.take(mine), scale, n_total=n)
-        t["floes"] = clock()
+        mark("floes")
         floes, exchange = decompose_parts(floes, cfg, comm, n)
     else:
         field = voronoi_field(domain=(side, side), n_floes=n, seed=1)
-        t["voronoi"] = clock()
+        mark("voronoi")
         floes = FloeSet.from_field(field)
         nudge(floes, nudge_scale(field, floes))
         del field
-        t["floes"] = clock()
+        mark("floes")
         if size > 1:
             floes, exchange = decompose(floes, cfg, comm)
     gc.collect()
-    t["decompose"] = clock()
+    mark("decompose")
     sim = Simulation(floes, cfg, walls=walls.box((0.0, 0.0, side, side)),
                      wind=UniformFlow(0.0, -5.0), exchange=exchange,
                      comm=comm if comm.Get_size() > 1 else None)
-    t["simulation"] = clock()
+    mark("simulation")
     setup_hwm = status()["VmHWM"]
     sim.step()
-    t["first step"] = clock()
+    mark("first step")
     comm.Barrier()
     t0 = clock()
     for _ in range(steps):
@@ -89,6 +98,7 @@ def bench(n: int, steps: int, dt: float, skin: float, comm, whole: bool = False)
     state = state_nbytes(sim)
     keys = list(t)
     out = {k: t[b] - t[a] for a, b, k in zip(keys, keys[1:], keys[1:], strict=False)}
+    out["cpu"] = {k: cpu[b] - cpu[a] for a, b, k in zip(keys, keys[1:], keys[1:], strict=False)}
     out.update(wall=wall, setup_hwm=setup_hwm, hwm=st["VmHWM"], live=live,
                owned=sim.floes.n, state=sum(state.values()), parts=state,
                contacts=sim.contact_stats.n_contacts)
@@ -115,12 +125,17 @@ def main() -> None:
               ("voronoi", "floes", "decompose", "simulation", "first step", "wall")}
         setup = sum(mx[k] for k in ("voronoi", "floes", "decompose", "simulation", "first step"))
         contacts = sum(r["contacts"] for r in rows)
+        cpu = {k: max(r["cpu"][k] for r in rows) for k in rows[0]["cpu"]}
         print(f"== {n} floes on {len(rows)} rank(s): set-up {setup:.1f} s = Voronoi "
               f"{mx['voronoi']:.1f} + FloeSet {mx['floes']:.1f} + decompose "
               f"{mx['decompose']:.1f} + Simulation {mx['simulation']:.1f} + first step "
               f"{mx['first step']:.1f}; {a.steps} steps in {mx['wall']:.2f} s = "
               f"{a.steps / mx['wall']:.3g} steps/s, {n * a.steps / mx['wall']:.3g} floe-steps/s;"
               f" {contacts / n:.3f} contacts/floe", flush=True)
+        print("   CPU s (per phase the most of any rank; load does not inflate it): set-up "
+              f"{sum(cpu.values()):.1f} = Voronoi {cpu['voronoi']:.1f} + FloeSet "
+              f"{cpu['floes']:.1f} + decompose {cpu['decompose']:.1f} + Simulation "
+              f"{cpu['simulation']:.1f} + first step {cpu['first step']:.1f}", flush=True)
         for i, r in enumerate(rows):
             parts = ", ".join(f"{k} {v / r['owned']:.0f}" for k, v in r["parts"].items())
             print(f"   rank {i}: {r['owned']} owned; VmHWM set-up {r['setup_hwm'] / MIB:.0f} MiB,"
