@@ -486,7 +486,9 @@ def voronoi_field(
     if len(sites) == 1:
         cells, inside = np.array([rect])[ids], np.zeros(len(ids), dtype=bool)
     else:
-        vor = shapely.voronoi_polygons(shapely.multipoints(sites), extend_to=rect, ordered=True)
+        # the points as one line string: GEOS takes the (unique) coordinates of any
+        # geometry, and builds no point objects for them (the cells are the same)
+        vor = shapely.voronoi_polygons(shapely.linestrings(sites), extend_to=rect, ordered=True)
         parts = shapely.get_parts(vor)
         del vor  # the parts are copies: one set of cells held at a time
         if len(parts) != len(sites):
@@ -501,7 +503,7 @@ def voronoi_field(
     th = th[ids]
     if len(cells) != m or not (shapely.get_type_id(cells) == 3).all():
         raise RuntimeError(f"Voronoi tessellation gave {len(cells)} cells for {m} seeds")
-    coords, ring = shapely.get_coordinates(shapely.get_exterior_ring(cells), return_index=True)
+    coords, ring = shapely.get_coordinates(cells, return_index=True)  # no holes: the rings
     del cells
     # Drop each ring's closing vertex.
     last = np.r_[ring[1:] != ring[:-1], True]
