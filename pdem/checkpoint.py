@@ -13,6 +13,9 @@ the full floe state, plus the pair state as gathered tables:
 - ``/bond_state``: every intact bond's row (corners in both body frames,
   intact ends, strength); ``/bond_network``: the frozen network as built (for
   lead statistics); ``/failed_bond``: failed bond ids and failure times;
+- ``/removed_floe`` (thermo.enabled): the gids of the floes removed so far and when;
+  they have no rows (NaN, no vertices), and the floes read back are the others;
+  ``/thermo_budget``: the volume budget of all ranks as exact expansions;
 - root attributes: ``checkpoint_format``, the model time, the step count, the
   next step dt, the callbacks' next due times (JSON), the config (TOML), and
   ``faulty`` (a checkpoint written when a numerical fault stopped the run).
@@ -186,7 +189,10 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
     path = Path(path)
     comm = sim.comm
     f = sim.owned_floes
-    n_total = int(sim.reduce_sum([f.n])[0])
+    # thermo.enabled: the floes removed so far (the same on every rank) hold no rows
+    thermo = getattr(sim, "thermo", None)
+    removed = None if thermo is None else thermo.removed_gid
+    n_total = int(sim.reduce_sum([f.n])[0]) + (0 if removed is None else len(removed))
     attrs = {
         "checkpoint_format": CHECKPOINT_FORMAT,
         "pdem_version": __version__,
@@ -204,7 +210,7 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
     with OutputFile(path, n_floes=n_total, comm=comm, overwrite=True, attrs=attrs,
                     start_date=sim.config.geo.start_date) as out:
         out.write_static(f.gid, f.h, f.area, f.mass, f.inertia, f.offsets, f.body_verts,
-                         f.floe_id)
+                         f.floe_id, removed=removed)
         for a in fields.DERIVED:  # radius and the centroids moved by ridged ice (pdem.ridging)
             out.write_floe_values(f"floe_{a.name}", f.gid, getattr(f, a.name), a.units,
                                   a.saved_long_name)
@@ -233,6 +239,12 @@ def write_checkpoint(sim, path: str | os.PathLike, *, keep: int = 3, faulty: boo
                                                       "y": net.vertex_xy[:, 1].copy()})
             ids, times = failed_bonds(sim)
             out.write_table("failed_bond", sim.time, {"bond": ids, "time_broken": times})
+        if thermo is not None:  # removed floes and the exact volume budget (pdem.thermo)
+            out.write_table("removed_floe", sim.time, {"gid": thermo.removed_gid,
+                                                       "time_removed": thermo.removed_time},
+                            {"time_removed": "s"})
+            row, partial = thermo.budget_partials(comm)
+            out.write_table("thermo_budget", sim.time, {"quantity": row, "partial": partial})
     rank0 = comm is None or comm.Get_rank() == 0
     if rank0 and output is not None:
         if keep > 0:
@@ -262,6 +274,7 @@ class Checkpoint:
     n_unstable_steps: int = 0  # steps above the stability bound so far (allow_unstable_dt)
     dt_prev: float | None = None  # the last step (None: written before it was stored)
     land: Any = None  # pdem.land.Land of a run with land, else None
+    n_floes: int = 0  # floe ids of the run (floes.n plus the removed ones, pdem.thermo)
 
     def network(self):
         """The frozen BondNetwork, or None for a run without bonds."""
@@ -319,6 +332,11 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
             else:  # absent from checkpoints written before ridged ice moved floes
                 arrays[a.name] = None
         floes = FloeSet(offsets=voff, body_verts=g["vertex_xy"][...], density=rho, **arrays)
+        if "removed_floe" in h:  # thermo: the floes removed so far have no rows
+            live = np.ones(n, dtype=bool)
+            live[h["removed_floe"]["gid"][...]] = False
+            if not live.all():
+                floes = floes.take(live)
         tables = {}
         land = None
         if "land" in h:
@@ -326,7 +344,7 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
 
             land = read_land(h["land"])
         for name in ("contact", "wall_contact", "land_contact", "bond_state", "bond_network",
-                     "bond_vertex", "failed_bond"):
+                     "bond_vertex", "failed_bond", "removed_floe", "thermo_budget"):
             if name in h:
                 tables[name] = {k: h[name][k][...] for k in h[name] if k not in
                                 ("time", "row_size", "row")}  # row: the netCDF dimension
@@ -339,7 +357,7 @@ def read_checkpoint(path: str | os.PathLike) -> Checkpoint:
                           output=_text(h.attrs.get("output", "")),
                           n_unstable_steps=int(h.attrs.get("n_unstable_steps", 0)),
                           dt_prev=(float(h.attrs["dt_prev"]) if "dt_prev" in h.attrs
-                                   else None), land=land)
+                                   else None), land=land, n_floes=n)
 
 
 def _text(v) -> str:

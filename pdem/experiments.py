@@ -237,7 +237,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         b = cfg.bond
         bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
                         periods(cfg)) if b.enabled else None)
-    n_floes = floes.n
+    n_floes = floes.n if ckpt is None else ckpt.n_floes  # the removed ones too (thermo)
     exchange = None
     if comm is not None:
         from pdem.parallel.setup import check_launch

@@ -468,13 +468,16 @@ class OutputFile:
         offsets: Any,
         body_verts: Any,
         floe_id: Any,
+        removed: Any = None,
     ) -> None:
         """Write the owned floes' static data, once (collective).
 
         gid: this rank's global ids, increasing; h: thickness (m); area (m2);
         mass (kg); inertia (kg m2); offsets (len(gid)+1,) and body_verts (V, 2) (m):
         CSR polygons relative to the centroid; floe_id: parent floe (int64).
-        Every gid 0..n_floes-1 must be owned by exactly one rank.
+        Every gid 0..n_floes-1 must be owned by exactly one rank, except the gids of
+        `removed` (the same on every rank: floes the run no longer has, pdem.thermo),
+        owned by none: their rows read NaN (floe_id -1) and have no vertices.
         """
         if self._static_written:
             raise RuntimeError(f"{self.partial}: write_static was already called")
@@ -494,6 +497,9 @@ class OutputFile:
             from mpi4py import MPI
 
             self.comm.Allreduce(MPI.IN_PLACE, table, op=MPI.SUM)
+        gone = np.zeros(0, dtype=np.int64) if removed is None else \
+            np.asarray(removed, dtype=np.int64)
+        table[1, gone] += 1  # a removed floe counts as owned once (by no rank)
         bad = np.flatnonzero(table[1] != 1)
         if len(bad):
             raise ValueError(f"write_static: {len(bad)} floe ids are owned by no rank or by "
@@ -503,7 +509,11 @@ class OutputFile:
         g = self._h5["floe"]
         dsets = {}
         for name, (unit, long_name) in _STATIC.items():
-            dsets[name] = g.create_dataset(name, shape=(self.n_floes,), dtype=a[name].dtype)
+            fill = {}  # removed floes' rows are never written: NaN, or -1 for ids
+            if len(gone):
+                fill = {"fillvalue": -1 if a[name].dtype.kind == "i" else np.nan}
+            dsets[name] = g.create_dataset(name, shape=(self.n_floes,), dtype=a[name].dtype,
+                                           **fill)
             _label(dsets[name], unit, long_name)
         off = g.create_dataset("vertex_offset", shape=voff.shape, dtype="i8")
         xy = g.create_dataset("vertex_xy", shape=(int(voff[-1]), 2), dtype="f8")

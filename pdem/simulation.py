@@ -379,6 +379,19 @@ class Simulation:
             rank0 = self.comm is None or self.comm.Get_rank() == 0
             self.bonds.failed_ids = [int(i) for i in fb["bond"]] if rank0 else []
             self.bonds.failed_times = [float(x) for x in fb["time_broken"]] if rank0 else []
+        if self.thermo is not None:  # the removed floes and the volume budget so far
+            self._restore_thermo(ckpt)
+
+    def _restore_thermo(self, ckpt) -> None:
+        """The thermodynamics' removed floes and budget sums of a checkpoint (one written
+        before they were stored: none removed, the sums from zero)."""
+        rank0 = self.comm is None or self.comm.Get_rank() == 0
+        gone = ckpt.tables.get("removed_floe", {"gid": np.zeros(0, dtype=np.int64),
+                                                "time_removed": np.zeros(0)})
+        budget = ckpt.tables.get("thermo_budget", {"quantity": np.zeros(0, dtype=np.int64),
+                                                   "partial": np.zeros(0)})
+        self.thermo.restore(gone["gid"], gone["time_removed"], budget["quantity"],
+                            budget["partial"], rank0)
 
     def add_callback(self, fn: Callable[[Simulation], None], schedule, *,
                      at_end: bool = True) -> None:
@@ -416,6 +429,11 @@ class Simulation:
                 ids, times = failed_bonds(sim)
                 out.write_table("broken_bond", sim.time, {"bond": ids, "time_broken": times},
                                 {"time_broken": "s"})
+            if sim.thermo is not None:  # the floes removed so far (their snapshots read NaN)
+                out.write_table("removed_floe", sim.time, {"gid": sim.thermo.removed_gid,
+                                                           "time_removed":
+                                                           sim.thermo.removed_time},
+                                {"time_removed": "s"})
 
         def record(sim: Simulation) -> None:
             rec = sim.diagnostics()
@@ -763,15 +781,6 @@ class Simulation:
         path = checkpoint_path(ck["output"], self.iteration)
         if faulty:
             path = path.with_name(path.stem + ".faulty.h5")
-        if self.thermo is not None and self.thermo.n_removed_all:  # not in a checkpoint yet
-            from pdem.checkpoint import CheckpointError
-
-            raise CheckpointError(
-                f"{path}: thermo removed {self.thermo.n_removed_all} floes below "
-                f"thermo.min_area or thermo.min_thickness, and a checkpoint of a run that "
-                f"lost floes is not supported yet (docs/thermodynamics.md, Limitations): run "
-                f"without checkpoints, or keep every floe (thermo.min_area = "
-                f"thermo.min_thickness = 0, no floe melting away)", path=path)
         write_checkpoint(self, path, keep=0 if faulty else ck["keep"], faulty=faulty,
                          output=ck["output"], run_id=ck["run_id"])
         ck["last_wall"] = wallclock.perf_counter()

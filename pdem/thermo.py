@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from pdem.forcing.thermal import ScalarField, scalar_from_config
-from pdem.kernels.exactsum import new_partials
+from pdem.kernels.exactsum import grow, new_partials
 from pdem.kernels.thermo import (
     GROWTH,
     LATERAL,
@@ -92,6 +92,10 @@ class Thermodynamics:
         self.p, self.cnt = new_partials(N_ROWS)
         self.n_removed = 0  # floes removed on this rank so far
         self.n_removed_all = 0  # floes removed on every rank so far (the same on all)
+        # every floe removed so far, the same on every rank: gids (sorted) and the model
+        # time (s) of the step that removed each (in checkpoints: pdem.checkpoint)
+        self.removed_gid = np.zeros(0, dtype=np.int64)
+        self.removed_time = np.zeros(0)
         self.buf = Workspace()
 
     def check(self, sim: ThermoState, t_end: float) -> None:
@@ -142,7 +146,16 @@ class Thermodynamics:
         if len(gone):
             sim.floes = f.take(remove == 0)
         if len(gone_all):
-            self._forget(sim, f.gid, np.sort(gone_all))
+            gone_all = np.sort(gone_all)
+            self._forget(sim, f.gid, gone_all)
+            gid = np.concatenate((self.removed_gid, gone_all))
+            order = np.argsort(gid, kind="stable")
+            self.removed_gid = gid[order]
+            self.removed_time = np.concatenate(
+                (self.removed_time, np.full(len(gone_all), float(sim.time))))[order]
+            ex = sim.exchange
+            if ex is not None and getattr(ex, "n_total", None) is not None:
+                ex.n_total -= len(gone_all)  # the floes owned in all, for count_check
         sim.mechanics.cells.n = -1  # radii changed: the broad phase's list is rebuilt
         if sim.exchange is not None:
             sim.exchange.geometry_changed()
@@ -183,6 +196,37 @@ class Thermodynamics:
             b.failed_ids.append(int(bt.state[k, BID]))
             b.failed_times.append(float(sim.time))
         bt.keep(~hit)
+
+    def budget_partials(self, comm: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The budget of every rank as one exact expansion per row (collective):
+        (row, partial) pairs, rows ascending (GROWTH ...), whose exact sum per row is
+        the exact sum of the rows of all ranks: what a checkpoint holds, so that a
+        restarted run's records have the bits of the uninterrupted run's."""
+        rows = [self.p[q, : self.cnt[q]].copy() for q in range(N_ROWS)]
+        if comm is not None and comm.Get_size() > 1:
+            every = comm.allgather(rows)
+            rows = [np.concatenate([r[q] for r in every]) for q in range(N_ROWS)]
+        p, cnt = new_partials(N_ROWS)
+        for q in range(N_ROWS):
+            for x in rows[q].tolist():
+                grow(p, cnt, q, x)
+        row = np.concatenate([np.full(cnt[q], q, dtype=np.int64) for q in range(N_ROWS)])
+        return row, np.concatenate([p[q, : cnt[q]] for q in range(N_ROWS)])
+
+    def restore(self, removed_gid: np.ndarray, removed_time: np.ndarray, row: np.ndarray,
+                partial: np.ndarray, rank0: bool) -> None:
+        """Continue from a checkpoint's removed floes (gids, times in s) and budget
+        expansions (budget_partials): rank 0 holds the budget and the count so far,
+        the other ranks start from zero (the records sum over the ranks)."""
+        self.removed_gid = np.asarray(removed_gid, dtype=np.int64).copy()
+        self.removed_time = np.asarray(removed_time, dtype=np.float64).copy()
+        self.n_removed_all = len(self.removed_gid)
+        self.n_removed = self.n_removed_all if rank0 else 0
+        self.p, self.cnt = new_partials(N_ROWS)
+        if rank0:
+            for q, x in zip(np.asarray(row).tolist(), np.asarray(partial).tolist(),
+                            strict=True):
+                grow(self.p, self.cnt, int(q), float(x))
 
     def record(self, sim: ThermoState) -> dict[str, float | int]:
         """The budget so far over every rank (collective): thermo_time (s, the time
