@@ -349,18 +349,27 @@ def test_growth_melt_and_removal_are_the_same_bits_on_any_number_of_ranks(comm, 
     assert comm.allreduce(mine.n) == ref.floes.n
 
 
-def test_a_checkpoint_after_floes_were_removed_is_refused_naming_why(tmp_path):
-    from pdem.checkpoint import CheckpointError
+def test_a_checkpoint_after_floes_were_removed_holds_the_live_floes_and_the_budget(tmp_path):
+    from pdem.checkpoint import read_checkpoint
+    from pdem.fields import PER_FLOE
 
-    cfg = thermo_cfg("thermo.air_temperature=271.35", "thermo.lateral_melt_rate=5e-3",
-                     "thermo.min_area=1e5")
+    cfg = thermo_cfg("thermo.air_temperature=265.0", "thermo.lateral_melt_rate=5e-3",
+                     "thermo.min_area=1e5", "thermo.ocean_heat_flux=5.0")
     sim = Simulation(budget_floes(), cfg)
     sim.enable_checkpoints(tmp_path / "out.h5", signals=False)
-    sim.write_checkpoint()  # every floe still there
     sim.run(3 * HOUR + 600.0, progress=False)
-    assert sim.floes.n == 4
-    with pytest.raises(CheckpointError, match=r"thermo removed 1 floes below thermo.min_area"):
-        sim.write_checkpoint()
+    assert list(sim.floes.gid) == [0, 2, 3, 4]  # #1 went at 3 h
+    ck = read_checkpoint(sim.write_checkpoint())
+    assert ck.n_floes == 5 and ck.floes.n == 4
+    assert ck.tables["removed_floe"]["gid"].tolist() == [1]
+    assert ck.tables["removed_floe"]["time_removed"].tolist() == [3 * HOUR]
+    for name in PER_FLOE:
+        np.testing.assert_array_equal(getattr(ck.floes, name), getattr(sim.floes, name), name)
+    np.testing.assert_array_equal(ck.floes.body_verts, sim.floes.body_verts)
+    back = Simulation(ck.floes, cfg)  # a restart continues the sums, not from zero
+    back.restore(ck)
+    assert back.diagnostics() == sim.diagnostics()
+    assert back.thermo.removed_gid.tolist() == [1]
 
 
 def test_an_output_file_holds_the_budget_and_the_changing_floes(tmp_path):

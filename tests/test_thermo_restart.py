@@ -19,22 +19,22 @@ from pdem import config
 from pdem.checkpoint import RunInterrupted, _checkpoints, read_checkpoint
 from pdem.experiments import run
 
-N = 16
+N = 32
 STATE = ("x", "y", "theta", "u", "v", "omega", "ice_thickness", "ice_area")
 TABLES = ("ridge", "removed_floe")
 
 
 def melt_cfg(*sets):
-    """16 floes squeezed between closing walls; lateral melt removes the three smallest
-    (below 2.0544e6 m2) at the first thermodynamic step, at 5 s; the others keep
-    touching."""
+    """32 floes squeezed between closing walls; lateral melt (2 mm/s) brings the smallest
+    (1.2289e6 m2) below thermo.min_area at the first thermodynamic step, at 5 s, and the
+    next (1.2489e6 m2) at the second, at 10 s; the others touch again by 8 s."""
     return config.apply_overrides(config.preset("ridging"), [
-        "domain.n_floes=16", "domain.size=[8e3, 8e3]", "wind.speed=0.0",
+        "domain.n_floes=32", "domain.size=[16e3, 8e3]", "wind.speed=0.0",
         "domain.wall_velocity_left=[3.0, 0.0]", "domain.wall_velocity_right=[-3.0, 0.0]",
         "time.t_end=16.0", "time.diagnostics_interval=2.0", "output.snapshot_interval=4.0",
         "thermo.enabled=true", "thermo.interval=5.0", "thermo.lateral_melt_rate=0.002",
         "thermo.air_temperature=250.0", "thermo.ocean_heat_flux=10.0",
-        "thermo.min_area=2.0544e6", *sets])
+        "thermo.min_area=1.24879e6", *sets])
 
 
 def assert_same_output(a, b):
@@ -63,9 +63,9 @@ def reference(tmp_path_factory):
 def test_the_reference_removes_floes_and_keeps_contacts(reference):
     _, recs = reference
     removed = [r["thermo_n_removed"] for r in recs]
-    assert removed[0] == 0 and removed[-1] == 3
-    at_10 = next(r for r in recs if r["time"] >= 10.0)
-    assert at_10["thermo_n_removed"] == 3 and at_10["n_contacts"] > 0
+    assert removed[0] == 0 and removed[-1] == 2
+    at_8 = next(r for r in recs if r["time"] >= 8.0)
+    assert at_8["thermo_n_removed"] == 1 and at_8["n_contacts"] > 0
     assert recs[-1]["thermo_growth"] > 0 and recs[-1]["thermo_lateral_melt"] > 0
     # the budget closes, across the removal: Σ h A now - at 0 = growth - melt - removed
     change = recs[-1]["ice_volume"] - recs[0]["ice_volume"]
@@ -75,16 +75,16 @@ def test_the_reference_removes_floes_and_keeps_contacts(reference):
 
 @pytest.fixture(scope="module")
 def stopped(tmp_path_factory):
-    """The run stopped by SIGTERM at its record after 10 s (after the removal)."""
+    """The run stopped by SIGTERM at its record after 8 s (between the removals)."""
     out = tmp_path_factory.mktemp("stop") / "run.h5"
     sent = []
 
-    def stop_after_10(rec):
-        if rec["time"] >= 10.0 and not sent:
+    def stop_after_8(rec):
+        if rec["time"] >= 8.0 and not sent:
             sent.append(os.kill(os.getpid(), signal.SIGTERM))
 
     with pytest.raises(RunInterrupted) as e:
-        run(melt_cfg(), output=out, on_record=stop_after_10)
+        run(melt_cfg(), output=out, on_record=stop_after_8)
     return out, e.value
 
 
@@ -93,11 +93,10 @@ def test_sigterm_after_removal_writes_a_checkpoint_of_the_live_floes(stopped):
     assert stop.signum == signal.SIGTERM and stop.path == _checkpoints(out)[-1]
     assert (out.parent / "run.h5.partial").exists() and not out.exists()
     ck = read_checkpoint(stop.path)
-    assert 10.0 <= ck.time < 11.0 and ck.n_floes == N
+    assert 8.0 <= ck.time < 9.0 and ck.n_floes == N
     gone = ck.tables["removed_floe"]
-    assert len(gone["gid"]) == 3 and np.all(gone["time_removed"] == gone["time_removed"][0])
-    assert 5.0 <= gone["time_removed"][0] < 6.0
-    assert ck.floes.n == N - 3
+    assert len(gone["gid"]) == 1 and 5.0 <= gone["time_removed"][0] < 6.0
+    assert ck.floes.n == N - 1
     np.testing.assert_array_equal(np.sort(np.concatenate([ck.floes.gid, gone["gid"]])),
                                   np.arange(N))
     # the removed floes' polygons are gone, the others' are whole (ice area: Σ A)
@@ -105,7 +104,7 @@ def test_sigterm_after_removal_writes_a_checkpoint_of_the_live_floes(stopped):
     assert np.all(np.isnan(ds["thickness"].values[gone["gid"]]))
     assert np.all(np.diff(ds["vertex_offset"].values)[gone["gid"]] == 0)
     np.testing.assert_array_equal(ds["area"].values[ck.floes.gid], ck.floes.area)
-    assert ds["floe_id"].values[gone["gid"]].tolist() == [-1, -1, -1]
+    assert ds["floe_id"].values[gone["gid"]].tolist() == [-1]
 
 
 def test_the_restart_after_removal_has_the_bits_of_the_uninterrupted_run(stopped, reference):
@@ -116,21 +115,21 @@ def test_the_restart_after_removal_has_the_bits_of_the_uninterrupted_run(stopped
     assert_same_output(ref, out)
     ds = pdem.open_output(out)
     h = ds["ice_thickness"].values
-    assert np.isnan(h[-1]).sum() == 3 and np.isfinite(h[0]).all()
+    assert np.isnan(h[-1]).sum() == 2 and np.isfinite(h[0]).all()  # one more after it
 
 
 def test_the_output_with_removed_floes_opens_with_xarray(stopped, reference):
     ref, recs = reference
-    for path in (ref, stopped[1].path):  # the output, and a checkpoint
+    for path, n in ((ref, 2), (stopped[1].path, 1)):  # the output, and a checkpoint
         with xr.open_dataset(path, group="snapshot", engine="h5netcdf") as snap:
             assert snap["x"].dims == ("time", "floe") and snap.sizes["floe"] == N
-            assert np.isnan(snap["x"].values[-1]).sum() == 3
+            assert np.isnan(snap["x"].values[-1]).sum() == n
         with xr.open_dataset(path, group="floe", engine="h5netcdf") as floe:
             assert floe["thickness"].dims == ("floe",) and floe.sizes["floe"] == N
             assert floe.sizes["floe_offset"] == N + 1
         with xr.open_dataset(path, group="removed_floe", engine="h5netcdf") as gone:
             assert gone["gid"].dims == ("row",) and gone["time_removed"].attrs["units"] == "s"
-            assert gone["row_size"].values[-1] == 3
+            assert gone["row_size"].values[-1] == n
     with xr.open_dataset(ref, group="diagnostics", engine="h5netcdf") as diag:
         np.testing.assert_array_equal(diag["thermo_n_removed"].values,
                                       [r["thermo_n_removed"] for r in recs])
@@ -143,16 +142,18 @@ def test_a_restart_after_removal_on_another_number_of_ranks_has_the_same_bits(co
     from mpi4py import MPI
 
     rank = comm.Get_rank()
+    end = "time.t_end=12.0"
     ref = mpi_tmp_path / f"ref{rank}.h5"
-    recs = run(melt_cfg(), output=ref, comm=MPI.COMM_SELF)
-    short = ("time.t_end=11.0", "output.checkpoint_interval=10.0")
+    recs = run(melt_cfg(end), output=ref, comm=MPI.COMM_SELF)
+    short = ("time.t_end=9.0", "output.checkpoint_interval=8.0")
+    assert recs[-1]["thermo_n_removed"] == 2  # the second at 10 s, after the restart
     out = mpi_tmp_path / "p_then_1.h5"
     run(melt_cfg(*short), output=out, comm=comm)
     comm.Barrier()
     if rank == 0:
         first = _checkpoints(out)[0]
-        assert len(read_checkpoint(first).tables["removed_floe"]["gid"]) == 3
-        assert run(melt_cfg(), output=out, comm=MPI.COMM_SELF, restart=first) == recs
+        assert len(read_checkpoint(first).tables["removed_floe"]["gid"]) == 1
+        assert run(melt_cfg(end), output=out, comm=MPI.COMM_SELF, restart=first) == recs
         assert_same_output(ref, out)
     comm.Barrier()
     out = mpi_tmp_path / "1_then_p.h5"
@@ -160,6 +161,6 @@ def test_a_restart_after_removal_on_another_number_of_ranks_has_the_same_bits(co
         run(melt_cfg(*short), output=out, comm=MPI.COMM_SELF)
     comm.Barrier()
     first = comm.bcast(_checkpoints(out)[0] if rank == 0 else None, root=0)
-    assert run(melt_cfg(), output=out, comm=comm, restart=first) == recs
+    assert run(melt_cfg(end), output=out, comm=comm, restart=first) == recs
     comm.Barrier()
     assert_same_output(ref, out)
