@@ -31,7 +31,7 @@ def melt_cfg(*sets):
     return config.apply_overrides(config.preset("ridging"), [
         "domain.n_floes=32", "domain.size=[16e3, 8e3]", "wind.speed=0.0",
         "domain.wall_velocity_left=[3.0, 0.0]", "domain.wall_velocity_right=[-3.0, 0.0]",
-        "time.t_end=16.0", "time.diagnostics_interval=2.0", "output.snapshot_interval=4.0",
+        "time.t_end=12.0", "time.diagnostics_interval=2.0", "output.snapshot_interval=4.0",
         "thermo.enabled=true", "thermo.interval=5.0", "thermo.lateral_melt_rate=0.002",
         "thermo.air_temperature=250.0", "thermo.ocean_heat_flux=10.0",
         "thermo.min_area=1.24879e6", *sets])
@@ -142,9 +142,8 @@ def test_a_restart_after_removal_on_another_number_of_ranks_has_the_same_bits(co
     from mpi4py import MPI
 
     rank = comm.Get_rank()
-    end = "time.t_end=12.0"
     ref = mpi_tmp_path / f"ref{rank}.h5"
-    recs = run(melt_cfg(end), output=ref, comm=MPI.COMM_SELF)
+    recs = run(melt_cfg(), output=ref, comm=MPI.COMM_SELF)
     short = ("time.t_end=9.0", "output.checkpoint_interval=8.0")
     assert recs[-1]["thermo_n_removed"] == 2  # the second at 10 s, after the restart
     out = mpi_tmp_path / "p_then_1.h5"
@@ -153,7 +152,7 @@ def test_a_restart_after_removal_on_another_number_of_ranks_has_the_same_bits(co
     if rank == 0:
         first = _checkpoints(out)[0]
         assert len(read_checkpoint(first).tables["removed_floe"]["gid"]) == 1
-        assert run(melt_cfg(end), output=out, comm=MPI.COMM_SELF, restart=first) == recs
+        assert run(melt_cfg(), output=out, comm=MPI.COMM_SELF, restart=first) == recs
         assert_same_output(ref, out)
     comm.Barrier()
     out = mpi_tmp_path / "1_then_p.h5"
@@ -161,6 +160,6 @@ def test_a_restart_after_removal_on_another_number_of_ranks_has_the_same_bits(co
         run(melt_cfg(*short), output=out, comm=MPI.COMM_SELF)
     comm.Barrier()
     first = comm.bcast(_checkpoints(out)[0] if rank == 0 else None, root=0)
-    assert run(melt_cfg(end), output=out, comm=comm, restart=first) == recs
+    assert run(melt_cfg(), output=out, comm=comm, restart=first) == recs
     comm.Barrier()
     assert_same_output(ref, out)
