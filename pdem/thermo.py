@@ -7,12 +7,16 @@ shrinks each polygon about its centroid; thickness, area, mass, inertia and
 bounding radius follow. Floes below ``thermo.min_area`` or ``thermo.min_thickness``
 are removed: every rank learns their gids (one allgather per thermodynamic step),
 breaks their bonds (recorded as failed by the rank that owns floe A, at this time)
-and drops their contact rows; the halo then sends full floe records.
+and drops their contact rows; the halo then sends full floe records. The removed
+gids and times are kept on every rank (removed_gid, removed_time): the output's
+/removed_floe table and the checkpoints (pdem.checkpoint) hold them.
 
 The ice volume budget (growth, melt, lateral melt, removed volume and area) is kept
 per rank as exact expansions (pdem.kernels.exactsum), cumulative over the run, and
 summed over the ranks once per diagnostics record: the same bits on any number of
-ranks, and Σ h A now − Σ h A at t = 0 = growth − melt − removed to round-off.
+ranks, and Σ h A now − Σ h A at t = 0 = growth − melt − removed to round-off. A
+checkpoint stores them as one exact expansion per row (budget_partials) and a restart
+continues them (restore): the records of a restarted run are the same bits.
 Formulation and reference: docs/thermodynamics.md.
 """
 
