@@ -58,8 +58,9 @@ class CellList:
             )
             if count <= self.pair_i.shape[0]:
                 return self.pair_i[:count], self.pair_j[:count]
-            self.pair_i = np.empty(count + count // 2, dtype=np.int64)
-            self.pair_j = np.empty(count + count // 2, dtype=np.int64)
+            # an eighth spare, as pdem.workspace (the count drifts little from call to call)
+            self.pair_i = np.empty(count + count // 8, dtype=np.int64)
+            self.pair_j = np.empty(count + count // 8, dtype=np.int64)
 
 
 class VerletList:
@@ -116,14 +117,14 @@ class VerletList:
         np.add(r[:n], 0.5 * self.skin, out=self.r_skin[:n])
         if self.watch_radius:
             self.r0 = r[:n].copy()
-        li, lj = self.cells.pairs(self.x0[:n], self.y0[:n], self.r_skin[:n], n)
-        m = len(li)
-        if self.list_i.shape[0] < m:
-            cap = m + m // 4
-            self.list_i, self.list_j = (np.empty(cap, dtype=np.int64) for _ in range(2))
+        # the list is the CellList's own output (views, no copy: the CellList is only
+        # called here, at a build)
+        self.list_i, self.list_j = self.cells.pairs(self.x0[:n], self.y0[:n],
+                                                    self.r_skin[:n], n)
+        m = len(self.list_i)
+        if self.out_i.shape[0] < m:
+            cap = m + m // 8
             self.out_i, self.out_j = (np.empty(cap, dtype=np.int64) for _ in range(2))
-        self.list_i[:m] = li
-        self.list_j[:m] = lj
         self.n, self.m = n, m
         self.builds += 1
 

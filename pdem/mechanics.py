@@ -32,6 +32,8 @@ from pdem.kernels.forces import (
 from pdem.kernels.pairtable import (
     collect_separated,
     compact_contacts,
+    contact_keys,
+    count_separated,
     keep_owned_pairs,
     mark_known,
     mark_separated,
@@ -92,8 +94,7 @@ class ContactMechanics:
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
         # separating edges of the last step's apart pairs (gid_a, gid_b, code, n)
-        self._sep = (np.zeros(1, dtype=np.int64),) * 3 + (0,)
-        self._sep_flip = False
+        self._sep = (np.zeros(1, dtype=np.int64),) * 2 + (np.zeros(1, dtype=np.int32), 0)
         self.n = 0  # floe–floe contacts of the last step
         self.nw = 0
         self.land = None if land is None else LandContacts(land, c.verlet_skin)
@@ -143,16 +144,28 @@ class ContactMechanics:
             npair = keep_owned_pairs(pi, pj, npair, owned)
             if bonded is not None and bonded[2]:
                 npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
-        geom = self.buf.get("geom", npair, cols=NCOL)
         cnt = self.buf.get("cnt", npair, dtype=np.int64)
         known = self.buf.get("known", npair, dtype=np.int8)
         mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
         sep_in, sep_out = self._separated(f.gid, pi, pj, npair)
-        pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj, npair, True,
-                      geom, cnt, known, shx, shy, sep_in, sep_out, f.radius)
+        # the contacts' geometry rows only (compact): room for last step's count and an
+        # eighth; short of room, the kernel counts them all and runs again with room
+        geom = self.buf.get("geom", self.n + self.n // 8, cols=NCOL)
+        while True:
+            nc = pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj,
+                               npair, True, geom, cnt, known, shx, shy, sep_in, sep_out,
+                               f.radius, True)
+            if nc <= geom.shape[0]:
+                break
+            geom = self.buf.get("geom", nc, cols=NCOL)
         self._keep_separated(f.gid, pi, pj, npair, sep_out)
-        self.n, self.geom, self.ia, self.ib, _ = self._table(
-            "p", self.pairs, pi, pj, npair, cnt, geom, f.gid, False)
+        ia = self.buf.get("pia", nc, dtype=np.int64)
+        ib = self.buf.get("pib", nc, dtype=np.int64)
+        ga = self.buf.get("pga", nc, dtype=np.int64)
+        gb = self.buf.get("pgb", nc, dtype=np.int64)
+        self.n = contact_keys(pi, pj, npair, cnt, f.gid, ia, ib, ga, gb)
+        self.pairs.update(ga, gb, self.n)
+        self.geom, self.ia, self.ib = geom, ia, ib
         if shx is not None:
             self.shx, self.shy = (self.buf.get(k, npair) for k in ("pshx", "pshy"))
             compact_shifts(cnt, npair, shx, shy, self.shx, self.shy)
@@ -217,17 +230,19 @@ class ContactMechanics:
     def _separated(self, gid, pi, pj, npair):
         """(sep_in, sep_out) of pair_geometry: the last step's separating edge of each
         candidate pair (-1: none known), and the array for this step's."""
-        sep_in = self.buf.get("sep_in", npair, dtype=np.int64)
+        sep_in = self.buf.get("sep_in", npair, dtype=np.int32)  # edge codes < 2 x vertices
         a, b, code, n = self._sep
         mark_separated(gid, pi, pj, npair, a, b, code, n, sep_in)
-        return sep_in, self.buf.get("sep_out", npair, dtype=np.int64)
+        return sep_in, self.buf.get("sep_out", npair, dtype=np.int32)
 
     def _keep_separated(self, gid, pi, pj, npair, sep_out):
         """Keep this step's separating edges, keyed by global ids, for the next step
         (the table is a cache of speed only: any content gives the same rows)."""
-        tag = "sep1" if self._sep_flip else "sep0"
-        self._sep_flip = not self._sep_flip
-        a, b, code = (self.buf.get(tag + k, npair, dtype=np.int64) for k in "abc")
+        # one table suffices: the last step's was read into sep_in before the geometry
+        tag = "sep"
+        nsep = count_separated(sep_out, npair)  # the table holds only those pairs
+        a, b = (self.buf.get(tag + k, nsep, dtype=np.int64) for k in "ab")
+        code = self.buf.get(tag + "c", nsep, dtype=np.int32)
         self._sep = (a, b, code, collect_separated(gid, pi, pj, npair, sep_out, a, b, code))
 
     def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):

@@ -84,6 +84,7 @@ def _apart_along_centres(ax, ay, na, bx, by, nb, dx, dy):
 def pair_geometry(
     offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
     known=None, seam_x=None, seam_y=None, sep_in=None, sep_out=None, radius=None,
+    compact=False,
 ):
     """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
 
@@ -103,6 +104,10 @@ def pair_geometry(
     receives the edge that separates them now, for the pairs GJK finds apart (-1 for
     the others); radius (m): the floes' bounding radii, the tests' length scale. A pair
     is skipped only on a separating axis, so the rows do not depend on sep_in.
+    compact: out holds only the contacts' rows, in candidate order (row k: the k-th pair
+    with overlap_count > 0), as many as fit; the count returned may exceed out's rows,
+    and then the caller calls again with room for them (the same rows: nothing here
+    depends on an earlier call).
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -114,9 +119,11 @@ def pair_geometry(
     ncontact = 0
     last_i = -1  # A's vertices are loaded once for its run of pairs (pairs sorted by A)
     na = 0
+    room = out.shape[0]
     for p in range(npairs):
-        for c in range(NCOL):
-            out[p, c] = 0.0
+        if not compact:
+            for c in range(NCOL):
+                out[p, c] = 0.0
         overlap_count[p] = 0
         i = pair_i[p]
         j = pair_j[p]
@@ -157,7 +164,10 @@ def pair_geometry(
         )
         if area <= 0.0:
             continue
-        _store(out, p, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy)
+        if not compact:
+            _store(out, p, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy)
+        elif ncontact < room:
+            _store(out, ncontact, area, sx, sy, g, cenx, ceny, rate, hc, ox, oy)
         overlap_count[p] = m
         ncontact += 1
     return ncontact

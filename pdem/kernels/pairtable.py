@@ -56,6 +56,23 @@ def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
 
 
 @njit(cache=True)
+def contact_keys(pi, pj, npairs, overlap_count, gid, ia, ib, ga, gb):
+    """compact_contacts' local ids ia, ib and keys ga, gb of the floe–floe pairs with
+    positive overlap, for geometry rows that are already compact (pair_geometry's
+    compact mode); returns their number."""
+    k = 0
+    for p in range(npairs):
+        if overlap_count[p] == 0:
+            continue
+        ia[k] = pi[p]
+        ga[k] = gid[pi[p]]
+        ib[k] = pj[p]
+        gb[k] = gid[pj[p]]
+        k += 1
+    return k
+
+
+@njit(cache=True)
 def carry_state(old_a, old_b, old_state, nold, new_a, new_b, nnew, state):
     """state[k, :] = the old row with the same key (new_a[k], new_b[k]), or zeros.
 
@@ -138,6 +155,17 @@ def mark_separated(gid, pi, pj, npairs, key_a, key_b, code, nold, out):
         while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
             k += 1
         out[p] = code[k] if (k < nold and key_a[k] == a and key_b[k] == b) else -1
+
+
+@njit(cache=True)
+def count_separated(sep, npairs):
+    """The number of pairs with a separating edge (sep[p] >= 0): the rows of
+    collect_separated's table."""
+    k = 0
+    for p in range(npairs):
+        if sep[p] >= 0:
+            k += 1
+    return k
 
 
 @njit(cache=True)
