@@ -18,12 +18,13 @@ class CellList:
     """Reusable broad phase: owns its work arrays and grows them when needed."""
 
     def __init__(self, capacity: int = 1024) -> None:
-        self.start = np.empty(0, dtype=np.int64)
-        self.cell_of = np.empty(0, dtype=np.int64)
-        self.sidx = np.empty(0, dtype=np.int64)
+        # floe indices as int32 (half the memory; a rank holds far fewer than 2^31 floes)
+        self.start = np.empty(0, dtype=np.int32)
+        self.cell_of = np.empty(0, dtype=np.int32)
+        self.sidx = np.empty(0, dtype=np.int32)
         self.sxyr = np.empty((3, 0))
-        self.pair_i = np.empty(capacity, dtype=np.int64)
-        self.pair_j = np.empty(capacity, dtype=np.int64)
+        self.pair_i = np.empty(capacity, dtype=np.int32)
+        self.pair_j = np.empty(capacity, dtype=np.int32)
 
     def pairs(
         self, x: np.ndarray, y: np.ndarray, r: np.ndarray, n: int | None = None
@@ -45,11 +46,12 @@ class CellList:
             ncx = int((xmax - xmin) / cell) + 1
             ncy = int((ymax - ymin) / cell) + 1
         if self.start.shape[0] < ncx * ncy + 1:
-            self.start = np.empty(2 * ncx * ncy + 1, dtype=np.int64)
+            self.start = np.empty(ncx * ncy + ncx * ncy // 8 + 1, dtype=np.int32)
         if self.sidx.shape[0] < n:
-            self.cell_of = np.empty(2 * n, dtype=np.int64)
-            self.sidx = np.empty(2 * n, dtype=np.int64)
-            self.sxyr = np.empty((3, 2 * n))
+            cap = n + n // 8
+            self.cell_of = np.empty(cap, dtype=np.int32)
+            self.sidx = np.empty(cap, dtype=np.int32)
+            self.sxyr = np.empty((3, cap))
         sx, sy, sr = self.sxyr
         while True:
             count = cell_list_pairs(
@@ -59,8 +61,8 @@ class CellList:
             if count <= self.pair_i.shape[0]:
                 return self.pair_i[:count], self.pair_j[:count]
             # an eighth spare, as pdem.workspace (the count drifts little from call to call)
-            self.pair_i = np.empty(count + count // 8, dtype=np.int64)
-            self.pair_j = np.empty(count + count // 8, dtype=np.int64)
+            self.pair_i = np.empty(count + count // 8, dtype=np.int32)
+            self.pair_j = np.empty(count + count // 8, dtype=np.int32)
 
 
 class VerletList:
@@ -88,10 +90,10 @@ class VerletList:
         self.x0 = np.empty(0)
         self.y0 = np.empty(0)
         self.r_skin = np.empty(0)
-        self.list_i = np.empty(0, dtype=np.int64)
-        self.list_j = np.empty(0, dtype=np.int64)
-        self.out_i = np.empty(0, dtype=np.int64)
-        self.out_j = np.empty(0, dtype=np.int64)
+        self.list_i = np.empty(0, dtype=np.int32)
+        self.list_j = np.empty(0, dtype=np.int32)
+        self.out_i = np.empty(0, dtype=np.int32)
+        self.out_j = np.empty(0, dtype=np.int32)
         # radii may grow between builds (ridged ice into thickness re-centres floes):
         # then the list is rebuilt when any radius exceeds its value at the build
         self.watch_radius = False
@@ -107,7 +109,7 @@ class VerletList:
     def _build(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
                n: int) -> None:
         if self.x0.shape[0] < n:
-            cap = n + n // 4
+            cap = n + n // 8
             self.gid0 = np.empty(cap, dtype=np.int64)
             self.x0, self.y0, self.r_skin = np.empty(cap), np.empty(cap), np.empty(cap)
         self.skin = self.skin_fraction * float(r[:n].max())
@@ -124,7 +126,7 @@ class VerletList:
         m = len(self.list_i)
         if self.out_i.shape[0] < m:
             cap = m + m // 8
-            self.out_i, self.out_j = (np.empty(cap, dtype=np.int64) for _ in range(2))
+            self.out_i, self.out_j = (np.empty(cap, dtype=np.int32) for _ in range(2))
         self.n, self.m = n, m
         self.builds += 1
 

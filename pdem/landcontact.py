@@ -215,9 +215,9 @@ class LandContacts:
                        mu, kappa, k_s, ridging, ell, law, modulus, *mech._steps,
                        mech.yield_weight, self._still, self._still, out)
         nfl = f.n
-        count = mech.buf.get("count", nfl, dtype=np.int64)
-        start = mech.buf.get("start", nfl + 1, dtype=np.int64)
-        entry = mech.buf.get("entry", 2 * n, dtype=np.int64)
+        count = mech.buf.get("count", nfl, dtype=np.int32)
+        start = mech.buf.get("start", nfl + 1, dtype=np.int32)
+        entry = mech.buf.get("entry", 2 * n, dtype=np.int32)
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz)
         ridges, yielding, counted, dtc = summarize(out, n, ia, owned)
         self.force = out

@@ -96,6 +96,7 @@ class ContactMechanics:
         # separating edges of the last step's apart pairs (gid_a, gid_b, code, n)
         self._sep = (np.zeros(1, dtype=np.int64),) * 2 + (np.zeros(1, dtype=np.int32), 0)
         self.n = 0  # floe–floe contacts of the last step
+        self._nwc = 0  # floe–wall candidates of the last step
         self.nw = 0
         self.land = None if land is None else LandContacts(land, c.verlet_skin)
 
@@ -144,7 +145,7 @@ class ContactMechanics:
             npair = keep_owned_pairs(pi, pj, npair, owned)
             if bonded is not None and bonded[2]:
                 npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
-        cnt = self.buf.get("cnt", npair, dtype=np.int64)
+        cnt = self.buf.get("cnt", npair, dtype=np.int32)  # overlap vertex counts
         known = self.buf.get("known", npair, dtype=np.int8)
         mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
         sep_in, sep_out = self._separated(f.gid, pi, pj, npair)
@@ -176,11 +177,17 @@ class ContactMechanics:
 
         wl = self.walls
         nwc = 0
-        wf = self.buf.get("wf", max(nf * wl.n, 1), dtype=np.int64)
-        ww = self.buf.get("ww", max(nf * wl.n, 1), dtype=np.int64)
-        if wl.n:
+        # room for last step's candidates and an eighth; short of room, again with room
+        wf = self.buf.get("wf", self._nwc + self._nwc // 8, dtype=np.int64)
+        ww = self.buf.get("ww", self._nwc + self._nwc // 8, dtype=np.int64)
+        while wl.n:
             nwc = wall_candidates(nf, f.x, f.y, f.radius, wl.px, wl.py, wl.nx, wl.ny, owned,
                                   wf, ww)
+            self._nwc = nwc
+            if nwc <= wf.shape[0]:
+                break
+            wf = self.buf.get("wf", nwc, dtype=np.int64)
+            ww = self.buf.get("ww", nwc, dtype=np.int64)
         wcnt = self.buf.get("wcnt", max(nwc, 1), dtype=np.int64)  # one per candidate
         if wl.n:
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
@@ -262,8 +269,10 @@ class ContactMechanics:
         """Forces of the n contacts of table (wall: the wall index of each row, for
         floe–wall contacts, whose walls may move)."""
         out = self.buf.get(tag + "force", n, cols=NFCOL)
-        fixed_u = self.buf.get(tag + "fixed_u", max(n, 1))
-        fixed_v = self.buf.get(tag + "fixed_v", max(n, 1))
+        # the velocities of a row's fixed partner (a wall), read for wall rows only
+        rows = max(n, 1) if wall is not None else 1
+        fixed_u = self.buf.get(tag + "fixed_u", rows)
+        fixed_v = self.buf.get(tag + "fixed_v", rows)
         if wall is not None:
             np.take(self.walls.u, wall[:n], out=fixed_u[:n])
             np.take(self.walls.v, wall[:n], out=fixed_v[:n])
@@ -275,9 +284,9 @@ class ContactMechanics:
                        mu, kappa, k_s, ridging, ell, law, modulus, *self._steps,
                        self.yield_weight, fixed_u, fixed_v, out, shx, shy)
         nfl = f.n
-        count = self.buf.get("count", nfl, dtype=np.int64)
-        start = self.buf.get("start", nfl + 1, dtype=np.int64)
-        entry = self.buf.get("entry", 2 * n, dtype=np.int64)
+        count = self.buf.get("count", nfl, dtype=np.int32)
+        start = self.buf.get("start", nfl + 1, dtype=np.int32)
+        entry = self.buf.get("entry", 2 * n, dtype=np.int32)
         accumulate(nfl, ia, ib, n, out, geom, f.x, f.y, count, start, entry, fx, fy, mz,
                    shx, shy)
         (stats.n_ridges, stats.n_yielding, stats.counted,

@@ -502,7 +502,7 @@ def accumulate(nfloe, ia, ib, ncontact, force, geom, x, y, count, start, entry, 
     them in table order gives every floe its partners in increasing global id
     (lower ids, where it is B, come first). Walls (ib = -1) add to A only, in
     table order. count (nfloe,), start (nfloe + 1,), entry (2 ncontact,):
-    int64 work arrays. fx, fy (N) and mz (N m) are added to, not reset.
+    integer work arrays. fx, fy (N) and mz (N m) are added to, not reset.
     seam_x, seam_y (m; None: none): per contact, B's shift into the frame of the
     contact point (A's, across a periodic seam; pdem.periodic).
     """

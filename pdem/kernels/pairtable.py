@@ -99,18 +99,20 @@ def carry_state(old_a, old_b, old_state, nold, new_a, new_b, nnew, state):
 @njit(cache=True)
 def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, owned, out_f, out_w):
     """Owned floes (owned[f] != 0) whose bounding circle reaches a wall's half-plane,
-    as (floe, wall) pairs in floe-then-wall order; returns the count (outputs hold
-    n * walls)."""
+    as (floe, wall) pairs in floe-then-wall order; returns the count. As many as fit are
+    written: a count above the outputs' length asks for a call with that room."""
     k = 0
     nw = wall_px.shape[0]
+    room = out_f.shape[0]
     for f in range(n):
         if owned[f] == 0:
             continue
         for w in range(nw):
             d = (x[f] - wall_px[w]) * wall_nx[w] + (y[f] - wall_py[w]) * wall_ny[w]
             if d + r[f] >= 0.0:
-                out_f[k] = f
-                out_w[k] = w
+                if k < room:
+                    out_f[k] = f
+                    out_w[k] = w
                 k += 1
     return k
 
