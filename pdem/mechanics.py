@@ -35,8 +35,7 @@ from pdem.kernels.pairtable import (
     contact_keys,
     count_separated,
     keep_owned_pairs,
-    mark_known,
-    mark_separated,
+    mark_pairs,
     orient_pairs,
     wall_candidates,
 )
@@ -147,8 +146,7 @@ class ContactMechanics:
                 npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
         cnt = self.buf.get("cnt", npair, dtype=np.int32)  # overlap vertex counts
         known = self.buf.get("known", npair, dtype=np.int8)
-        mark_known(f.gid, pi, pj, npair, self.pairs.key_a, self.pairs.key_b, self.pairs.n, known)
-        sep_in, sep_out = self._separated(f.gid, pi, pj, npair)
+        sep_in, sep_out = self._separated(f.gid, pi, pj, npair, known)
         # the contacts' geometry rows only (compact): room for last step's count and an
         # eighth; short of room, the kernel counts them all and runs again with room
         geom = self.buf.get("geom", self.n + self.n // 8, cols=NCOL)
@@ -234,12 +232,14 @@ class ContactMechanics:
             stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
 
-    def _separated(self, gid, pi, pj, npair):
+    def _separated(self, gid, pi, pj, npair, known):
         """(sep_in, sep_out) of pair_geometry: the last step's separating edge of each
-        candidate pair (-1: none known), and the array for this step's."""
+        candidate pair (-1: none known), and the array for this step's; known[p] = 1
+        for the pairs in contact at the last step (pdem.kernels.pairtable.mark_pairs)."""
         sep_in = self.buf.get("sep_in", npair, dtype=np.int32)  # edge codes < 2 x vertices
         a, b, code, n = self._sep
-        mark_separated(gid, pi, pj, npair, a, b, code, n, sep_in)
+        t = self.pairs
+        mark_pairs(gid, pi, pj, npair, t.key_a, t.key_b, t.n, known, a, b, code, n, sep_in)
         return sep_in, self.buf.get("sep_out", npair, dtype=np.int32)
 
     def _keep_separated(self, gid, pi, pj, npair, sep_out):

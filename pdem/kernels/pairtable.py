@@ -119,19 +119,6 @@ def wall_candidates(n, x, y, r, wall_px, wall_py, wall_nx, wall_ny, owned, out_f
 
 
 @njit(cache=True)
-def mark_known(gid, pi, pj, npairs, key_a, key_b, nold, known):
-    """known[p] = 1 when pair p (oriented, sorted by global ids) is in the sorted table
-    key_a, key_b[:nold] (the last step's contacts), else 0."""
-    k = 0
-    for p in range(npairs):
-        a = gid[pi[p]]
-        b = gid[pj[p]]
-        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
-            k += 1
-        known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0
-
-
-@njit(cache=True)
 def keep_owned_pairs(pi, pj, npairs, owned):
     """Compact the pairs in place to those with at least one owned floe (owned[i] != 0);
     returns their number. Order is kept."""
@@ -145,21 +132,6 @@ def keep_owned_pairs(pi, pj, npairs, owned):
 
 
 @njit(cache=True)
-def mark_separated(gid, pi, pj, npairs, key_a, key_b, code, nold, out):
-    """out[p] = the edge code that separated pair p (oriented, sorted by global ids) at
-    the last step, from the sorted table key_a, key_b, code[:nold]; -1 when not there.
-    The merge join is mark_known's, written out: a helper returning (row, found) cost
-    three times as much (1.9 against 0.66 ms a step at 16,000 floes)."""
-    k = 0
-    for p in range(npairs):
-        a = gid[pi[p]]
-        b = gid[pj[p]]
-        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
-            k += 1
-        out[p] = code[k] if (k < nold and key_a[k] == a and key_b[k] == b) else -1
-
-
-@njit(cache=True)
 def count_separated(sep, npairs):
     """The number of pairs with a separating edge (sep[p] >= 0): the rows of
     collect_separated's table."""
@@ -168,6 +140,28 @@ def count_separated(sep, npairs):
         if sep[p] >= 0:
             k += 1
     return k
+
+
+@njit(cache=True)
+def mark_pairs(gid, pi, pj, npairs, key_a, key_b, nold, known, sep_a, sep_b, code, nsep,
+               sep_in):
+    """For each pair p (oriented, sorted by global ids): known[p] = 1 when it is in the
+    sorted contact table key_a, key_b[:nold] (the last step's contacts), else 0;
+    sep_in[p] = its edge code in the sorted separating-edge table sep_a, sep_b,
+    code[:nsep], or -1. One pass, the two merge joins advanced together and written
+    out: a helper returning (row, found) cost three times as much (1.9 against 0.66 ms
+    a step at 16,000 floes)."""
+    k = 0
+    q = 0
+    for p in range(npairs):
+        a = gid[pi[p]]
+        b = gid[pj[p]]
+        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+            k += 1
+        known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0
+        while q < nsep and (sep_a[q] < a or (sep_a[q] == a and sep_b[q] < b)):
+            q += 1
+        sep_in[p] = code[q] if (q < nsep and sep_a[q] == a and sep_b[q] == b) else -1
 
 
 @njit(cache=True)
