@@ -22,7 +22,7 @@ are removed afterwards). Only the kernels a step calls are reported:
   broad phase      csr_to_world (world vertices), grid_extent + cell_list_pairs
                    (CellList), orient_pairs
   narrow phase     pair_geometry (GJK + clipping)
-  contact forces   compact_contacts, contact_keys + carry_state (pair tables), contact_forces,
+  contact forces   compact_contacts + carry_state (pair tables), contact_forces,
                    accumulate, summarize (ContactStats counts), wall_candidates +
                    wall_geometry (walls), approach_time_step (critical step)
   drag             add_drag
@@ -87,7 +87,6 @@ STAGE_OF = {
     "orient_pairs": "broad phase",
     "pair_geometry": "narrow phase",
     "compact_contacts": "contact forces",
-    "contact_keys": "contact forces",
     "carry_state": "contact forces",
     "contact_forces": "contact forces",
     "accumulate": "contact forces",

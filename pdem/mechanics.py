@@ -32,7 +32,6 @@ from pdem.kernels.forces import (
 from pdem.kernels.pairtable import (
     collect_separated,
     compact_contacts,
-    contact_keys,
     count_separated,
     keep_owned_pairs,
     mark_pairs,
@@ -162,7 +161,7 @@ class ContactMechanics:
         ib = self.buf.get("pib", nc, dtype=np.int64)
         ga = self.buf.get("pga", nc, dtype=np.int64)
         gb = self.buf.get("pgb", nc, dtype=np.int64)
-        self.n = contact_keys(pi, pj, npair, cnt, f.gid, ia, ib, ga, gb)
+        self.n = compact_contacts(pi, pj, npair, cnt, None, f.gid, False, ia, ib, ga, gb, None)
         self.pairs.update(ga, gb, self.n)
         self.geom, self.ia, self.ib = geom, ia, ib
         if shx is not None:

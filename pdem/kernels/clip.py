@@ -26,51 +26,12 @@ from numba import njit
 
 
 @njit(cache=True)
-def clip_by_line(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
-    """Clip polygon p (m vertices, edge tags pt) to the left of the line through
-    (ox, oy) along (ex, ey); the result (with the new edge on the line tagged
-    ``tag``) replaces p. Returns its vertex count (0 when fewer than 3 remain).
-    """
-    mq = 0
-    d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
-    dk = d0
-    for k in range(m):
-        k1 = k + 1 if k + 1 < m else 0
-        dk1 = d0 if k1 == 0 else ex * (py[k1] - oy) - ey * (px[k1] - ox)
-        if dk >= 0.0:
-            qx[mq] = px[k]
-            qy[mq] = py[k]
-            qt[mq] = pt[k]
-            mq += 1
-            if dk1 < 0.0:
-                t = dk / (dk - dk1)
-                if t > 0.0:
-                    qx[mq] = px[k] + t * (px[k1] - px[k])
-                    qy[mq] = py[k] + t * (py[k1] - py[k])
-                    qt[mq] = tag
-                    mq += 1
-                else:
-                    qt[mq - 1] = tag
-        elif dk1 >= 0.0:
-            t = dk / (dk - dk1)
-            if t < 1.0:
-                qx[mq] = px[k] + t * (px[k1] - px[k])
-                qy[mq] = py[k] + t * (py[k1] - py[k])
-                qt[mq] = pt[k]
-                mq += 1
-        dk = dk1
-    for k in range(mq):
-        px[k] = qx[k]
-        py[k] = qy[k]
-        pt[k] = qt[k]
-    return mq if mq >= 3 else 0
-
-
-@njit(cache=True)
 def _clip_into(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
-    """clip_by_line's cut of polygon p, written to q (p is left as it was); returns
-    the vertex count of q (which may be below 3), or -1 when every vertex of p is on
-    the kept side (the cut changes nothing: p is the result)."""
+    """The cut of polygon p (m vertices, edge tags pt) to the left of the line through
+    (ox, oy) along (ex, ey), written to q (p is left as it was; the new edge on the
+    line tagged ``tag``); returns the vertex count of q (which may be below 3), or -1
+    when every vertex of p is on the kept side (the cut changes nothing: p is the
+    result)."""
     mq = 0
     nout = 0
     d0 = ex * (py[0] - oy) - ey * (px[0] - ox)
@@ -103,6 +64,22 @@ def _clip_into(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
                     mq += 1
         dk = dk1
     return -1 if nout == 0 else mq
+
+
+@njit(cache=True)
+def clip_by_line(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt):
+    """Clip polygon p (m vertices, edge tags pt) to the left of the line through
+    (ox, oy) along (ex, ey); the result (with the new edge on the line tagged
+    ``tag``) replaces p. Returns its vertex count (0 when fewer than 3 remain).
+    """
+    mq = _clip_into(px, py, pt, m, ox, oy, ex, ey, tag, qx, qy, qt)
+    if mq == -1:  # every vertex on the kept side: p is the result
+        return m if m >= 3 else 0
+    for k in range(mq):
+        px[k] = qx[k]
+        py[k] = qy[k]
+        pt[k] = qt[k]
+    return mq if mq >= 3 else 0
 
 
 @njit(cache=True)

@@ -36,7 +36,9 @@ def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
                      ia, ib, ga, gb, cgeom):
     """Keep the pairs with positive overlap: local ids ia, ib, keys ga, gb and their
     geometry rows. key_b_is_wall: B is a wall index (key gb = wall index, ib = -1).
-    Returns the number kept (the outputs must hold the rows with a non-zero count)."""
+    geom, cgeom None: the ids and keys only (rows already compact: pair_geometry's
+    compact mode). Returns the number kept (the outputs must hold the rows with a
+    non-zero count)."""
     k = 0
     for p in range(npairs):
         if overlap_count[p] == 0:
@@ -49,25 +51,9 @@ def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
         else:
             ib[k] = pj[p]
             gb[k] = gid[pj[p]]
-        for c in range(NCOL):
-            cgeom[k, c] = geom[p, c]
-        k += 1
-    return k
-
-
-@njit(cache=True)
-def contact_keys(pi, pj, npairs, overlap_count, gid, ia, ib, ga, gb):
-    """compact_contacts' local ids ia, ib and keys ga, gb of the floe–floe pairs with
-    positive overlap, for geometry rows that are already compact (pair_geometry's
-    compact mode); returns their number."""
-    k = 0
-    for p in range(npairs):
-        if overlap_count[p] == 0:
-            continue
-        ia[k] = pi[p]
-        ga[k] = gid[pi[p]]
-        ib[k] = pj[p]
-        gb[k] = gid[pj[p]]
+        if cgeom is not None:
+            for c in range(NCOL):
+                cgeom[k, c] = geom[p, c]
         k += 1
     return k
 
