@@ -47,12 +47,12 @@ lint: setup
 test-slurm:
 	bash slurm/test_scripts.sh > /dev/null
 
-# Two workers over the files (pytest-xdist), except the files whose tests time signals,
-# kills and subprocess launches (run after, on their own, so that load cannot skew them).
-TIMED_TESTS := tests/test_integrity.py tests/test_restart.py tests/test_robustness.py
+# Two workers over the files (pytest-xdist; the longest files first, tests/conftest.py),
+# except the tests marked timed, which time signals, kills and subprocess launches (run
+# after, on their own, so that load cannot skew them).
 test-serial: setup
-	$(PY) -m pytest -q -n 2 --dist loadfile $(addprefix --ignore=,$(TIMED_TESTS))
-	$(PY) -m pytest -q $(TIMED_TESTS)
+	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not timed"
+	$(PY) -m pytest -q -m timed
 
 # -m mpi4py aborts every rank when one raises; --timeout ends a job whose ranks hang.
 test-mpi: setup

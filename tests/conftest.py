@@ -25,6 +25,29 @@ def mpi_tmp_path(tmp_path, comm):
     return type(tmp_path)(comm.bcast(str(tmp_path), root=0))
 
 
+# Seconds per file in the two-worker pass of `make test` (cold Numba caches, summed over
+# the file's tests, measured under load): the longest files go first, so that the two
+# workers (--dist loadfile --no-loadscope-reorder) finish together. Files not listed
+# (short ones, new ones) follow in their usual order.
+FILE_SECONDS = {
+    "test_ensemble.py": 209, "test_dynamics.py": 208, "test_ridging_dt.py": 45,
+    "test_uniaxial.py": 147, "test_land_run.py": 87, "test_walls.py": 80,
+    "test_shear.py": 68, "test_periodic.py": 53, "test_drivers.py": 48, "test_land.py": 43,
+    "test_gridding_safety.py": 38, "test_ridged_ice.py": 26, "test_geo_input.py": 26,
+    "test_seeding.py": 25, "test_forcing_errors.py": 22, "test_command.py": 19,
+    "test_netcdf.py": 17, "test_vtkhdf.py": 17, "test_contact_geometry.py": 17,
+    # the tests of these three not marked timed (hypothesis fuzzing, in-process restarts)
+    "test_robustness.py": 155, "test_restart.py": 53, "test_integrity.py": 48,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """Under pytest-xdist, the files with the longest runs first (stable within a file)."""
+    if not hasattr(config, "workerinput"):
+        return
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.path.name, 0))
+
+
 def pytest_runtest_logreport(report):
     if report.failed and MPI.COMM_WORLD.Get_size() > 1:
         rank = MPI.COMM_WORLD.Get_rank()

@@ -196,6 +196,7 @@ def test_a_second_writer_stops_before_touching_the_first_ones_files(tmp_path):
     assert not (tmp_path / "s.h5.lock").exists()
 
 
+@pytest.mark.timed
 def test_the_lock_of_a_killed_holder_is_free_and_a_live_one_is_named(tmp_path):
     out = tmp_path / "k.h5"
     code = ("import sys, time; from pdem.runfiles import OutputLock; "
@@ -249,6 +250,7 @@ def test_a_fixed_step_below_the_bound_runs_and_allow_unstable_dt_counts_the_step
     assert rec[-1]["n_unstable_steps"] == 49  # every step in contact: all but the first
 
 
+@pytest.mark.timed
 def test_the_issue_s_fixed_steps_stop_the_shear_case_with_status_3(tmp_path):
     status, _, err = _run_driver("shear", ["--t-end", "300", "--quiet", "--set",
                                            "domain.n_floes=200", "--set", "time.dt=1.0",
@@ -287,6 +289,7 @@ class _no_warning:
 
 # =============================================================== 4. exit status 75
 
+@pytest.mark.timed
 def test_collision_stopped_by_ctrl_c_exits_75_and_continues(tmp_path):
     out = tmp_path / "c.h5"
     args = ["--output", str(out), "--set", "contact.k_np=10", "--t-end", "60",
@@ -303,6 +306,7 @@ def test_collision_stopped_by_ctrl_c_exits_75_and_continues(tmp_path):
     assert pdem.open_diagnostics(tmp_path / "c_knp10.h5")["time"].values[-1] == 60.0
 
 
+@pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("how", ["pdemrun-TERM", "pdemrun-INT", "mpirun-USR1"])
 def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp_path, how):
@@ -327,6 +331,7 @@ def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp
 
 # ======================================================== 5. bad input: one line, status 2
 
+@pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("case", ["parent-is-a-file", "dims", "too-many-ranks", "memory",
                                   "read-only", "restart-elsewhere", "restart-before"])
@@ -376,6 +381,7 @@ def test_bad_input_gives_one_line_and_status_2_on_two_ranks(tmp_path, case):
     assert "Traceback" not in err
 
 
+@pytest.mark.timed
 @needs_mpirun
 def test_a_numerical_fault_prints_once_names_the_checkpoint_and_exits_3(tmp_path):
     out = tmp_path / "n.h5"
@@ -443,6 +449,7 @@ def test_an_adaptive_run_blown_up_by_drag_on_thin_ice_blames_the_drag():
     assert "unset time.dt" not in msg and "1e+300" not in msg
 
 
+@pytest.mark.timed
 def test_a_second_signal_exits_at_once_saying_so(tmp_path):
     p = subprocess.Popen(_driver_cmd("shear", ["--t-end", "100", "--quiet", "--output",
                                                str(tmp_path / "z.h5")]),
@@ -461,6 +468,7 @@ def test_a_second_signal_exits_at_once_saying_so(tmp_path):
 
 # ================================================ 10. a signal before the first step
 
+@pytest.mark.timed
 def test_a_signal_during_set_up_exits_75_and_the_chain_ends_with_the_same_bits(tmp_path):
     from test_restart import assert_same_output
 

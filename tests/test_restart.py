@@ -104,6 +104,7 @@ DRIVER_SETS = ["--set", "domain.n_floes=100", "--set", "domain.size=[30e3,30e3]"
                "--set", "bond.sigma_n=3e3", "--set", "output.snapshot_interval=20"]
 
 
+@pytest.mark.timed
 def test_sigterm_checkpoints_exits_75_and_the_restart_has_the_same_bits(tmp_path):
     ref = tmp_path / "ref.h5"
     p = _driver(["--t-end", "150", "--output", str(ref), *DRIVER_SETS, "--quiet"])
@@ -171,6 +172,7 @@ def _mpirun_driver(args):
                             start_new_session=True)
 
 
+@pytest.mark.timed
 def test_sigkill_of_a_2_rank_run_at_random_moments_never_loses_the_last_checkpoint(tmp_path):
     """Kill the whole job (SIGKILL, no warning) while it writes a checkpoint every 2 model
     seconds (every ~20 steps), five times, each time just after a new checkpoint

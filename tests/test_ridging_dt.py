@@ -33,8 +33,10 @@ def squares(closing):
     return f
 
 
-def ridged_volume(closing, dt, law, t_end=60.0):
-    """The largest V_p (m³) of the event at a fixed step dt (s)."""
+def ridged_volume(closing, dt, law, t_end=15.0):
+    """The largest V_p (m³) of the event at a fixed step dt (s). The squares touch at
+    4.2 s (12 mm/s) or 6.3 s (8 mm/s) and V_p peaks within 0.1 s of that, at every step
+    tried here: to 15 s or to 60 s, the largest V_p is the same to the bit."""
     cfg = config.apply_overrides(config.preset("shear"), [
         "bond.enabled=false", "drag.enabled=false", "domain.walls=[]", f"time.dt={dt}",
         f"contact.yield_dashpot={law}"])

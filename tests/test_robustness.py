@@ -660,6 +660,7 @@ ONE_RANK_FAILS = textwrap.dedent("""
 """)
 
 
+@pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("rank0", ["barrier", "run"])
 @pytest.mark.parametrize("error", ["python", "forcing"])
@@ -678,6 +679,7 @@ def test_an_error_on_one_rank_ends_both_ranks_within_seconds(tmp_path, error, ra
     assert "rank 0: waiting in" in out, out  # rank 0 was blocked, and was ended all the same
 
 
+@pytest.mark.timed
 @needs_mpirun
 def test_without_m_mpi4py_the_same_error_leaves_the_job_hanging(tmp_path):
     """The control: run as a plain script, rank 1's exception ends rank 1 only (in
@@ -707,6 +709,7 @@ def test_without_m_mpi4py_the_same_error_leaves_the_job_hanging(tmp_path):
                 p.wait(timeout=20)
 
 
+@pytest.mark.timed
 @needs_mpirun
 def test_driver_with_a_missing_forcing_file_exits_non_zero_and_says_so_once(tmp_path):
     missing = "/nonexistent_pdem_wind.nc"
@@ -722,6 +725,7 @@ def test_driver_with_a_missing_forcing_file_exits_non_zero_and_says_so_once(tmp_
     assert not (tmp_path / "x.h5").exists()
 
 
+@pytest.mark.timed
 @needs_mpirun
 def test_driver_with_a_bad_config_value_exits_non_zero_and_says_so_once(tmp_path):
     """A ConfigError is gathered collectively by pdem.cli.parse: rank 0 prints it once and
