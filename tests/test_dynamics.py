@@ -169,12 +169,15 @@ def test_floe_pushed_against_a_wall_comes_to_rest():
     # the floe would bounce for hours before it settles; a stiffer dashpot settles it.
     cfg = cfg_with("drag.coriolis=false", "contact.eta=5e8")
     side = 3e3
-    floes = one_floe(side=side, at=(10e3, 1.0))  # 1 m above the wall
+    # 21 cm above the wall at 1.05 cm/s: where and how fast the wind has brought it after
+    # 150 s from rest 1 m above (the steps of that approach are 3/4 of the run's).
+    floes = one_floe(side=side, at=(10e3, 0.21))
+    floes.v[0] = -0.0105
     box = walls.box((0.0, 0.0, 30e3, 30e3), sides=("bottom",))
     sim = Simulation(floes, cfg, walls=box, wind=UniformFlow(0.0, -10.0))
     lowest = []
     sim.add_callback(lambda s: lowest.append(s.floes.y[0] - side / 2), IterationInterval(1))
-    sim.run(300.0, progress=False)
+    sim.run(150.0, progress=False)
     assert sim.contact_stats.n_wall_contacts == 1
     assert abs(floes.v[0]) < 1e-6 and abs(floes.u[0]) < 1e-9
     # Overlap bounded: the bottom edge never goes a centimetre past the wall.
