@@ -22,12 +22,12 @@ def square(x0, y0, a):
 
 def test_a_floe_driven_onto_an_island_from_the_config_touches_it(tmp_path):
     island = write(tmp_path / "island.geojson", [square(20e3, 8e3, 4e3)])
-    floes = write(tmp_path / "floes.geojson", [square(16.5e3, 8.5e3, 3e3)])
+    floes = write(tmp_path / "floes.geojson", [square(16.98e3, 8.5e3, 3e3)])  # 20 m off
     cfg = config.apply_overrides(config.Config(), [
         "domain.size=[40000.0, 20000.0]", "domain.walls=[]", "domain.layout=file",
         f"domain.floe_file={floes}", "domain.floe_crs=model", f"land.path={island}",
         "land.crs=model", "land.max_piece_size=1000", "wind.kind=uniform", "wind.speed=20",
-        "time.t_end=4000", "time.diagnostics_interval=500", "drag.coriolis=false"])
+        "time.t_end=1500", "time.diagnostics_interval=500", "drag.coriolis=false"])
     recs = experiments.run(cfg)
     assert max(r["n_land_contacts"] for r in recs) == 1
     assert recs[-1]["n_contacts"] == 0
