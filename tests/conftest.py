@@ -30,8 +30,8 @@ def mpi_tmp_path(tmp_path, comm):
 # workers (--dist loadfile --no-loadscope-reorder) finish together. Files not listed
 # (short ones, new ones) follow in their usual order.
 FILE_SECONDS = {
-    "test_ensemble.py": 209, "test_dynamics.py": 208, "test_ridging_dt.py": 45,
-    "test_uniaxial.py": 147, "test_land_run.py": 87, "test_walls.py": 80,
+    "test_ensemble.py": 209, "test_dynamics.py": 95, "test_ridging_dt.py": 45,
+    "test_uniaxial.py": 147, "test_land_run.py": 35, "test_walls.py": 80,
     "test_shear.py": 68, "test_periodic.py": 53, "test_drivers.py": 48, "test_land.py": 43,
     "test_gridding_safety.py": 38, "test_ridged_ice.py": 26, "test_geo_input.py": 26,
     "test_seeding.py": 25, "test_forcing_errors.py": 22, "test_command.py": 19,

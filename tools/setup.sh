@@ -38,9 +38,12 @@ $PIP install -U pip $C
 $PIP install -U setuptools wheel cython pkgconfig numpy numba $C
 $PIP install mpi4py $C
 if ! $VENV/bin/python -c 'import h5py, sys; sys.exit(0 if h5py.get_config().mpi else 1)' 2>/dev/null; then
-  echo "setup: compiling h5py against $HDF5_DIR (about 3 minutes)"
+  echo "setup: compiling h5py against $HDF5_DIR (a few minutes)"
   $PIP uninstall -y h5py >/dev/null 2>&1 || true
-  CC=mpicc HDF5_MPI=ON HDF5_DIR=$HDF5_DIR \
+  # The C files of h5py's extensions compiled in parallel, one job per core (build_ext's
+  # parallel option, from the extra setuptools config that DIST_EXTRA_CONFIG names).
+  printf '[build_ext]\nparallel = %s\n' "$(nproc 2>/dev/null || echo 2)" > $VENV/build_ext.cfg
+  DIST_EXTRA_CONFIG=$PWD/$VENV/build_ext.cfg CC=mpicc HDF5_MPI=ON HDF5_DIR=$HDF5_DIR \
     $PIP install --no-cache-dir --no-binary=h5py --no-build-isolation h5py $C
 fi
 $PIP install -e ".[test]" $C
