@@ -48,8 +48,8 @@ test-slurm:
 	bash slurm/test_scripts.sh > /dev/null
 
 # Two workers over the files (pytest-xdist; the longest files first, tests/conftest.py),
-# except the tests marked timed, which time signals, kills and subprocess launches (run
-# after, on their own, so that load cannot skew them).
+# except the tests marked timed, which send signals, kill or time a launch (run after,
+# on their own, so that load cannot skew them).
 test-serial: setup
 	$(PY) -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder -m "not timed"
 	$(PY) -m pytest -q -m timed

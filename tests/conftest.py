@@ -36,8 +36,8 @@ FILE_SECONDS = {
     "test_gridding_safety.py": 38, "test_ridged_ice.py": 26, "test_geo_input.py": 26,
     "test_seeding.py": 25, "test_forcing_errors.py": 22, "test_command.py": 19,
     "test_netcdf.py": 17, "test_vtkhdf.py": 17, "test_contact_geometry.py": 17,
-    # the tests of these three not marked timed (hypothesis fuzzing, in-process restarts)
-    "test_robustness.py": 155, "test_restart.py": 53, "test_integrity.py": 48,
+    # the tests of these three not marked timed (fuzzing, restarts, bad-input launches)
+    "test_robustness.py": 155, "test_restart.py": 53, "test_integrity.py": 200,
 }
 
 

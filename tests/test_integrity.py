@@ -196,7 +196,6 @@ def test_a_second_writer_stops_before_touching_the_first_ones_files(tmp_path):
     assert not (tmp_path / "s.h5.lock").exists()
 
 
-@pytest.mark.timed
 def test_the_lock_of_a_killed_holder_is_free_and_a_live_one_is_named(tmp_path):
     out = tmp_path / "k.h5"
     code = ("import sys, time; from pdem.runfiles import OutputLock; "
@@ -250,7 +249,6 @@ def test_a_fixed_step_below_the_bound_runs_and_allow_unstable_dt_counts_the_step
     assert rec[-1]["n_unstable_steps"] == 49  # every step in contact: all but the first
 
 
-@pytest.mark.timed
 def test_the_issue_s_fixed_steps_stop_the_shear_case_with_status_3(tmp_path):
     status, _, err = _run_driver("shear", ["--t-end", "300", "--quiet", "--set",
                                            "domain.n_floes=200", "--set", "time.dt=1.0",
@@ -306,6 +304,13 @@ def test_collision_stopped_by_ctrl_c_exits_75_and_continues(tmp_path):
     assert pdem.open_diagnostics(tmp_path / "c_knp10.h5")["time"].values[-1] == 60.0
 
 
+def _sigint_as_in_a_terminal():
+    """SIGINT at its default in the launcher, as in a terminal, also when pytest itself was
+    started in the background (which ignores SIGINT: a bash script such as pdemrun
+    cannot trap a signal ignored when it starts)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("how", ["pdemrun-TERM", "pdemrun-INT", "mpirun-USR1"])
@@ -319,7 +324,8 @@ def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp
         env["MPIRUN"] = f"{MPIRUN} --allow-run-as-root --oversubscribe"
         cmd = [str(ROOT / "tools" / "pdemrun"), *cmd[3:]]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         cwd=ROOT, env=env, start_new_session=True)
+                         cwd=ROOT, env=env, start_new_session=True,
+                         preexec_fn=_sigint_as_in_a_terminal)
     seen = _wait_for_line(p, lambda s: "] t =" in s and "t =       0 s" not in s)
     p.send_signal({"TERM": signal.SIGTERM, "INT": signal.SIGINT,
                    "USR1": signal.SIGUSR1}[how.split("-")[1]])
@@ -331,7 +337,6 @@ def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp
 
 # ======================================================== 5. bad input: one line, status 2
 
-@pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("case", ["parent-is-a-file", "dims", "too-many-ranks", "memory",
                                   "read-only", "restart-elsewhere", "restart-before"])
@@ -381,7 +386,6 @@ def test_bad_input_gives_one_line_and_status_2_on_two_ranks(tmp_path, case):
     assert "Traceback" not in err
 
 
-@pytest.mark.timed
 @needs_mpirun
 def test_a_numerical_fault_prints_once_names_the_checkpoint_and_exits_3(tmp_path):
     out = tmp_path / "n.h5"
