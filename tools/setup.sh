@@ -41,9 +41,14 @@ if ! $VENV/bin/python -c 'import h5py, sys; sys.exit(0 if h5py.get_config().mpi 
   echo "setup: compiling h5py against $HDF5_DIR (a few minutes)"
   $PIP uninstall -y h5py >/dev/null 2>&1 || true
   # The C files of h5py's extensions compiled in parallel, one job per core (build_ext's
-  # parallel option, from the extra setuptools config that DIST_EXTRA_CONFIG names).
+  # parallel option, from the extra setuptools config that DIST_EXTRA_CONFIG names), and
+  # without debug information: Python's own flags (-O3 ...) then -g0, the same machine
+  # code (-g changes none) in 3/4 of the compiler's time.
   printf '[build_ext]\nparallel = %s\n' "$(nproc 2>/dev/null || echo 2)" > $VENV/build_ext.cfg
-  DIST_EXTRA_CONFIG=$PWD/$VENV/build_ext.cfg CC=mpicc HDF5_MPI=ON HDF5_DIR=$HDF5_DIR \
+  PYCFLAGS=$($VENV/bin/python -c \
+    'import sysconfig; print(sysconfig.get_config_var("CFLAGS") or "")')
+  DIST_EXTRA_CONFIG=$PWD/$VENV/build_ext.cfg CFLAGS="$PYCFLAGS -g0" \
+    CC=mpicc HDF5_MPI=ON HDF5_DIR=$HDF5_DIR \
     $PIP install --no-cache-dir --no-binary=h5py --no-build-isolation h5py $C
 fi
 $PIP install -e ".[test]" $C
