@@ -287,6 +287,7 @@ class _no_warning:
 
 # =============================================================== 4. exit status 75
 
+@pytest.mark.timed
 def test_collision_stopped_by_ctrl_c_exits_75_and_continues(tmp_path):
     out = tmp_path / "c.h5"
     args = ["--output", str(out), "--set", "contact.k_np=10", "--t-end", "60",
@@ -303,6 +304,14 @@ def test_collision_stopped_by_ctrl_c_exits_75_and_continues(tmp_path):
     assert pdem.open_diagnostics(tmp_path / "c_knp10.h5")["time"].values[-1] == 60.0
 
 
+def _sigint_as_in_a_terminal():
+    """SIGINT at its default in the launcher, as in a terminal, also when pytest itself was
+    started in the background (which ignores SIGINT: a bash script such as pdemrun
+    cannot trap a signal ignored when it starts)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.timed
 @needs_mpirun
 @pytest.mark.parametrize("how", ["pdemrun-TERM", "pdemrun-INT", "mpirun-USR1"])
 def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp_path, how):
@@ -315,7 +324,8 @@ def test_signalling_the_launcher_gives_status_75_after_a_complete_checkpoint(tmp
         env["MPIRUN"] = f"{MPIRUN} --allow-run-as-root --oversubscribe"
         cmd = [str(ROOT / "tools" / "pdemrun"), *cmd[3:]]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                         cwd=ROOT, env=env, start_new_session=True)
+                         cwd=ROOT, env=env, start_new_session=True,
+                         preexec_fn=_sigint_as_in_a_terminal)
     seen = _wait_for_line(p, lambda s: "] t =" in s and "t =       0 s" not in s)
     p.send_signal({"TERM": signal.SIGTERM, "INT": signal.SIGINT,
                    "USR1": signal.SIGUSR1}[how.split("-")[1]])
@@ -443,6 +453,7 @@ def test_an_adaptive_run_blown_up_by_drag_on_thin_ice_blames_the_drag():
     assert "unset time.dt" not in msg and "1e+300" not in msg
 
 
+@pytest.mark.timed
 def test_a_second_signal_exits_at_once_saying_so(tmp_path):
     p = subprocess.Popen(_driver_cmd("shear", ["--t-end", "100", "--quiet", "--output",
                                                str(tmp_path / "z.h5")]),
@@ -461,6 +472,7 @@ def test_a_second_signal_exits_at_once_saying_so(tmp_path):
 
 # ================================================ 10. a signal before the first step
 
+@pytest.mark.timed
 def test_a_signal_during_set_up_exits_75_and_the_chain_ends_with_the_same_bits(tmp_path):
     from test_restart import assert_same_output
 
