@@ -421,8 +421,10 @@ class Weld:
                                   "(at weld.reference_cooling_k below the freezing point "
                                   "when weld.air_temperature is set)")
     air_temperature: str = _f("none", "-", "freezing conditions: none (always freezing, the "
-                              "freezing time alone), constant (weld.air_temperature_c)",
-                              choices=("none", "constant"))
+                              "freezing time alone), constant (weld.air_temperature_c), "
+                              "forcing (the gridded air temperature of "
+                              "thermo.air_temperature_file, in K)",
+                              choices=("none", "constant", "forcing"))
     air_temperature_c: float = _f(-10.0, "degC", "air temperature of weld.air_temperature = "
                                   "constant", -100.0, 50.0)
     freezing_point_c: float = _f(-1.8, "degC", "freezing point of sea water", -10.0, 0.0)
@@ -885,6 +887,10 @@ def _weld_checks(cfg, fail):
         fail("weld", "air_temperature_c", f"< weld.freezing_point_c = "
              f"{_num(w.freezing_point_c)} degC (air above freezing refreezes nothing: "
              f"turn weld.enabled off)")
+    if w.air_temperature == "forcing" and not cfg.thermo.air_temperature_file:
+        fail("weld", "air_temperature", 'a file in thermo.air_temperature_file when "forcing" '
+             '(the gridded air temperature the freezing clocks read, e.g. ERA5 t2m in K; '
+             'or "constant")')
     if cfg.contact.ridged_ice == "thickness" and cfg.contact.ridging:
         fail("weld", "enabled", 'false with contact.ridged_ice = "thickness" (a welded '
              'face is anchored where ridging would move ice)')

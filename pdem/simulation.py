@@ -972,6 +972,10 @@ class Simulation:
             self.current.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
         if self.thermo is not None:  # bad thermodynamic forcing fails here too
             self.thermo.check(self, t_end)
+        air = self.welding.air if self.welding is not None else None
+        if hasattr(air, "check"):  # and the weld's air temperature (weld.air_temperature)
+            f = self.floes
+            air.check(f.x[: f.n], f.y[: f.n], self.time, t_end)
         handlers = self._install_signals()
         try:
             self._fire()

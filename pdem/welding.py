@@ -4,7 +4,8 @@ Every step, after the contact forces, :class:`Welding` runs a freezing clock for
 floe–floe contact of the step (a table keyed by (gid A, gid B), carried by key from
 the contact table as pdem.pairs.ContactTable carries contact state, and dropped when
 the contact ends). The clock runs at the freezing rate r = 1 (``weld.air_temperature =
-"none"``) or r = (T_f − T_air)/ΔT_ref (``"constant"``); a contact whose clock reaches
+"none"``) or r = (T_f − T_air)/ΔT_ref (``"constant"``; ``"forcing"``: T_air per contact
+from thermo.air_temperature_file, pdem.forcing.thermal); a contact whose clock reaches
 ``weld.freezing_time_s`` becomes a bond of the paper's (17)–(19) along its overlap
 chord (pdem.kernels.welding.weld_rows), with strength factor ``weld.strength_initial``
 on σ̄_n and C, which then grows with the time frozen (``weld.strength_law``).
@@ -48,10 +49,13 @@ def empty_network() -> BondNetwork:
 
 def freezing_rate(config: Config) -> float:
     """The freezing clock's rate (1): 1 for weld.air_temperature = "none", else
-    (T_f − T_air)/ΔT_ref (0 at or above the freezing point)."""
+    (T_f − T_air)/ΔT_ref (0 at or above the freezing point); "forcing": 0 (the rate is
+    per contact, from Welding.air)."""
     w = config.weld
     if w.air_temperature == "none":
         return 1.0
+    if w.air_temperature == "forcing":
+        return 0.0
     return max(0.0, (w.freezing_point_c - w.air_temperature_c) / w.reference_cooling_k)
 
 
@@ -82,6 +86,10 @@ class Welding:
         #: weld.air_temperature's constant rate. With it the clocks and the strengths
         #: run at r = max(0, T_f − T_air)/ΔT_ref, T_air the mean of the pair's centroids.
         self.air = None
+        if w.air_temperature == "forcing":  # the thermodynamics' reader of t2m (K)
+            from pdem.forcing.thermal import scalar_from_config
+
+            self.air = scalar_from_config(config.thermo, config.geo, "air_temperature")
         self.t_freeze_k = float(w.freezing_point_c) + 273.15
         self.cooling = float(w.reference_cooling_k)
 

@@ -201,6 +201,48 @@ def test_an_air_temperature_field_sets_the_rate_of_the_clock_and_of_the_strength
     assert warm.welding.clock.state[0, 0] == 0.0
 
 
+def write_t2m(path, kelvin):
+    """A uniform ERA5-like t2m (K) on a 0.25 degree latitude/longitude grid around the
+    pair's basin (geo.origin_lonlat = 5 W, 78 N), two times 2000-01-01 +0 and +240 h."""
+    import xarray as xr
+
+    lat = np.arange(77.5, 78.6, 0.25)
+    lon = np.arange(-6.5, -3.4, 0.25)
+    t2m = np.full((2, len(lat), len(lon)), kelvin)
+    xr.Dataset({"t2m": (("valid_time", "latitude", "longitude"), t2m, {"units": "K"})},
+               coords={"valid_time": ("valid_time", [0.0, 240.0],
+                                      {"units": "hours since 2000-01-01"}),
+                       "latitude": ("latitude", lat, {"units": "degrees_north"}),
+                       "longitude": ("longitude", lon, {"units": "degrees_east"})}
+               ).to_netcdf(path)
+    return path
+
+
+def test_weld_air_temperature_forcing_reads_a_t2m_file(tmp_path):
+    """weld.air_temperature = "forcing": the clocks run on thermo.air_temperature_file's
+    t2m: at T_f − 20 K the pair welds after half the freezing time; above freezing,
+    never (the contact's clock stays at 0)."""
+    sims = []
+    for name, kelvin in (("cold", 273.15 - 1.8 - 20.0), ("warm", 273.15 + 5.0)):
+        path = write_t2m(tmp_path / f"{name}.nc", kelvin)
+        cfg = pair_config("weld.air_temperature=forcing", "geo.origin_lonlat=[-5.0, 78.0]",
+                          f"thermo.air_temperature_file={str(path)!r}")
+        sims.append(pair_sim(cfg))
+    cold, warm = sims
+    assert cold.welding.air.field is not None and freezing_rate(cold.config) == 0.0
+    k_c = k_w = None
+    for k in range(round((T_F / 2 + 1.0) / DT)):
+        cold.step()
+        warm.step()
+        if k_c is None and cold.mechanics.n:
+            k_c = k
+        if k_w is None and cold.bonds.table.n:
+            k_w = k
+    assert (k_w - k_c + 1) * DT == pytest.approx(T_F / 2, abs=1.01 * DT)
+    assert warm.bonds.network.n == 0 and warm.mechanics.n == 1
+    assert warm.welding.clock.state[0, 0] == 0.0
+
+
 def test_nothing_refreezes_with_welding_off(welded):
     _, log_on = welded
     k_w = next(k for k, row in enumerate(log_on) if row[2])
@@ -219,6 +261,7 @@ def test_nothing_refreezes_with_welding_off(welded):
     (["weld.strength_initial=0.0"], "weld.strength_initial"),
     (["weld.strength_law=sqrt"], "weld.strength_law"),
     (["contact.ridged_ice=thickness"], "weld.enabled"),
+    (["weld.air_temperature=forcing"], "weld.air_temperature"),
 ])
 def test_bad_weld_settings_are_named(sets, key):
     with pytest.raises(ConfigError) as e:
