@@ -14,7 +14,7 @@ MPIRUN := mpirun --allow-run-as-root --oversubscribe
 PDEMRUN := MPIRUN="$(MPIRUN)" tools/pdemrun
 MPI_TEST_TIMEOUT ?= 1200
 
-.PHONY: setup shear run uniaxial reanalysis test test-slurm test-serial test-mpi test-mpi-more lint \
+.PHONY: setup shear run uniaxial reanalysis fram-winter test test-slurm test-serial test-mpi test-mpi-more lint \
 	bench lock clean \
 	clean-output
 
@@ -37,6 +37,10 @@ uniaxial: setup
 # Floes in Fram Strait under the gridded sample forcing (forcing/).
 reanalysis: setup
 	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/reanalysis.py --overwrite
+
+# Winter Fram Strait with breakable floes and refreezing (issue 19; docs/lifecycle.md).
+fram-winter: setup
+	$(PDEMRUN) -n $(NP) $(PY) -m mpi4py drivers/fram_winter.py --overwrite
 
 test: setup lint test-slurm test-serial test-mpi test-mpi-more
 

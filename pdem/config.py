@@ -622,9 +622,37 @@ def _fram_strait():
         output=Output(path="output/fram_strait.h5", snapshot_interval=3600.0))
 
 
+# ------------------------------------------------ fram_winter (issue 19, a case of it all)
+#: The fram_winter box: 300 km x 300 km of fram_strait's plane, its lower-left corner
+#: 100 km east and 150 km north of fram_strait's (19.486 W, 77.320 N): the NE Greenland
+#: coast from 77.3 N to 80 N and the East Greenland Current along it.
+FRAM_WINTER_ORIGIN = (-19.486129572465757, 77.32011360948594)
+
+
+def _fram_winter():
+    """A winter day and a half in Fram Strait with breakable floes and refreezing
+    (issue 19, drivers/fram_winter.py, docs/lifecycle.md "Winter Fram Strait"):
+    fram_strait's floes, coasts, forcing and time step in a 300 km x 300 km box along
+    the Greenland coast; every floe a cluster of grains of 4 km bonded by the paper's
+    law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull modulus
+    3); welding at a constant -20 degC (the sample forcing has no t2m); no growth and
+    melt; 36 h (the sample forcing covers 45 h)."""
+    base = _fram_strait()
+    return replace(
+        base, name="fram_winter",
+        bond=replace(base.bond, stress_scale=40.0, damping_ratio=1.0, weibull_modulus=3.0),
+        geo=replace(base.geo, origin_lonlat=FRAM_WINTER_ORIGIN),
+        domain=replace(base.domain, size=(300e3, 300e3)),
+        grains=Grains(enabled=True, grain_size=2000.0),
+        weld=Weld(enabled=True, air_temperature="constant", air_temperature_c=-20.0),
+        time=replace(base.time, t_end=162000.0),
+        output=replace(base.output, path="output/fram_winter.h5", snapshot_interval=3600.0))
+# -------------------------------------------- end fram_winter
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
             "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft,
-            "fram_strait": _fram_strait, "channel": _channel}
+            "fram_strait": _fram_strait, "channel": _channel, "fram_winter": _fram_winter}
 PRESETS = tuple(_PRESETS)
 
 

@@ -129,7 +129,7 @@ def test_the_soft_reanalysis_preset_steps_at_least_ten_times_longer():
 def test_unset_keys_give_today_s_configuration_and_mechanics():
     for name in config.PRESETS:
         cfg = config.preset(name)
-        if name in ("reanalysis_soft", "fram_strait", "channel"):  # built on the rule
+        if name in ("reanalysis_soft", "fram_strait", "channel", "fram_winter"):  # the rule
             continue
         assert cfg.contact.allowed_overlap is None and stiffness.derive(cfg) is None
         assert stiffness.resolve(cfg) is cfg

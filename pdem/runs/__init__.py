@@ -27,6 +27,7 @@ PRESET_RUNS: dict[str, tuple[str, tuple[str, ...]]] = {
     "reanalysis_soft": ("reanalysis", ("--preset", "reanalysis_soft")),
     "fram_strait": ("fram_strait", ()),
     "channel": ("channel", ()),
+    "fram_winter": ("fram_winter", ()),
 }
 
 #: The experiment modules and what each runs (the first line of their docstrings is
@@ -40,6 +41,7 @@ EXPERIMENTS: dict[str, str] = {
     "reanalysis": "floes in Fram Strait under gridded ERA5-/CMEMS-like forcing",
     "fram_strait": "floes between the real coasts of NE Greenland and Svalbard",
     "channel": "Subzero.jl's tutorial channel: periodic, two islands, a shear current",
+    "fram_winter": "winter Fram Strait with breakable floes and refreezing (issue 19)",
     "field_demo": "build a Voronoi floe field and look at it",
     "case": "any configuration file: run it, write its output",
 }
