@@ -46,17 +46,22 @@ def labels_at(path: Path, k: int) -> np.ndarray:
         return f["snapshot/floe_id"][k]
 
 
+def split_grains(first: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """Per grain: whether the floe it formed at the start (label `first`) is divided
+    among two or more floes at the end (labels `last`): the grains of split floes (a
+    floe that only grew by welding is not split)."""
+    _, f = np.unique(first, return_inverse=True)
+    pairs = np.unique(np.stack([f, last]), axis=1)  # (start floe, end floe) present
+    pieces = np.bincount(pairs[0], minlength=f.max() + 1 if len(f) else 0)
+    return pieces[f] > 1
+
+
 def split_window(ds, first: np.ndarray, last: np.ndarray, size: tuple[float, float],
                  window: float = WINDOW) -> tuple[float, float]:
     """The lower-left corner (m) of the window x window square, on a grid of half
-    windows, that holds the most grains whose floe split between the two label arrays
-    (a grain whose floe at the end is smaller than its floe at the start), at the end."""
+    windows, that holds the most grains of split floes (split_grains) at the end."""
     x, y = ds["x"].values[-1], ds["y"].values[-1]
-    n0 = np.bincount(np.unique(first, return_inverse=True)[1])[
-        np.unique(first, return_inverse=True)[1]]
-    n1 = np.bincount(np.unique(last, return_inverse=True)[1])[
-        np.unique(last, return_inverse=True)[1]]
-    split = (n1 < n0) & np.isfinite(x)
+    split = split_grains(first, last) & np.isfinite(x)
     best, corner = -1, (0.0, 0.0)
     for x0 in np.arange(0.0, size[0] - window + 1.0, window / 2):
         for y0 in np.arange(0.0, size[1] - window + 1.0, window / 2):
@@ -69,14 +74,15 @@ def split_window(ds, first: np.ndarray, last: np.ndarray, size: tuple[float, flo
 
 def figures(cfg, path: Path, output: Path) -> list[Path]:
     """The floe-size distribution and the split floes (rank 0)."""
-    from matplotlib.collections import PolyCollection
+    from matplotlib.collections import LineCollection, PolyCollection
+    from matplotlib.colors import hsv_to_rgb
     from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
     from pdem import open_output
     from pdem.lifecycle import floe_size_distribution, plot_fsd
     from pdem.output import open_land
-    from pdem.plotting import draw_land, floe_polygons
+    from pdem.plotting import cover_segments, draw_land, floe_polygons
 
     sizes = floe_size_distribution(path)
     fig = Figure(figsize=(10.0, 4.2), layout="constrained")
@@ -90,16 +96,21 @@ def figures(cfg, path: Path, output: Path) -> list[Path]:
     times = ds["time"].values
     first, last = labels_at(path, 0), labels_at(path, -1)
     x0, y0 = split_window(ds, first, last, cfg.domain.size)
-    rng = np.random.default_rng(0)
-    colour = rng.random(len(first))  # a colour per label (labels are grain gids)
+    rng = np.random.default_rng(0)  # a saturated colour per label (labels are grain gids)
+    colour = hsv_to_rgb(np.stack([rng.random(len(first)), rng.uniform(0.45, 0.9, len(first)),
+                                  rng.uniform(0.7, 1.0, len(first))], axis=1))
 
     def draw(ax, k, labels, box=None):
         live = np.isfinite(ds["x"].values[k])
         polys = [p / 1e3 for p in floe_polygons(ds, k)]
-        pc = PolyCollection(polys, array=colour[labels[live]], cmap="tab20", clim=(0, 1),
-                            edgecolors="k", linewidths=0.05 if box is None else 0.2)
+        pc = PolyCollection(polys, facecolors=colour[labels[live]], edgecolors="k",
+                            linewidths=0.05 if box is None else 0.15)
         ax.add_collection(pc)
         draw_land(ax, land, 1e-3)
+        if box is not None:  # the cracks: the grains' bonds broken so far
+            leads = cover_segments(path, k)["leads"]
+            if len(leads):
+                ax.add_collection(LineCollection(leads / 1e3, colors="k", linewidths=1.0))
         lx, ly = cfg.domain.size
         if box is None:
             ax.set_xlim(0, lx / 1e3)
@@ -120,8 +131,9 @@ def figures(cfg, path: Path, output: Path) -> list[Path]:
                           ec="r", lw=1.0))
     draw(b, 0, first, (x0, y0))
     draw(c, len(times) - 1, last, (x0, y0))
-    fig.suptitle("Grains coloured by the floe they form (the connected components of "
-                 "intact bonds); right: the window in red, at the start and the end",
+    fig.suptitle("Grains coloured by the floe they form (connected components of intact "
+                 "bonds, welds included); the red window at the start and the end, broken "
+                 "bonds in black",
                  fontsize=10)
     p2 = figure_path(output, "split")
     fig.savefig(p2, dpi=110)
@@ -130,22 +142,28 @@ def figures(cfg, path: Path, output: Path) -> list[Path]:
 
 def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
     from pdem.lifecycle import floe_size_distribution
-    from pdem.output import open_table
+    from pdem.output import open_table, table_at
 
     sizes = floe_size_distribution(path)
     alpha = sizes.exponent[np.isfinite(sizes.exponent)]
-    try:
-        welded = int(open_table(path, "welded_bond")["bond"].sizes.get("row", 0))
+    try:  # the last snapshot's table: every bond welded so far
+        w = table_at(open_table(path, "welded_bond"), -1)
+        welded = int(w.sizes["row"])
+        healed = int(np.count_nonzero(np.isnan(w["time_broken"].values)))
     except (KeyError, ValueError):
-        welded = 0
+        welded = healed = 0
     last = rec[-1]
-    n_grains = len(labels_at(path, 0))
+    first, final = labels_at(path, 0), labels_at(path, -1)
+    n_grains = len(first)
+    split = split_grains(first, final)
+    n_split = len(np.unique(first[split]))
     return "\n".join([
         "Winter Fram Strait:",
         f"  {n_grains} grains of {cfg.grains.grain_size:g} m forming {sizes.n_floes[0]} floes "
         f"at the start, {sizes.n_floes[-1]} after {last['time'] / 3600:.1f} h",
         f"  bonds {last['n_bonds']} (welded ones included), broken {last['n_broken_bonds']}; "
-        f"welded-bond records {welded}",
+        f"welded {welded} ({healed} intact at the end); floes of the start split by the end "
+        f"{n_split} ({int(split.sum())} grains)",
         f"  floe-size exponent (A >= {sizes.min_area / 1e6:.3g} km^2): "
         f"{sizes.exponent[0]:.3f} at the start, {sizes.exponent[-1]:.3f} at the end; over the "
         f"{len(alpha)} snapshots mean {alpha.mean() if len(alpha) else np.nan:.3f}, "
