@@ -635,17 +635,21 @@ def _fram_winter():
     fram_strait's floes, coasts, forcing and time step in a 300 km x 300 km box along
     the Greenland coast; every floe a cluster of grains of 4 km bonded by the paper's
     law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull modulus
-    3); welding at a constant -20 degC (the sample forcing has no t2m); no growth and
-    melt; 36 h (the sample forcing covers 45 h)."""
+    3), the contact stiffness rule taken for the grains (design_floe_size = 2 km);
+    welding at a constant -20 degC (the sample forcing has no t2m); no growth and
+    melt; one day (the sample forcing covers 45 h)."""
     base = _fram_strait()
     return replace(
         base, name="fram_winter",
+        # the stiffness rule's typical body: the grain (2 km), not the floe (6.9 km),
+        # whose soft contacts let grains pressed on the coast overlap (a fault at 11 h)
+        contact=replace(base.contact, design_floe_size=2000.0),
         bond=replace(base.bond, stress_scale=40.0, damping_ratio=1.0, weibull_modulus=3.0),
         geo=replace(base.geo, origin_lonlat=FRAM_WINTER_ORIGIN),
         domain=replace(base.domain, size=(300e3, 300e3)),
         grains=Grains(enabled=True, grain_size=2000.0),
         weld=Weld(enabled=True, air_temperature="constant", air_temperature_c=-20.0),
-        time=replace(base.time, t_end=162000.0),
+        time=replace(base.time, t_end=86400.0),
         output=replace(base.output, path="output/fram_winter.h5", snapshot_interval=3600.0))
 # -------------------------------------------- end fram_winter
 

@@ -4,6 +4,8 @@ set-up works end to end on a clipped-down box (a few floes against the coast): t
 grains tile the seeded floes, their bonds join grains of one floe only, and a few steps
 run with the bonds and the freezing clocks."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import shapely
@@ -25,8 +27,9 @@ def test_the_preset_is_fram_strait_with_breakable_floes_and_refreezing():
     assert w.weld.air_temperature_c == -20.0 and not w.thermo.enabled
     assert (w.bond.sigma_n, w.bond.stress_scale) == (f.bond.sigma_n, 40.0)
     assert not w.bond.enabled  # bonds within floes only: the floes meet by contact
-    for sec in ("contact", "wind", "current", "land", "drag", "ice"):
+    for sec in ("wind", "current", "land", "drag", "ice"):
         assert getattr(w, sec) == getattr(f, sec), sec
+    assert w.contact == replace(f.contact, design_floe_size=2000.0)  # the grains
     assert w.time.land_on_schedule == f.time.land_on_schedule is False
     assert w.time.integrator == f.time.integrator
     assert w.time.t_end <= 45 * 3600.0  # the sample forcing's 45 h

@@ -5,8 +5,8 @@ floes seeded at 85 % with n(A) ~ A^-1.75 on [6, 1000] km^2, the wide sample forc
 Coriolis, the field stiffness rule) in a 300 km x 300 km box along the NE Greenland
 coast, every floe a cluster of 2 km grains bonded by the paper's law (pdem.grains,
 docs/lifecycle.md), contacts that last refreezing into bonds at a constant -20 degC
-(pdem.welding, docs/refreezing.md), 45 h from 2024-03-01T00:00 UTC (all the sample
-forcing covers).
+(pdem.welding, docs/refreezing.md), the contact stiffness rule taken for the grains
+(2 km), one day from 2024-03-01T00:00 UTC (the sample forcing covers 45 h).
 
 Prints the grains, floes and bonds, the bonds broken and welded, and the floe-size
 distribution (pdem.lifecycle.floe_size_distribution: the number of floes and the
@@ -16,7 +16,7 @@ its exponent over time, pdem.lifecycle.plot_fsd) and ``<output>_split.png`` (the
 grains coloured by the floe they form at the start and at the end, over the coast:
 the whole box and the window along the coast where most floes split).
 
-    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 162000] [--set ...]
+    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 86400] [--set ...]
 """
 
 from __future__ import annotations
