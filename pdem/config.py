@@ -637,7 +637,7 @@ def _fram_winter():
     law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull modulus
     3), the contact stiffness rule taken for the grains (design_floe_size = 2 km);
     welding at a constant -20 degC (the sample forcing has no t2m); no growth and
-    melt; one day (the sample forcing covers 45 h)."""
+    melt; 8 h (a fault near the coast at 8.6 h; the sample forcing covers 45 h)."""
     base = _fram_strait()
     return replace(
         base, name="fram_winter",
@@ -649,7 +649,9 @@ def _fram_winter():
         domain=replace(base.domain, size=(300e3, 300e3)),
         grains=Grains(enabled=True, grain_size=2000.0),
         weld=Weld(enabled=True, air_temperature="constant", air_temperature_c=-20.0),
-        time=replace(base.time, t_end=86400.0),
+        # 8 h: a longer run stops on an overlap fault near the coast (8.6 h; 11.2 h with
+        # the floes' contacts), docs/lifecycle.md "Winter Fram Strait"
+        time=replace(base.time, t_end=28800.0),
         output=replace(base.output, path="output/fram_winter.h5", snapshot_interval=3600.0))
 # -------------------------------------------- end fram_winter
 

@@ -6,7 +6,8 @@ Coriolis, the field stiffness rule) in a 300 km x 300 km box along the NE Greenl
 coast, every floe a cluster of 2 km grains bonded by the paper's law (pdem.grains,
 docs/lifecycle.md), contacts that last refreezing into bonds at a constant -20 degC
 (pdem.welding, docs/refreezing.md), the contact stiffness rule taken for the grains
-(2 km), one day from 2024-03-01T00:00 UTC (the sample forcing covers 45 h).
+(2 km), 8 h from 2024-03-01T00:00 UTC (a longer run stops on an overlap fault near
+the coast at 8.6 h: docs/lifecycle.md; the sample forcing covers 45 h).
 
 Prints the grains, floes and bonds, the bonds broken and welded, and the floe-size
 distribution (pdem.lifecycle.floe_size_distribution: the number of floes and the
@@ -16,7 +17,7 @@ its exponent over time, pdem.lifecycle.plot_fsd) and ``<output>_split.png`` (the
 grains coloured by the floe they form at the start and at the end, over the coast:
 the whole box and the window along the coast where most floes split).
 
-    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 86400] [--set ...]
+    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 28800] [--set ...]
 """
 
 from __future__ import annotations
