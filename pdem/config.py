@@ -421,8 +421,10 @@ class Weld:
                                   "(at weld.reference_cooling_k below the freezing point "
                                   "when weld.air_temperature is set)")
     air_temperature: str = _f("none", "-", "freezing conditions: none (always freezing, the "
-                              "freezing time alone), constant (weld.air_temperature_c)",
-                              choices=("none", "constant"))
+                              "freezing time alone), constant (weld.air_temperature_c), "
+                              "forcing (the gridded air temperature of "
+                              "thermo.air_temperature_file, in K)",
+                              choices=("none", "constant", "forcing"))
     air_temperature_c: float = _f(-10.0, "degC", "air temperature of weld.air_temperature = "
                                   "constant", -100.0, 50.0)
     freezing_point_c: float = _f(-1.8, "degC", "freezing point of sea water", -10.0, 0.0)
@@ -620,9 +622,43 @@ def _fram_strait():
         output=Output(path="output/fram_strait.h5", snapshot_interval=3600.0))
 
 
+# ------------------------------------------------ fram_winter (issue 19, a case of it all)
+#: The fram_winter box: 300 km x 300 km of fram_strait's plane, its lower-left corner
+#: 100 km east and 150 km north of fram_strait's (19.486 W, 77.320 N): the NE Greenland
+#: coast from 77.3 N to 80 N and the East Greenland Current along it.
+FRAM_WINTER_ORIGIN = (-19.486129572465757, 77.32011360948594)
+
+
+def _fram_winter():
+    """A winter day and a half in Fram Strait with breakable floes and refreezing
+    (issue 19, drivers/fram_winter.py, docs/lifecycle.md "Winter Fram Strait"):
+    fram_strait's floes, coasts, forcing and time step in a 300 km x 300 km box along
+    the Greenland coast; every floe a cluster of grains of 4 km bonded by the paper's
+    law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull modulus
+    3), the contact stiffness rule taken for the grains (design_floe_size = 2 km);
+    welding at a constant -20 degC (the sample forcing has no t2m); no growth and
+    melt; 8 h (a fault near the coast at 8.6 h; the sample forcing covers 45 h)."""
+    base = _fram_strait()
+    return replace(
+        base, name="fram_winter",
+        # the stiffness rule's typical body: the grain (2 km), not the floe (6.9 km),
+        # whose soft contacts let grains pressed on the coast overlap (a fault at 11 h)
+        contact=replace(base.contact, design_floe_size=2000.0),
+        bond=replace(base.bond, stress_scale=40.0, damping_ratio=1.0, weibull_modulus=3.0),
+        geo=replace(base.geo, origin_lonlat=FRAM_WINTER_ORIGIN),
+        domain=replace(base.domain, size=(300e3, 300e3)),
+        grains=Grains(enabled=True, grain_size=2000.0),
+        weld=Weld(enabled=True, air_temperature="constant", air_temperature_c=-20.0),
+        # 8 h: a longer run stops on an overlap fault near the coast (8.6 h; 11.2 h with
+        # the floes' contacts), docs/lifecycle.md "Winter Fram Strait"
+        time=replace(base.time, t_end=28800.0),
+        output=replace(base.output, path="output/fram_winter.h5", snapshot_interval=3600.0))
+# -------------------------------------------- end fram_winter
+
+
 _PRESETS = {"collision": _collision, "ridging": _ridging, "shear": _shear,
             "reanalysis": _reanalysis, "reanalysis_soft": _reanalysis_soft,
-            "fram_strait": _fram_strait, "channel": _channel}
+            "fram_strait": _fram_strait, "channel": _channel, "fram_winter": _fram_winter}
 PRESETS = tuple(_PRESETS)
 
 
@@ -885,6 +921,10 @@ def _weld_checks(cfg, fail):
         fail("weld", "air_temperature_c", f"< weld.freezing_point_c = "
              f"{_num(w.freezing_point_c)} degC (air above freezing refreezes nothing: "
              f"turn weld.enabled off)")
+    if w.air_temperature == "forcing" and not cfg.thermo.air_temperature_file:
+        fail("weld", "air_temperature", 'a file in thermo.air_temperature_file when "forcing" '
+             '(the gridded air temperature the freezing clocks read, e.g. ERA5 t2m in K; '
+             'or "constant")')
     if cfg.contact.ridged_ice == "thickness" and cfg.contact.ridging:
         fail("weld", "enabled", 'false with contact.ridged_ice = "thickness" (a welded '
              'face is anchored where ridging would move ice)')
