@@ -38,6 +38,9 @@ FILE_SECONDS = {
     "test_netcdf.py": 17, "test_vtkhdf.py": 17, "test_contact_geometry.py": 17,
     # the tests of these three not marked timed (fuzzing, restarts, bad-input launches)
     "test_robustness.py": 155, "test_restart.py": 53, "test_integrity.py": 200,
+    # issue 19's files (estimated from their first runs)
+    "test_refreezing.py": 25, "test_grains.py": 20, "test_field_parts.py": 15,
+    "test_thermo.py": 14, "test_kernel_shortcuts.py": 12, "test_thermo_restart.py": 9,
 }
 
 
