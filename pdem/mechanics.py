@@ -190,8 +190,8 @@ class ContactMechanics:
             wgeom = self.buf.get("wgeom", nwc, cols=NCOL)
             wall_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, wl.px, wl.py,
                           wl.nx, wl.ny, wl.u, wl.v, wf, ww, nwc, wgeom, wcnt)
-            self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._table(
-                "w", self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid, True)
+            self.nw, self.wgeom, self.wia, self.wib, self.wgb = self._wall_table(
+                self.wall_pairs, wf, ww, nwc, wcnt, wgeom, f.gid)
             wstats = ContactStats()
             self.wforce = self._apply("w", self.wall_pairs, self.nw, self.wgeom, self.wia,
                                       self.wib, f, fx, fy, mz, wstats, owned, self.wgb)
@@ -251,16 +251,15 @@ class ContactMechanics:
         code = self.buf.get(tag + "c", nsep, dtype=np.int32)
         self._sep = (a, b, code, collect_separated(gid, pi, pj, npair, sep_out, a, b, code))
 
-    def _table(self, tag, table, pi, pj, npair, cnt, geom, gid, wall):
-        """Compact the overlapping pairs and carry their state: (n, geometry rows, local
-        ids of A, local ids of B (-1 for a wall), keys of B (the wall index for a wall))."""
-        nkeep = int(np.count_nonzero(cnt[:npair]))  # the rows compact_contacts keeps
-        ia = self.buf.get(tag + "ia", nkeep, dtype=np.int64)
-        ib = self.buf.get(tag + "ib", nkeep, dtype=np.int64)
-        ga = self.buf.get(tag + "ga", nkeep, dtype=np.int64)
-        gb = self.buf.get(tag + "gb", nkeep, dtype=np.int64)
-        cgeom = self.buf.get(tag + "cgeom", nkeep, cols=NCOL)
-        n = compact_contacts(pi, pj, npair, cnt, geom, gid, wall, ia, ib, ga, gb, cgeom)
+    def _wall_table(self, table, wf, ww, nwc, cnt, geom, gid):
+        """Compact the floe–wall candidates in contact and carry their state: (n, geometry
+        rows, local ids of the floes, -1 for B, the wall indices). (Floe–floe rows are
+        compact already: pair_geometry's compact mode in forces.)"""
+        nkeep = int(np.count_nonzero(cnt[:nwc]))  # the rows compact_contacts keeps
+        ia, ib, ga, gb = (self.buf.get("w" + k, nkeep, dtype=np.int64)
+                          for k in ("ia", "ib", "ga", "gb"))
+        cgeom = self.buf.get("wcgeom", nkeep, cols=NCOL)
+        n = compact_contacts(wf, ww, nwc, cnt, geom, gid, True, ia, ib, ga, gb, cgeom)
         table.update(ga, gb, n)
         return n, cgeom, ia, ib, gb
 

@@ -440,10 +440,9 @@ class Simulation:
         def snapshot(sim: Simulation) -> None:
             g = sim.owned_floes
             extra = None
-            if sim.ridged_ice is not None:  # ridged ice changes thickness and footprint
+            if sim.ridged_ice is not None or sim.thermo is not None:
+                # ridged ice, growth and melt change thickness and footprint
                 extra = ridged_series(g)  # ice_thickness, ice_area, shift_x, shift_y
-            if sim.thermo is not None:  # so do growth and melt
-                extra = ridged_series(g)
             out.write_snapshot(sim.time, g.gid, g.x, g.y, g.theta, g.u, g.v, g.omega, extra)
             out.write_table("ridge", sim.time, sim.ridge_table(), RIDGE_UNITS)
             if sim.bonds is not None:

@@ -366,15 +366,13 @@ def _approach_linear(h, s, k_lin, k_r, ridging):
 
 @njit(cache=True)
 def min_root(cap, q, k):
-    """min(cap, q^(1/k)) (q >= 0), the root taken as ``q ** (1/k)`` (so the same bits as
-    min(cap, q ** (1.0 / k)), and for k = 3 as min(cap, q ** (1.0 / 3.0))) but skipped for
+    """min(cap, q^(1/k)) (q >= 0), the root taken as ``q ** (1.0 / k)`` (for k = 3 the
+    same double as ``q ** (1.0 / 3.0)``, so the same bits as before) but skipped for
     k = 2 and 3 when q exceeds cap^k by far more than rounding (the root is then above
     cap, the min is cap): a pow saved per contact or pair."""
     if (k == 3.0 and cap < math.inf and q > cap * cap * cap * (1.0 + 1e-12)) or (
             k == 2.0 and cap < math.inf and q > cap * cap * (1.0 + 1e-12)):
         return cap
-    if k == 3.0:
-        return min(q ** (1.0 / 3.0), cap)
     return min(q ** (1.0 / k), cap)
 
 
