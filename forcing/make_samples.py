@@ -153,12 +153,13 @@ def era5_wind(region=(LON_W, LON_E, LAT_S, LAT_N), every_hours=1, filename="era5
 
 
 # --------------------------------------------------------------------------- 2: CMEMS
-def cmems_current(region=(LON_W, LON_E, LAT_S, LAT_N), filename="cmems_current_fram.nc"):
+def cmems_current(region=(LON_W, LON_E, LAT_S, LAT_N), filename="cmems_current_fram.nc",
+                  n_days=3):
     lon_w, lon_e, lat_s, lat_n = region
     lat = np.linspace(lat_s, lat_n, round((lat_n - lat_s) / 0.5) + 1)  # ascending, 0.5 deg
     lon = np.linspace(lon_w, lon_e, round((lon_e - lon_w) / 0.5) + 1)  # -180..180
     depth = np.array([0.494, 5.078, 10.0])  # m
-    days = np.arange(3, dtype=float)
+    days = np.arange(n_days, dtype=float)
     la, lo = lat[None, None, :, None], lon[None, None, None, :]
     dz = depth[None, :, None, None]
     day = days[:, None, None, None]
@@ -345,11 +346,113 @@ def uniform_wind():
 WIDE = (-35.0, 35.0, 72.0, 86.0)
 
 
+# --------------------------------------------------------------------------- 5: winter
+#: The fram_winter case's forcing (issue 19, drivers/fram_winter.py): 10 m wind and 2 m
+#: air temperature over the NE Greenland coast, 3-hourly for four days. Two lows in
+#: turn, each growing and fading as sin^2 over its life (hours, latitude, start and end
+#: longitude of its track): the first along 78 N brings easterlies over the box and
+#: presses the pack on the coast, the second along 80.5 N westerlies that open it.
+WINTER = (-32.0, 4.0, 75.0, 83.0)
+WINTER_HOURS = 96.0
+WINTER_LOWS = ((0.0, 60.0, 78.0, -25.0, 5.0), (36.0, 96.0, 80.5, -30.0, 0.0))
+#: Air temperature: -22 degC at 78 N, 1 K colder per degree north, and 0.5 K per m/s
+#: of southerly wind (warm air advected from the south), so -34 .. -12 degC: freezing
+#: throughout (sea water freezes at -1.8 degC).
+WINTER_T0_C, WINTER_T_LAT, WINTER_T_ADVECT = -22.0, 1.0, 0.5
+
+
+def winter_wind(lon_deg, lat_deg, hours):
+    """Eastward and northward 10 m wind (m/s) of the winter sample: the lows of
+    WINTER_LOWS (the synoptic_wind low, weighted sin^2 over each one's life) and the
+    northerly jet of synoptic_wind."""
+    lon = (np.asarray(lon_deg, dtype=float) + 180.0) % 360.0 - 180.0
+    lat = np.asarray(lat_deg, dtype=float)
+    h = np.asarray(hours, dtype=float)
+    u = np.zeros(np.broadcast_shapes(lon.shape, lat.shape, h.shape))
+    v = np.zeros_like(u)
+    a = LOW_VMAX * LOW_RADIUS * math.exp(0.5)
+    for t0, t1, lat_c, lon0, lon1 in WINTER_LOWS:
+        s = np.clip((h - t0) / (t1 - t0), 0.0, 1.0)
+        weight = np.sin(np.pi * s) ** 2
+        lon_c = lon0 + (lon1 - lon0) * s
+        dx = EARTH_RADIUS * np.cos(np.radians(lat_c)) * np.radians(lon - lon_c)
+        dy = EARTH_RADIUS * np.radians(lat - lat_c)
+        g = weight * a / LOW_RADIUS**2 * np.exp(-(dx**2 + dy**2) / (2.0 * LOW_RADIUS**2))
+        u = u - dy * g
+        v = v + dx * g
+    v = v - JET_SPEED * np.exp(-(((lon - JET_LON) / JET_WIDTH) ** 2))
+    return u, v
+
+
+def winter_temperature(lat_deg, v_north):
+    """2 m air temperature (K) of the winter sample from latitude and northward wind."""
+    return 273.15 + WINTER_T0_C - WINTER_T_LAT * (np.asarray(lat_deg) - 78.0) + (
+        WINTER_T_ADVECT * np.asarray(v_north))
+
+
+def era5_winter(filename="era5_winter_fram.nc"):
+    """ERA5-like 3-hourly u10, v10 and t2m, as era5_wind lays them out (int16 packed,
+    latitude descending, longitudes 328..359.75 then 0..4)."""
+    lon_w, lon_e, lat_s, lat_n = WINTER
+    lat = np.linspace(lat_n, lat_s, round((lat_n - lat_s) / 0.25) + 1)
+    lon = np.concatenate([np.arange(360.0 + lon_w, 360.0, 0.25),
+                          np.arange(0.0, lon_e + 1e-9, 0.25)])
+    hours = np.arange(0.0, WINTER_HOURS + 1.0, 3.0)
+    u, v = winter_wind(lon[None, None, :], lat[None, :, None], hours[:, None, None])
+    t2m = winter_temperature(lat[None, :, None], v)
+    assert np.all(np.abs(u) < 25) and np.all(np.abs(v) < 25)
+    assert np.all(t2m < 273.15 - 1.8 - 5.0)  # freezing everywhere, always
+    dims = ("valid_time", "latitude", "longitude")
+    ds = xr.Dataset(
+        {
+            "u10": (dims, u, {"long_name": "10 metre U wind component", "units": "m s**-1",
+                              "standard_name": "eastward_wind", "GRIB_paramId": 165,
+                              "GRIB_shortName": "10u"}),
+            "v10": (dims, v, {"long_name": "10 metre V wind component", "units": "m s**-1",
+                              "standard_name": "northward_wind", "GRIB_paramId": 166,
+                              "GRIB_shortName": "10v"}),
+            "t2m": (dims, t2m, {"long_name": "2 metre temperature", "units": "K",
+                                "standard_name": "air_temperature", "GRIB_paramId": 167,
+                                "GRIB_shortName": "2t"}),
+        },
+        coords={
+            "valid_time": _time("valid_time", hours, f"hours since {T0}", "int64",
+                                long_name="time"),
+            "latitude": ("latitude", lat, {"units": "degrees_north", "standard_name": "latitude",
+                                           "long_name": "latitude",
+                                           "stored_direction": "decreasing"}),
+            "longitude": ("longitude", lon, {"units": "degrees_east",
+                                             "standard_name": "longitude",
+                                             "long_name": "longitude"}),
+        },
+        attrs={
+            "Conventions": "CF-1.8",
+            "institution": "European Centre for Medium-Range Weather Forecasts",
+            "source": "synthetic ERA5-like sample made by forcing/make_samples.py",
+            "title": "ERA5-like 3-hourly 10 m wind and 2 m temperature, NE Greenland "
+                     "winter (synthetic)",
+            "comment": "Analytic field: two lows in turn (along 78N, hours 0-60; along "
+                       "80.5N, hours 36-96) and an 8 m/s northerly jet; t2m -22 degC at "
+                       "78N, -1 K per degree north, +0.5 K per m/s of southerly wind.",
+        },
+    )
+    _no_fill(ds, ["valid_time", "latitude", "longitude"])
+    for name, data in (("u10", u), ("v10", v), ("t2m", t2m)):
+        ds[name].encoding.update(_pack_int16(data))
+        ds[name].encoding["chunksizes"] = (1, lat.size, lon.size)
+    return _write(ds, filename)
+
+
+def winter_samples():
+    """The fram_winter case's files: era5_winter_fram.nc and five days of current."""
+    return [era5_winter(), cmems_current(WINTER, "cmems_current_fram_winter.nc", n_days=5)]
+
+
 def main():
     paths = [era5_wind(), cmems_current(), projected_wind(), uniform_wind(),
              era5_wind(WIDE, 3, "era5_wind_fram_wide.nc",
                        "ERA5-like 3-hourly 10 m wind, Fram Strait wide (synthetic)"),
-             cmems_current(WIDE, "cmems_current_fram_wide.nc")]
+             cmems_current(WIDE, "cmems_current_fram_wide.nc"), *winter_samples()]
     total = 0
     for p in paths:
         size = p.stat().st_size

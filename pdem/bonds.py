@@ -96,6 +96,15 @@ def _rotate(px: np.ndarray, py: np.ndarray, theta: np.ndarray) -> tuple[np.ndarr
     return c * px - s * py, s * px + c * py
 
 
+def mohr_coulomb_compressive_strength(cohesion: float, tan_theta: float) -> float:
+    """Uniaxial compressive strength (Pa) on the Mohr–Coulomb line τ = C + σ tanφ of
+    (19) with tanφ = tan_theta and cohesion C (Pa): σ_c = 2C cosφ / (1 − sinφ), the
+    compression whose Mohr circle (centre σ_c/2, radius σ_c/2) touches the line.
+    A value for bond.compressive_strength that keeps to the bond's own strengths."""
+    phi = math.atan(tan_theta)
+    return 2.0 * cohesion * math.cos(phi) / (1.0 - math.sin(phi))
+
+
 def strength_factors(n: int, weibull_modulus: float, seed: int) -> np.ndarray:
     """Per-bond strength factors (mean 1) of n bonds in bond-id order: all 1 for
     weibull_modulus = 0 (the paper), else Weibull with that modulus, scaled to mean
@@ -304,6 +313,7 @@ class BondMechanics:
         self.sigma_n = b.sigma_n
         self.cohesion = b.cohesion_ratio * b.sigma_n
         self.tan_theta = b.tan_theta
+        self.sigma_c = b.compressive_strength  # 0: no crushing (the paper)
         self.stress_mode = 0 if b.shear_strength == "strength" else 1
         self.scale = b.stress_scale
         self.damping = b.damping_ratio
@@ -455,7 +465,8 @@ class BondMechanics:
                 a[1 : 2 * n : 2] = b[:n]
         kb.bond_forces(t.state, n, ia, ib, f.x, f.y, cos_t, sin_t, f.shift_x, f.shift_y,
                        f.u, f.v, f.omega, f.mass, f.inertia, self.e_n, self.e_s, self.sigma_n,
-                       self.cohesion, self.tan_theta, self.stress_mode, self.scale,
+                       self.cohesion, self.tan_theta, self.sigma_c, self.stress_mode,
+                       self.scale,
                        self.damping, dt, fout, pout, res, shx, shy)
         ia2 = self._get("ia2", 2 * n, np.int64)
         ib2 = self._get("ib2", 2 * n, np.int64)

@@ -133,6 +133,9 @@ class Bond:
     freeze_tolerance: float = _nonneg(1e-3, "m", "largest face gap bridged at freezing")
     weibull_modulus: float = _nonneg(0.0, "1", "bond strengths Weibull-distributed with this "
                                      "modulus, mean sigma_n (and C); 0: all equal")
+    compressive_strength: float = _nonneg(0.0, "Pa", "a bond whose compressive stress (times "
+                                          "stress_scale) reaches this crushes and fails; "
+                                          "0: never (the paper)")
 
 
 @dataclass(frozen=True)
@@ -627,31 +630,42 @@ def _fram_strait():
 #: 100 km east and 150 km north of fram_strait's (19.486 W, 77.320 N): the NE Greenland
 #: coast from 77.3 N to 80 N and the East Greenland Current along it.
 FRAM_WINTER_ORIGIN = (-19.486129572465757, 77.32011360948594)
+#: Its bonds' compressive strength (Pa): 2 C cos(phi) / (1 - sin(phi)) for C = 100 kPa,
+#: tan(phi) = 0.3 (pdem.bonds.mohr_coulomb_compressive_strength, checked by a test).
+FRAM_WINTER_CRUSHING = 268806.130178211
+#: Its length (days); the winter sample forcing covers four.
+FRAM_WINTER_DAYS = 3
 
 
 def _fram_winter():
-    """A winter day and a half in Fram Strait with breakable floes and refreezing
-    (issue 19, drivers/fram_winter.py, docs/lifecycle.md "Winter Fram Strait"):
-    fram_strait's floes, coasts, forcing and time step in a 300 km x 300 km box along
-    the Greenland coast; every floe a cluster of grains of 4 km bonded by the paper's
-    law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull modulus
-    3), the contact stiffness rule taken for the grains (design_floe_size = 2 km);
-    welding at a constant -20 degC (the sample forcing has no t2m); no growth and
-    melt; 8 h (a fault near the coast at 8.6 h; the sample forcing covers 45 h)."""
+    """Three winter days in Fram Strait with breakable floes and refreezing (issue 19,
+    drivers/fram_winter.py, docs/lifecycle.md "Winter Fram Strait"): fram_strait's
+    floes, coasts, Coriolis and time step in a 300 km x 300 km box along the Greenland
+    coast, driven by the winter sample (forcing/era5_winter_fram.nc: two lows in turn,
+    t2m; five days of current); every floe a cluster of 2 km grains bonded by the
+    paper's law (sigma_n = 50 kPa, bond.stress_scale = 40 as the shear preset, Weibull
+    modulus 3) that also crushes in compression at the Mohr-Coulomb uniaxial strength
+    of its C and tan(theta) (a grain pair pressed together meets by contact instead of
+    interpenetrating), the contact stiffness rule taken for the grains (design_floe_size
+    = 2 km); welding at the forcing's 2 m temperature; no growth and melt; 3 days."""
     base = _fram_strait()
     return replace(
         base, name="fram_winter",
         # the stiffness rule's typical body: the grain (2 km), not the floe (6.9 km),
         # whose soft contacts let grains pressed on the coast overlap (a fault at 11 h)
         contact=replace(base.contact, design_floe_size=2000.0),
-        bond=replace(base.bond, stress_scale=40.0, damping_ratio=1.0, weibull_modulus=3.0),
+        # compressive_strength: pdem.bonds.mohr_coulomb_compressive_strength(C = 2 sigma_n,
+        # 0.3) = 268.8 kPa; without it bonded grains on the coast interpenetrate (8.6 h)
+        bond=replace(base.bond, stress_scale=40.0, damping_ratio=1.0, weibull_modulus=3.0,
+                     compressive_strength=FRAM_WINTER_CRUSHING),
+        wind=replace(base.wind, path="forcing/era5_winter_fram.nc"),
+        current=replace(base.current, path="forcing/cmems_current_fram_winter.nc"),
         geo=replace(base.geo, origin_lonlat=FRAM_WINTER_ORIGIN),
         domain=replace(base.domain, size=(300e3, 300e3)),
         grains=Grains(enabled=True, grain_size=2000.0),
-        weld=Weld(enabled=True, air_temperature="constant", air_temperature_c=-20.0),
-        # 8 h: a longer run stops on an overlap fault near the coast (8.6 h; 11.2 h with
-        # the floes' contacts), docs/lifecycle.md "Winter Fram Strait"
-        time=replace(base.time, t_end=28800.0),
+        weld=Weld(enabled=True, air_temperature="forcing"),
+        thermo=replace(base.thermo, air_temperature_file="forcing/era5_winter_fram.nc"),
+        time=replace(base.time, t_end=FRAM_WINTER_DAYS * 86400.0),
         output=replace(base.output, path="output/fram_winter.h5", snapshot_interval=3600.0))
 # -------------------------------------------- end fram_winter
 

@@ -63,6 +63,10 @@ def find(path: str, root: Path | None = REPO_ROOT) -> Path | None:
     return None
 
 
+#: The thermo section's gridded files (air temperature, ocean heat flux).
+THERMO_FILES = ("air_temperature_file", "ocean_heat_flux_file")
+
+
 def preset_files() -> set[str]:
     """The relative data paths the presets of pdem.config name (the package data)."""
     from pdem import config
@@ -72,6 +76,7 @@ def preset_files() -> set[str]:
         c = config.preset(name)
         files |= {f.path for f in (c.wind, c.current) if f.kind == "file" and f.path}
         files |= {c.land.path} if c.land.path else set()
+        files |= {getattr(c.thermo, k) for k in THERMO_FILES if getattr(c.thermo, k)}
     return files
 
 
@@ -90,10 +95,11 @@ def _missing(key: str, path: str, root) -> ConfigError:
 
 
 def resolve(cfg: Config, root: Path | None = REPO_ROOT, *, strict: bool = False) -> Config:
-    """cfg with each relative forcing path (wind/current of kind "file", no glob) and
-    land.path that does not exist from the working directory replaced by the file
-    :func:`find` gives. strict: a relative path found nowhere raises ConfigError
-    (naming the key, the folders searched and what to do); else it is left as is."""
+    """cfg with each relative forcing path (wind/current of kind "file", no glob, and
+    the thermo files) and land.path that does not exist from the working directory
+    replaced by the file :func:`find` gives. strict: a relative path found nowhere
+    raises ConfigError (naming the key, the folders searched and what to do); else it
+    is left as is."""
     changes = {}
     for sec in ("wind", "current"):
         flow = getattr(cfg, sec)
@@ -104,6 +110,18 @@ def resolve(cfg: Config, root: Path | None = REPO_ROOT, *, strict: bool = False)
             changes[sec] = replace(flow, path=str(found))
         elif strict:
             raise _missing(f"{sec}.path", flow.path, root)
+    thermo = {}
+    for key in THERMO_FILES:
+        path = getattr(cfg.thermo, key)
+        if not _plain(path) or Path(path).exists():
+            continue
+        found = find(path, root)
+        if found is not None:
+            thermo[key] = str(found)
+        elif strict:
+            raise _missing(f"thermo.{key}", path, root)
+    if thermo:
+        changes["thermo"] = replace(cfg.thermo, **thermo)
     land = cfg.land.path
     if _plain(land) and not Path(land).exists():
         found = find(land, root)

@@ -41,6 +41,7 @@ FILE_SECONDS = {
     # issue 19's files (estimated from their first runs)
     "test_refreezing.py": 25, "test_grains.py": 20, "test_field_parts.py": 15,
     "test_thermo.py": 14, "test_kernel_shortcuts.py": 12, "test_thermo_restart.py": 9,
+    "test_fram_winter.py": 20,
 }
 
 

@@ -172,6 +172,56 @@ def test_pure_compression_never_breaks():
     assert mech.table.n == 1 and mech.table.state[0, INT0] == 2 and mech.table.state[0, INT1] == 2
 
 
+@pytest.mark.parametrize("scale, factor", [(1.0, 1.0), (25.0, 1.0), (1.0, 1.6)])
+def test_compression_crushes_at_the_compressive_strength(scale, factor):
+    """bond.compressive_strength: an end pushed to s (-sigma_n) = sigma_c x its strength
+    factor crushes the face and the whole bond fails (off, test above: never)."""
+    sigma_c = 268.8e3
+    cfg = bond_config(f"bond.stress_scale={scale}", f"bond.compressive_strength={sigma_c}")
+    e_n, _ = moduli(cfg)
+    d_star = factor * sigma_c * A / (e_n * scale)  # eq (17): -sigma_n = e_n d / L
+    steps = 2000
+    d, mech = _first_break(cfg, (-1.0, 0.0), steps, 2.0 * d_star, strength=factor)
+    assert d is not None
+    assert d_star <= d * (1 + 1e-9) and d - 2.0 * d_star / steps < d_star * (1 + 1e-9)
+    assert mech.failed_ids == [0] and mech.table.n == 0
+
+
+def test_one_crushed_end_fails_the_whole_bond():
+    """B turned about the face's lower end: only the upper end is pressed in, past its
+    strength, and both ends go (the lower one is far below (19))."""
+    cfg = bond_config("bond.compressive_strength=1e4")
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    mech = BondMechanics(cfg, net, BondTable.select(net, floes.gid))
+    f = floes.copy()
+    e_n, _ = moduli(cfg)
+    push = 2.0 * 1e4 * A / e_n  # the upper end twice as far in as sigma_c needs
+    angle = push / A  # a turn of B about the face's lower end (A, 0)
+    c, s_ = math.cos(angle), math.sin(angle)
+    rx, ry = f.x[1] - A, f.y[1] - 0.0
+    f.x[1], f.y[1] = A + c * rx - s_ * ry, c * ry + s_ * rx
+    f.theta[1] += angle
+    stats = mech.forces(f, 0.0, np.zeros(2), np.zeros(2), np.zeros(2))
+    res = mech._get("res", 1, cols=kb.NBOUT)
+    assert stats.n_failed == 1 and res[0, kb.BROKE_END] == 2
+    assert abs(res[0, kb.SIG_N]) < 1e-6 * 50e3  # the lower end: no tension to speak of
+    assert mech.table.n == 0
+
+
+def test_mohr_coulomb_compressive_strength_touches_the_line():
+    """The uniaxial Mohr circle of sigma_c is tangent to tau = C + sigma tan(phi)."""
+    from pdem.bonds import mohr_coulomb_compressive_strength
+
+    for c, t in ((100e3, 0.3), (5e3, 0.0), (1e5, 1.0)):
+        s_c = mohr_coulomb_compressive_strength(c, t)
+        # distance from the circle's centre (s_c/2, 0) to the line t sigma - tau + C = 0
+        distance = abs(t * s_c / 2 + c) / math.hypot(t, 1.0)
+        assert distance == pytest.approx(s_c / 2, rel=1e-13)
+    assert mohr_coulomb_compressive_strength(0.0, 0.3) == 0.0
+    assert mohr_coulomb_compressive_strength(5e3, 0.0) == pytest.approx(1e4, rel=1e-15)
+
+
 def test_a_frozen_strip_pulled_apart_breaks_into_two_pieces_conserving_momentum():
     n = 6
     floes = squares(n)
@@ -286,6 +336,35 @@ def test_bonded_pairs_feel_no_contact_force_failed_pairs_do():
     sim2.floes.x[1] -= 1.0
     sim2.step()
     assert sim2.contact_stats.n_contacts == 1
+
+
+def test_a_crushed_pair_meets_by_contact_and_keeps_its_momentum():
+    """bond.compressive_strength: two bonded squares driven together (no drag) crush
+    their bond once the face's compression reaches sigma_c; from then on they touch by
+    contact, and the total momentum stays what it was to round-off."""
+    sigma_c = 2e3  # the pair closes to 4 d_star without it (its kinetic energy)
+    cfg = bond_config("bond.sigma_n=1e12", "drag.enabled=false", "domain.walls=[]",
+                      "contact.energy_length=30", f"bond.compressive_strength={sigma_c}")
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    floes.u[0], floes.u[1] = 0.005, -0.005
+    sim = Simulation(floes, cfg, bonds=net)
+    p0 = float(np.sum(sim.floes.mass * sim.floes.u))
+    e_n, _ = moduli(cfg)
+    d_star = sigma_c * A / e_n  # eq (17): the closing at which the face crushes
+    while sim.bonds.table.n and sim.time < 100.0:
+        sim.step()
+    assert sim.bonds.table.n == 0 and sim.bonds.failed_ids == [0]
+    closing = A - (sim.floes.x[1] - sim.floes.x[0])
+    # crushed on reaching d_star: at most the closing of the step it crushed in beyond
+    assert d_star <= closing < d_star + 0.01 * sim.dt
+    touched = 0
+    for _ in range(20):
+        sim.step()
+        touched += sim.contact_stats.n_contacts
+    assert touched == 20  # every step after the crush: one contact
+    p = float(np.sum(sim.floes.mass * sim.floes.u))
+    assert abs(p - p0) <= 1e-12 * float(np.sum(sim.floes.mass)) * 0.005
 
 
 def _ringing_pair(zeta, dt=None, steps=None, t_end=None):

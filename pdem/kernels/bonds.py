@@ -109,8 +109,8 @@ def _end_midpoint(st, p, e, a, b, xa, ya, xb, yb, ca, sa, cb, sb, shift_x, shift
 
 @njit(cache=True)
 def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega, mass,
-                inertia, e_n, e_s, sigma_n, cohesion, tan_theta, stress_mode, scale, damping,
-                dt, fout, pout, res, seam_x=None, seam_y=None):
+                inertia, e_n, e_s, sigma_n, cohesion, tan_theta, sigma_c, stress_mode, scale,
+                damping, dt, fout, pout, res, seam_x=None, seam_y=None):
     """Stresses (17)–(18), fracture (19) and forces of the n bonds st[:n] between
     local floes ia[p] (A) and ib[p] (B); cos_t, sin_t: the floes' headings (headings);
     shift_x, shift_y: each floe's centroid in its build-time body frame (m), in which
@@ -120,7 +120,10 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
     e_n = E(1-ν)/((1+ν)(1-2ν)), e_s = E/(2(1+ν)) (Pa); sigma_n (Pa) the normal
     strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
     formula) or C − tanθ·σ_n with the corner's current normal stress (stress_mode
-    1, Mohr–Coulomb); scale multiplies the stresses in the test (bond.stress_scale);
+    1, Mohr–Coulomb); sigma_c (Pa; 0: none, the paper) the compressive strength: an
+    end whose compression s·(−σ_n) reaches sigma_c × its strength factor crushes the
+    face and the whole bond fails (both ends), so that the pair meets by contact;
+    scale multiplies the stresses in the test (bond.stress_scale);
     damping: ratio ζ of critical damping of each end's spring, c = 2ζ√(k/inv_m);
     dt (s): the step, for the dashpot's exact-decay form (below).
 
@@ -178,6 +181,7 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
         res[p, ENERGY] = 0.0
         arm = 0.0
         broke = 0
+        crushed = False
         dn0 = 0.0
         dn1 = 0.0
         ds0 = 0.0
@@ -225,6 +229,13 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             if crit >= 1.0:  # eq (19)
                 st[p, INT0 + e] = 0.0
                 broke += 1
+            elif sigma_c > 0.0 and -sig_n * scale >= sigma_c * st[p, STRENGTH]:
+                crushed = True  # the face crushes (bond.compressive_strength)
+        if crushed:
+            for e in range(2):
+                if st[p, INT0 + e] > 0.0:
+                    st[p, INT0 + e] = 0.0
+                    broke += 1
         res[p, BROKE_END] = broke
         failed = st[p, INT0] <= 0.0 and st[p, INT1] <= 0.0
         res[p, FAILED] = 1.0 if failed else 0.0

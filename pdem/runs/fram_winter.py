@@ -1,13 +1,14 @@
 """A winter Fram Strait run with breakable floes and refreezing (issue 19, the case of it all).
 
 The ``fram_winter`` preset (pdem.config): the ``fram_strait`` case (the GSHHS coasts,
-floes seeded at 85 % with n(A) ~ A^-1.75 on [6, 1000] km^2, the wide sample forcing,
-Coriolis, the field stiffness rule) in a 300 km x 300 km box along the NE Greenland
-coast, every floe a cluster of 2 km grains bonded by the paper's law (pdem.grains,
-docs/lifecycle.md), contacts that last refreezing into bonds at a constant -20 degC
-(pdem.welding, docs/refreezing.md), the contact stiffness rule taken for the grains
-(2 km), 8 h from 2024-03-01T00:00 UTC (a longer run stops on an overlap fault near
-the coast at 8.6 h: docs/lifecycle.md; the sample forcing covers 45 h).
+floes seeded at 85 % with n(A) ~ A^-1.75 on [6, 1000] km^2, Coriolis, the field
+stiffness rule) in a 300 km x 300 km box along the NE Greenland coast under the
+winter sample forcing (forcing/era5_winter_fram.nc: two lows in turn and a 2 m air
+temperature; five days of current), every floe a cluster of 2 km grains bonded by the
+paper's law that also crush in compression (bond.compressive_strength, pdem.grains,
+docs/lifecycle.md), contacts that last refreezing into bonds at the forcing's air
+temperature (pdem.welding, docs/refreezing.md), the contact stiffness rule taken for
+the grains (2 km), 3 days from 2024-03-01T00:00 UTC.
 
 Prints the grains, floes and bonds, the bonds broken and welded, and the floe-size
 distribution (pdem.lifecycle.floe_size_distribution: the number of floes and the
@@ -17,17 +18,24 @@ its exponent over time, pdem.lifecycle.plot_fsd) and ``<output>_split.png`` (the
 grains coloured by the floe they form at the start and at the end, over the coast:
 the whole box and the window along the coast where most floes split).
 
-    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 28800] [--set ...]
+``--seeds N`` runs an ensemble of N floe fields (``domain.seed``, +1, ...; the members
+side by side on groups of ranks, outputs ``<output>_seed<s>.h5``): the floe-size
+exponent's mean and spread over the members at every snapshot, how many members
+saw it fall, and the figure ``<output>_ensemble.png``.
+
+    mpirun -n 2 python -m mpi4py drivers/fram_winter.py [--t-end 259200] [--seeds N]
+        [--set ...]
 """
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
-from pdem import cli, log
+from pdem import cli, config, log
 
 _log = log.get(__name__)
 
@@ -174,20 +182,146 @@ def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
         f"  {last['step']} steps in {wall:.0f} s on {n_ranks} rank(s)"])
 
 
+def member_path(output: Path, seed: int | None) -> Path:
+    """The output of one ensemble member (``<output>_seed<s>``; seed None: output)."""
+    if seed is None:
+        return output
+    return output.with_name(f"{output.stem}_seed{seed}{output.suffix or '.h5'}")
+
+
+def ensemble_exponents(paths: list[Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per member (rows) and snapshot (columns, to the shortest member): the snapshot
+    times (s, the first member's), the fitted floe-size exponents and the floe counts
+    (pdem.lifecycle.floe_size_distribution of each output)."""
+    from pdem.lifecycle import floe_size_distribution
+
+    sizes = [floe_size_distribution(p) for p in paths]
+    k = min(len(z.time) for z in sizes)
+    alpha = np.array([z.exponent[:k] for z in sizes])
+    floes = np.array([z.n_floes[:k] for z in sizes])
+    return sizes[0].time[:k], alpha, floes
+
+
+def _mean_std(x: np.ndarray) -> str:
+    return f"{x.mean():.3f} +- {x.std(ddof=1) if len(x) > 1 else 0.0:.3f}"
+
+
+def ensemble_summary(seeds: list[int], time: np.ndarray, alpha: np.ndarray,
+                     floes: np.ndarray) -> list[str]:
+    """The ensemble's lines: the exponent and the floe count at the start and the end
+    (mean +- sample standard deviation over the members), its change with the standard
+    error of the mean, and in how many members it fell."""
+    d = alpha[:, -1] - alpha[:, 0]
+    n = len(seeds)
+    sem = d.std(ddof=1) / np.sqrt(n) if n > 1 else 0.0
+    return [f"ensemble of {n} seeds ({seeds[0]}-{seeds[-1]}) to {time[-1] / 3600:.1f} h:",
+            f"  floe-size exponent {_mean_std(alpha[:, 0])} at the start, "
+            f"{_mean_std(alpha[:, -1])} at the end; change {d.mean():+.3f} +- {sem:.3f} "
+            f"(standard error), fell in {int(np.count_nonzero(d < 0))} of {n}",
+            f"  floes {_mean_std(floes[:, 0].astype(float))} at the start, "
+            f"{_mean_std(floes[:, -1].astype(float))} at the end"]
+
+
+def ensemble_figure(seeds: list[int], time: np.ndarray, alpha: np.ndarray,
+                    floes: np.ndarray, output: Path) -> Path:
+    """The exponent and the number of floes over time: each member, and the ensemble
+    mean with its standard deviation."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10.0, 4.0), layout="constrained")
+    ax, bx = fig.subplots(1, 2)
+    t = time / 3600.0
+    for axis, y, label in ((ax, alpha, "fitted floe-size exponent alpha"),
+                           (bx, floes.astype(float), "number of floes")):
+        for k, seed in enumerate(seeds):
+            axis.plot(t, y[k], "-", lw=0.8, alpha=0.7, label=f"seed {seed}")
+        m = y.mean(axis=0)
+        sd = y.std(axis=0, ddof=1) if len(seeds) > 1 else np.zeros_like(m)
+        axis.fill_between(t, m - sd, m + sd, color="k", alpha=0.15, lw=0)
+        axis.plot(t, m, "k-", lw=2.0, label="mean +- std")
+        axis.set_xlabel("time (h)")
+        axis.set_ylabel(label)
+    ax.legend(fontsize=7)
+    fig.suptitle(f"Winter Fram Strait, an ensemble of {len(seeds)} floe fields", fontsize=10)
+    path = figure_path(output, "ensemble")
+    fig.savefig(path, dpi=110)
+    return path
+
+
+def _ensemble(cfg, args, world, fields) -> int:
+    """--seeds N: the members side by side (cli.split_members), then on rank 0 each
+    member's summary, the ensemble's and its figure."""
+    from pdem.ensemble import seeds_of
+
+    seeds = seeds_of(cfg.domain.seed, args.seeds)
+    paths = {s: member_path(args.output, s) for s in seeds}
+    status = cli.check_members(paths.values(), args, prog="fram_winter", what="--seeds",
+                               comm=world)
+    if status:
+        return status
+    comm, mine, groups = cli.split_members(seeds, world)
+    results, walls = {}, {}
+    for seed in mine:
+        case = config.apply_overrides(cfg, [f"domain.seed={seed}"], source="fram_winter")
+        quiet = args.quiet or comm.Get_rank() != 0
+        restart = cli.case_restart(paths[seed], case, args.restart, comm)
+        rec, walls[seed], status = cli.run_case(
+            case, output=paths[seed], args=args, driver="fram_winter", comm=comm,
+            label=f"fram_winter, seed {seed}", fields=fields, quiet=quiet, restart=restart)
+        if status:
+            return status
+        results[seed] = (rec[-1], comm.Get_size())
+    comm.Free()
+    if groups > 1:  # this group is done: a time-limit signal must not kill it now
+        import signal
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, signal.SIG_IGN)
+    gathered = world.gather((results, walls), root=0)
+    if world.Get_rank() != 0:
+        return 0
+    for res, wl in gathered:
+        results.update(res)
+        walls.update(wl)
+    for seed in seeds:
+        last, ranks = results[seed]
+        _log.info(summary(cfg, paths[seed], [last], walls[seed], ranks) + f" [seed {seed}]")
+    time, alpha, floes = ensemble_exponents([paths[s] for s in seeds])
+    for line in ensemble_summary(seeds, time, alpha, floes):
+        _log.info(line)
+    for p in paths.values():
+        cli.announce_output(p)
+    cli.announce_output(ensemble_figure(seeds, time, alpha, floes, args.output))
+    return 0
+
+
 def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
     """Run the winter Fram Strait case, say the summary, draw the figures; name: the
     program and default output name (default: the script's)."""
+    def extra(p):
+        p.add_argument("--seeds", type=int, default=1, metavar="N",
+                       help="an ensemble: N floe fields (domain.seed, +1, ...) side by side; "
+                            "the exponent's mean and spread in the summary and a figure")
+
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="fram_winter", argv=argv,
-                          name=name, data=True)
+                          name=name, data=True, add_arguments=extra)
     comm = MPI.COMM_WORLD
+    if args.seeds < 1:
+        if comm.Get_rank() == 0:
+            sys.stderr.write(f"fram_winter: error: --seeds {args.seeds}: an ensemble needs at "
+                             "least one member\n")
+        return cli.EXIT_BAD_INPUT
     if comm.Get_rank() == 0 and not args.quiet:
         _log.info(f"winter Fram Strait on {comm.Get_size()} rank(s), t_end "
-                  f"{cfg.time.t_end:g} s -> {args.output}")
+                  f"{cfg.time.t_end:g} s -> {args.output}"
+                  + (f", {args.seeds} seeds" if args.seeds > 1 else ""))
 
     def fields(rec):
         return (f"contacts {rec['n_contacts']:5d}  bonds {rec['n_bonds']:6d}  broken "
                 f"{rec['n_broken_bonds']:5d}")
 
+    if args.seeds > 1:
+        return _ensemble(cfg, args, comm, fields)
     return cli.run_and_report(
         cfg, args=args, driver="fram_winter", comm=comm, fields=fields,
         report=lambda rec, wall: (summary(cfg, args.output, rec, wall, comm.Get_size()),

@@ -1,0 +1,1 @@
+../../../forcing/cmems_current_fram_winter.nc

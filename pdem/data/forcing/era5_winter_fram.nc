@@ -1,0 +1,1 @@
+../../../forcing/era5_winter_fram.nc
