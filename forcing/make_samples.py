@@ -106,25 +106,34 @@ def _write(ds, name):
 
 
 # --------------------------------------------------------------------------- 1: ERA5
-def era5_wind(region=(LON_W, LON_E, LAT_S, LAT_N), every_hours=1, filename="era5_wind_fram.nc",
-              title="ERA5-like hourly 10 m wind, Fram Strait (synthetic)"):
+#: ERA5's attributes of the variables the samples carry (GRIB parameter ids as the CDS).
+ERA5_ATTRS = {
+    "u10": {"long_name": "10 metre U wind component", "units": "m s**-1",
+            "standard_name": "eastward_wind", "GRIB_paramId": 165, "GRIB_shortName": "10u"},
+    "v10": {"long_name": "10 metre V wind component", "units": "m s**-1",
+            "standard_name": "northward_wind", "GRIB_paramId": 166, "GRIB_shortName": "10v"},
+    "t2m": {"long_name": "2 metre temperature", "units": "K",
+            "standard_name": "air_temperature", "GRIB_paramId": 167, "GRIB_shortName": "2t"},
+}
+
+
+def _era5_lat_lon(region):
+    """ERA5's 0.25 degree grid over region: latitude descending, longitudes in 0..360
+    crossing the Greenwich seam (360 + west .. 359.75, then 0 .. east)."""
     lon_w, lon_e, lat_s, lat_n = region
-    lat = np.linspace(lat_n, lat_s, round((lat_n - lat_s) / 0.25) + 1)  # descending, 0.25 deg
+    lat = np.linspace(lat_n, lat_s, round((lat_n - lat_s) / 0.25) + 1)
     lon = np.concatenate([np.arange(360.0 + lon_w, 360.0, 0.25),
                           np.arange(0.0, lon_e + 1e-9, 0.25)])
-    hours = np.arange(0, 48, every_hours, dtype=float)
-    u, v = synoptic_wind(lon[None, None, :], lat[None, :, None], hours[:, None, None])
-    assert np.all(np.abs(u) < 25) and np.all(np.abs(v) < 25)
+    return lat, lon
+
+
+def _era5_write(filename, lat, lon, hours, data, title, comment):
+    """An ERA5-like file: the variables of `data` (name -> (time, lat, lon) array, with
+    ERA5_ATTRS) packed int16 as the old CDS's netCDF, dims (valid_time, latitude,
+    longitude), hours since T0."""
     dims = ("valid_time", "latitude", "longitude")
     ds = xr.Dataset(
-        {
-            "u10": (dims, u, {"long_name": "10 metre U wind component", "units": "m s**-1",
-                              "standard_name": "eastward_wind", "GRIB_paramId": 165,
-                              "GRIB_shortName": "10u"}),
-            "v10": (dims, v, {"long_name": "10 metre V wind component", "units": "m s**-1",
-                              "standard_name": "northward_wind", "GRIB_paramId": 166,
-                              "GRIB_shortName": "10v"}),
-        },
+        {name: (dims, values, ERA5_ATTRS[name]) for name, values in data.items()},
         coords={
             "valid_time": _time("valid_time", hours, f"hours since {T0}", "int64",
                                 long_name="time"),
@@ -140,16 +149,27 @@ def era5_wind(region=(LON_W, LON_E, LAT_S, LAT_N), every_hours=1, filename="era5
             "institution": "European Centre for Medium-Range Weather Forecasts",
             "source": "synthetic ERA5-like sample made by forcing/make_samples.py",
             "title": title,
-            "comment": "Analytic field: a cyclonic low moving east along 78N plus an 8 m/s "
-                       f"northerly jet; 0.25 deg grid, longitudes {360 + lon_w:g}..359.75 "
-                       f"then 0..{lon_e:g}.",
+            "comment": comment,
         },
     )
     _no_fill(ds, ["valid_time", "latitude", "longitude"])
-    for name, data in (("u10", u), ("v10", v)):
-        ds[name].encoding.update(_pack_int16(data))
+    for name, values in data.items():
+        ds[name].encoding.update(_pack_int16(values))
         ds[name].encoding["chunksizes"] = (1, lat.size, lon.size)
     return _write(ds, filename)
+
+
+def era5_wind(region=(LON_W, LON_E, LAT_S, LAT_N), every_hours=1, filename="era5_wind_fram.nc",
+              title="ERA5-like hourly 10 m wind, Fram Strait (synthetic)"):
+    lon_w, lon_e = region[0], region[1]
+    lat, lon = _era5_lat_lon(region)
+    hours = np.arange(0, 48, every_hours, dtype=float)
+    u, v = synoptic_wind(lon[None, None, :], lat[None, :, None], hours[:, None, None])
+    assert np.all(np.abs(u) < 25) and np.all(np.abs(v) < 25)
+    return _era5_write(filename, lat, lon, hours, {"u10": u, "v10": v}, title,
+                       "Analytic field: a cyclonic low moving east along 78N plus an 8 m/s "
+                       f"northerly jet; 0.25 deg grid, longitudes {360 + lon_w:g}..359.75 "
+                       f"then 0..{lon_e:g}.")
 
 
 # --------------------------------------------------------------------------- 2: CMEMS
@@ -393,54 +413,18 @@ def winter_temperature(lat_deg, v_north):
 def era5_winter(filename="era5_winter_fram.nc"):
     """ERA5-like 3-hourly u10, v10 and t2m, as era5_wind lays them out (int16 packed,
     latitude descending, longitudes 328..359.75 then 0..4)."""
-    lon_w, lon_e, lat_s, lat_n = WINTER
-    lat = np.linspace(lat_n, lat_s, round((lat_n - lat_s) / 0.25) + 1)
-    lon = np.concatenate([np.arange(360.0 + lon_w, 360.0, 0.25),
-                          np.arange(0.0, lon_e + 1e-9, 0.25)])
+    lat, lon = _era5_lat_lon(WINTER)
     hours = np.arange(0.0, WINTER_HOURS + 1.0, 3.0)
     u, v = winter_wind(lon[None, None, :], lat[None, :, None], hours[:, None, None])
     t2m = winter_temperature(lat[None, :, None], v)
     assert np.all(np.abs(u) < 25) and np.all(np.abs(v) < 25)
     assert np.all(t2m < 273.15 - 1.8 - 5.0)  # freezing everywhere, always
-    dims = ("valid_time", "latitude", "longitude")
-    ds = xr.Dataset(
-        {
-            "u10": (dims, u, {"long_name": "10 metre U wind component", "units": "m s**-1",
-                              "standard_name": "eastward_wind", "GRIB_paramId": 165,
-                              "GRIB_shortName": "10u"}),
-            "v10": (dims, v, {"long_name": "10 metre V wind component", "units": "m s**-1",
-                              "standard_name": "northward_wind", "GRIB_paramId": 166,
-                              "GRIB_shortName": "10v"}),
-            "t2m": (dims, t2m, {"long_name": "2 metre temperature", "units": "K",
-                                "standard_name": "air_temperature", "GRIB_paramId": 167,
-                                "GRIB_shortName": "2t"}),
-        },
-        coords={
-            "valid_time": _time("valid_time", hours, f"hours since {T0}", "int64",
-                                long_name="time"),
-            "latitude": ("latitude", lat, {"units": "degrees_north", "standard_name": "latitude",
-                                           "long_name": "latitude",
-                                           "stored_direction": "decreasing"}),
-            "longitude": ("longitude", lon, {"units": "degrees_east",
-                                             "standard_name": "longitude",
-                                             "long_name": "longitude"}),
-        },
-        attrs={
-            "Conventions": "CF-1.8",
-            "institution": "European Centre for Medium-Range Weather Forecasts",
-            "source": "synthetic ERA5-like sample made by forcing/make_samples.py",
-            "title": "ERA5-like 3-hourly 10 m wind and 2 m temperature, NE Greenland "
-                     "winter (synthetic)",
-            "comment": "Analytic field: two lows in turn (along 78N, hours 0-60; along "
-                       "80.5N, hours 36-96) and an 8 m/s northerly jet; t2m -22 degC at "
-                       "78N, -1 K per degree north, +0.5 K per m/s of southerly wind.",
-        },
-    )
-    _no_fill(ds, ["valid_time", "latitude", "longitude"])
-    for name, data in (("u10", u), ("v10", v), ("t2m", t2m)):
-        ds[name].encoding.update(_pack_int16(data))
-        ds[name].encoding["chunksizes"] = (1, lat.size, lon.size)
-    return _write(ds, filename)
+    return _era5_write(
+        filename, lat, lon, hours, {"u10": u, "v10": v, "t2m": t2m},
+        "ERA5-like 3-hourly 10 m wind and 2 m temperature, NE Greenland winter (synthetic)",
+        "Analytic field: two lows in turn (along 78N, hours 0-60; along 80.5N, hours "
+        "36-96) and an 8 m/s northerly jet; t2m -22 degC at 78N, -1 K per degree north, "
+        "+0.5 K per m/s of southerly wind.")
 
 
 def winter_samples():

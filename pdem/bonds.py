@@ -412,10 +412,18 @@ class BondMechanics:
         old = self.table.insert(key_a, key_b, rows)
         self._old_rows = old if self._old_rows is None else _widen(self._old_rows, old)
 
-    def pair_keys(self) -> tuple[np.ndarray, np.ndarray, int]:
-        """Sorted keys of the intact bonds (pairs that feel no contact force)."""
+    def pair_keys(self, first_weld_id: int | None = None) -> tuple[np.ndarray, np.ndarray,
+                                                                    int]:
+        """Sorted keys of the intact bonds whose pairs feel no contact force: all of them,
+        or with first_weld_id (weld.contact_force = "kept") those frozen at t = 0 only
+        (ids below it), so that a welded pair's contact keeps acting."""
         t = self.table
-        return t.key_a, t.key_b, t.n
+        if first_weld_id is None:
+            return t.key_a, t.key_b, t.n
+        ka = self._get("frozen_a", t.n, np.int64)
+        kb_ = self._get("frozen_b", t.n, np.int64)
+        m = kb.frozen_keys(t.key_a, t.key_b, t.state, t.n, float(first_weld_id), ka, kb_)
+        return ka, kb_, m
 
     def forces(self, floes: FloeSet, time: float, fx: np.ndarray, fy: np.ndarray,
                mz: np.ndarray, owned: np.ndarray | None = None, dt: float = 0.0) -> BondStats:

@@ -323,6 +323,28 @@ def split_members(members: list, world) -> tuple:
     return world.Split(color, world.Get_rank()), members[color::groups], groups
 
 
+def gather_members(world, comm, groups: int, *parts: dict) -> tuple[dict, ...] | None:
+    """After this group's members (split_members): free the group's communicator comm;
+    with several groups, ignore a time-limit signal from now on (the other groups
+    checkpoint and stop, exiting with 75, which ends the job; this one is done); gather
+    each dict of `parts` (member -> result) to rank 0 of world and merge them. Returns
+    the merged dicts on rank 0, None on the other ranks (collective)."""
+    comm.Free()
+    if groups > 1:
+        import signal
+
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, signal.SIG_IGN)
+    gathered = world.gather(parts, root=0)
+    if world.Get_rank() != 0:
+        return None
+    merged = tuple({} for _ in parts)
+    for rank_parts in gathered:
+        for into, part in zip(merged, rank_parts, strict=True):
+            into.update(part)
+    return merged
+
+
 #: The repository root in a checkout (pdem.datafiles.REPO_ROOT).
 REPO_ROOT = datafiles.REPO_ROOT
 

@@ -441,6 +441,10 @@ class Weld:
     strength_law: str = _f("linear", "-", "growth of the strength with the time frozen: "
                            "linear (full at strength_time_s) or exponential (e-folding time "
                            "strength_time_s)", choices=("linear", "exponential"))
+    contact_force: str = _f("kept", "-", "a welded pair's contact: kept (it keeps acting, "
+                            "the weld adds tensile and shear strength) or replaced (the pair "
+                            "feels the bond alone, as a bond frozen at t = 0)",
+                            choices=("kept", "replaced"))
 
 
 # ---------------------------------------------------------------- end refreezing (welding)

@@ -574,7 +574,9 @@ class Simulation:
         bonded = None
         if bonds is not None:
             bstats = bonds.forces(local, self.time, lfx, lfy, lmz, owned, kick)
-            bonded = bonds.pair_keys()
+            w = self.welding  # weld.contact_force = "kept": welded pairs keep contact
+            bonded = bonds.pair_keys(w.first_id if w is not None and w.contact_kept
+                                     else None)
         t = self.config.time
         if t.dt:
             reach = float(t.dt)

@@ -92,6 +92,9 @@ class Welding:
             self.air = scalar_from_config(config.thermo, config.geo, "air_temperature")
         self.t_freeze_k = float(w.freezing_point_c) + 273.15
         self.cooling = float(w.reference_cooling_k)
+        #: weld.contact_force = "kept": a welded pair's contact keeps acting (the
+        #: contact table then holds welded pairs, whose clocks wait while they hold)
+        self.contact_kept = w.contact_force == "kept"
 
     def step(self, time: float, dt: float, local: FloeSet, owned: np.ndarray | None,
              mech: ContactMechanics, bonds: BondMechanics) -> int:
@@ -124,6 +127,9 @@ class Welding:
                                  self.law)
             m = kw.tick(self.clock.state[:, 0], n, inc, self.freezing_time, due) \
                 if inc > 0 else 0
+        if self.contact_kept and t.n:  # welded pairs in contact do not weld again
+            m = kw.drop_bonded_due(pairs.key_a, pairs.key_b, n, self.clock.state[:, 0],
+                                   t.key_a, t.key_b, t.n, due, m)
         if m and owned is not None:  # the rank owning floe A builds the bond
             due_m = due[:m]
             due_m = due_m[owned[mech.ia[due_m]] != 0]

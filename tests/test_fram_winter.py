@@ -105,7 +105,7 @@ def test_an_ensemble_of_seeds_gives_each_member_its_field_and_the_spread(tmp_pat
 
     from pdem.runs import fram_winter as fw
 
-    sets = [a for s in SMALL + ["output.snapshot_interval=20.0"] for a in ("--set", s)]
+    sets = [a for s in [*SMALL, "output.snapshot_interval=20.0"] for a in ("--set", s)]
     out = tmp_path / "fw.h5"
     assert fw.main(["--seeds", "2", "--output", str(out), "--quiet", *sets]) == 0
     one, two = fw.member_path(out, 1), fw.member_path(out, 2)

@@ -71,7 +71,9 @@ def press(cfg, steps):
 
 @pytest.fixture(scope="module")
 def welded():
-    return press(pair_config(), round((T_F + TAU + 2.0) / DT))
+    """The pressed pair welded with weld.contact_force = "replaced": the bond alone
+    holds it, so that its pull is the bond's (the default, "kept", below)."""
+    return press(pair_config("weld.contact_force=replaced"), round((T_F + TAU + 2.0) / DT))
 
 
 def test_the_pair_bonds_when_its_contact_has_lasted_the_freezing_time(welded):
@@ -243,6 +245,57 @@ def test_weld_air_temperature_forcing_reads_a_t2m_file(tmp_path):
     assert warm.welding.clock.state[0, 0] == 0.0
 
 
+def test_a_kept_contact_goes_on_under_its_weld_and_does_not_weld_again():
+    """weld.contact_force = "kept" (the default): the welded pair's contact goes on with
+    its state (the same row, carried: ridged volume and slip continue), the bond acts
+    beside it, the pair's freezing clock waits at 0 while the weld holds, and no second
+    weld forms over many freezing times."""
+    cfg = pair_config()
+    assert cfg.weld.contact_force == "kept"
+    sim = pair_sim(cfg)
+    k_w = None
+    for k in range(round((3 * T_F + 3 * TAU) / DT)):
+        before = sim.mechanics.pairs.state[: sim.mechanics.pairs.n].copy()
+        sim.step()
+        if k_w is None and sim.bonds.table.n:
+            k_w = k
+            assert sim.mechanics.n == 1  # still a contact at the weld
+            weld_step = (before, sim.mechanics.pairs.state[:1].copy())
+        if k_w is not None:
+            assert sim.mechanics.n == 1 and sim.bonds.table.n == 1
+            assert sim.welding.clock.state[0, 0] == 0.0
+    assert k_w is not None and sim.bonds.network.n == 1 and len(sim.welding.table()["bond"]) == 1
+    before, after = weld_step
+    assert before.shape[0] == 1 and np.all(np.isfinite(after))
+    # the ridged volume is carried, not restarted (it only grows while pressed)
+    from pdem.pairs import VP
+    assert after[0, VP] >= before[0, VP]
+
+
+def test_a_kept_contact_makes_no_energy_under_pressure():
+    """Why the contact is kept (docs/refreezing.md): the pair pressed on the wall by the
+    wind (toward -x) welds with a soft bond (E = 1e5 Pa) that crushes at 50 Pa. With
+    the contact replaced, the wind drives B into A through the soft weld until the weld
+    crushes (here at 54.7 s), and the contact met again that much deeper throws B back
+    against the wind, out of contact: energy from nowhere. With the contact kept, the
+    contact holds the pair as before the weld, which never crushes."""
+    def run(mode):
+        sim = pair_sim(pair_config(f"weld.contact_force={mode}", "bond.compressive_strength=50",
+                                   "ice.youngs_modulus=1e5", "weld.freezing_time_s=1.0"))
+        fastest_back = 0.0  # B's largest speed away from A (+x), against the wind
+        for _ in range(round(90.0 / DT)):
+            sim.step()
+            fastest_back = max(fastest_back, float(sim.floes.u[1]))
+        return sim, fastest_back
+
+    kept, back_kept = run("kept")
+    assert len(kept.welding.table()["bond"]) == 1 and kept.bonds.table.n == 1
+    assert kept.mechanics.n == 1 and back_kept < 1e-3
+    replaced, back_replaced = run("replaced")
+    assert replaced.bonds.failed_ids == [0] and replaced.mechanics.n == 0
+    assert back_replaced > 0.1  # m/s, against a wind that pushes B onto A
+
+
 def test_nothing_refreezes_with_welding_off(welded):
     _, log_on = welded
     k_w = next(k for k, row in enumerate(log_on) if row[2])
@@ -400,7 +453,8 @@ def test_a_pair_welds_across_a_periodic_seam_as_in_the_basin():
         cfg = config.apply_overrides(config.Config(), [
             f"domain.size=[{length}, {length}]", "domain.walls=[]", "domain.periodic=['x']",
             "drag.enabled=false", f"time.dt={DT}", "weld.enabled=true",
-            "weld.freezing_time_s=0.1", "weld.strength_time_s=0"])
+            "weld.freezing_time_s=0.1", "weld.strength_time_s=0",
+            "weld.contact_force=replaced"])
         sim = Simulation(f, cfg)
         for _ in range(200):
             sim.step()

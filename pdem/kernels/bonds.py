@@ -276,6 +276,20 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
 
 
 @njit(cache=True)
+def frozen_keys(key_a, key_b, st, n, first_id, out_a, out_b):
+    """The keys (in order) of the n bonds st[:n] whose id (BID) is below first_id, the
+    bonds frozen at t = 0 (grains and covers; welded bonds are numbered from
+    first_id, pdem.welding), into out_a, out_b; returns their number."""
+    m = 0
+    for p in range(n):
+        if st[p, BID] < first_id:
+            out_a[m] = key_a[p]
+            out_b[m] = key_b[p]
+            m += 1
+    return m
+
+
+@njit(cache=True)
 def drop_bonded(gid, pi, pj, npairs, key_a, key_b, nbond):
     """Compact the candidate pairs (oriented, sorted by global ids) in place to those
     not in the sorted bond keys key_a, key_b[:nbond]; returns their number."""

@@ -271,18 +271,10 @@ def _ensemble(cfg, args, world, fields) -> int:
         if status:
             return status
         results[seed] = (rec[-1], comm.Get_size())
-    comm.Free()
-    if groups > 1:  # this group is done: a time-limit signal must not kill it now
-        import signal
-
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, signal.SIG_IGN)
-    gathered = world.gather((results, walls), root=0)
-    if world.Get_rank() != 0:
+    merged = cli.gather_members(world, comm, groups, results, walls)
+    if merged is None:
         return 0
-    for res, wl in gathered:
-        results.update(res)
-        walls.update(wl)
+    results, walls = merged
     for seed in seeds:
         last, ranks = results[seed]
         _log.info(summary(cfg, paths[seed], [last], walls[seed], ranks) + f" [seed {seed}]")

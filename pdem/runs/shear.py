@@ -220,21 +220,10 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
         if status:
             return status
         results[member] = rec
-    comm.Free()
-    if several and groups > 1:
-        # this group is done: a time-limit signal must not kill it while the other
-        # groups checkpoint and stop (they exit with 75 and end the job)
-        import signal
-
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, signal.SIG_IGN)
-    gathered = world.gather((results, walls), root=0)
-    if world.Get_rank() != 0:
+    merged = cli.gather_members(world, comm, groups, results, walls)
+    if merged is None:
         return 0
-    for res, wl in gathered:
-        for m in res:
-            results.setdefault(m, res[m])
-            walls.setdefault(m, wl[m])
+    results, walls = merged
     _log.info("frozen cover under a shear wind (paper §3.3):")
     for member in members:
         line = summary(member[0], results[member], walls[member], cfg.domain.n_floes,

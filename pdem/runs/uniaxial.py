@@ -244,13 +244,10 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
         if status:
             return status
         records[seed] = rec
-    comm.Free()
-    gathered = world.gather((records, walls), root=0)
-    if not rank0:
+    merged = cli.gather_members(world, comm, groups, records, walls)
+    if merged is None:
         return 0
-    for rec_part, wall_part in gathered:
-        records.update(rec_part)
-        walls.update(wall_part)
+    records, walls = merged
     times = wanted_times(cfg.time.t_end)
     stats = {s: ridge_statistics(paths[s], cfg.domain.size) for s in seeds}
     ens = series([records[s] for s in seeds], "n_ridges") if several else None
