@@ -209,6 +209,32 @@ def test_one_crushed_end_fails_the_whole_bond():
     assert mech.table.n == 0
 
 
+@pytest.mark.parametrize("crushing", [False, True])
+def test_a_bond_hinged_on_one_end_crushes_when_its_broken_end_is_pressed_in(crushing):
+    """A bond whose upper end broke (a hinge on its lower end) and B turned about that
+    end into A: the broken end's faces overlap by twice the crushing closing. With
+    bond.compressive_strength the bond crushes (both ends gone, the pair meets by
+    contact); without it the hinge holds and the pair would turn into itself."""
+    sets = ["bond.compressive_strength=1e4"] if crushing else []
+    cfg = bond_config(*sets)
+    floes = squares()
+    net = freeze(floes, 1e-3)
+    mech = BondMechanics(cfg, net, BondTable.select(net, floes.gid))
+    t = mech.table
+    upper = int(np.argmax(t.state[0, [kb.AY0, kb.AY1]]))  # the end at y = A
+    t.state[0, INT0 + upper] = 0.0
+    f = floes.copy()
+    e_n, _ = moduli(cfg)
+    angle = 2.0 * 1e4 * A / e_n / A  # the upper end twice the crushing closing in
+    c, s_ = math.cos(angle), math.sin(angle)
+    rx, ry = f.x[1] - A, f.y[1] - 0.0
+    f.x[1], f.y[1] = A + c * rx - s_ * ry, c * ry + s_ * rx
+    f.theta[1] += angle
+    stats = mech.forces(f, 0.0, np.zeros(2), np.zeros(2), np.zeros(2))
+    assert stats.n_failed == (1 if crushing else 0)
+    assert mech.table.n == (0 if crushing else 1)
+
+
 def test_mohr_coulomb_compressive_strength_touches_the_line():
     """The uniaxial Mohr circle of sigma_c is tangent to tau = C + sigma tan(phi)."""
     from pdem.bonds import mohr_coulomb_compressive_strength

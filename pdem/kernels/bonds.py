@@ -121,8 +121,9 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
     strength; shear strength σ̄_s = C − tanθ·σ̄_n (stress_mode 0, the paper's
     formula) or C − tanθ·σ_n with the corner's current normal stress (stress_mode
     1, Mohr–Coulomb); sigma_c (Pa; 0: none, the paper) the compressive strength: an
-    end whose compression s·(−σ_n) reaches sigma_c × its strength factor crushes the
-    face and the whole bond fails (both ends), so that the pair meets by contact;
+    end, intact or broken, whose compression s·(−σ_n) reaches sigma_c × its strength
+    factor crushes the face and the whole bond fails (both ends), so that the pair
+    meets by contact;
     scale multiplies the stresses in the test (bond.stress_scale);
     damping: ratio ζ of critical damping of each end's spring, c = 2ζ√(k/inv_m);
     dt (s): the step, for the dashpot's exact-decay form (below).
@@ -212,6 +213,10 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             arm = max(arm, ((cx - x[a]) ** 2 + (cy - y[a]) ** 2) / inertia[a]
                       + ((cx - xb) ** 2 + (cy - yb) ** 2) / inertia[b])
             if st[p, INT0 + e] <= 0.0:
+                # a broken end's faces pressed together crush as well: a bond left
+                # hinged on one end would otherwise let its pair turn into each other
+                if sigma_c > 0.0 and -(e_n * dn / lev) * scale >= sigma_c * st[p, STRENGTH]:
+                    crushed = True
                 continue
             sig_n = e_n * dn / lev  # eq (17), tension > 0
             sig_s = e_s * ds / lev  # eq (18)
