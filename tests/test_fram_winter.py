@@ -5,6 +5,7 @@ grains tile the seeded floes, their bonds join grains of one floe only, and a fe
 run with the bonds and the freezing clocks."""
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -79,13 +80,17 @@ def test_a_few_steps_with_bonds_and_freezing_clocks(small):
     assert np.all(np.isfinite(sim.floes.x)) and np.hypot(sim.floes.u, sim.floes.v).max() > 0
 
 
-def test_the_winter_forcing_covers_the_run_and_freezes_throughout():
+def test_the_winter_forcing_covers_the_run_and_freezes_throughout(tmp_path, monkeypatch):
     """The winter sample (forcing/make_samples.py winter_samples) over the box: wind and
     t2m every 3 h for 4 days, air below the freezing point everywhere, always; the
-    current's five days cover the run too."""
+    current's five days cover the run too. From another directory the preset finds
+    all three files, the air temperature's too (pdem.datafiles)."""
     import xarray as xr
 
+    monkeypatch.chdir(tmp_path)
     cfg = datafiles.resolve(config.preset("fram_winter"), strict=True)
+    assert Path(cfg.thermo.air_temperature_file).is_absolute()
+    assert cfg.thermo.air_temperature_file == cfg.wind.path
     with xr.open_dataset(cfg.wind.path) as ds:
         hours = (ds["valid_time"] - ds["valid_time"][0]) / np.timedelta64(1, "h")
         assert hours[-1] >= cfg.time.t_end / 3600.0 and float(hours[1]) == 3.0
