@@ -314,6 +314,16 @@ def check_members(paths, args, *, prog: str, what: str, member: str = "member",
     return EXIT_BAD_INPUT
 
 
+def check_seeds(args, *, prog: str, comm=None) -> int:
+    """--seeds N: 0, or EXIT_BAD_INPUT after one error line from rank 0 when N < 1."""
+    if args.seeds >= 1:
+        return 0
+    if _rank(comm) == 0:
+        sys.stderr.write(f"{prog}: error: --seeds {args.seeds}: an ensemble needs at least "
+                         "one member\n")
+    return EXIT_BAD_INPUT
+
+
 def split_members(members: list, world) -> tuple:
     """Members side by side: the ranks of `world` split into as many groups as there
     are members (at most one per rank); returns (this group's communicator, its

@@ -94,6 +94,18 @@ def _missing(key: str, path: str, root) -> ConfigError:
     return ConfigError(f"{key} = {path!r}: {fix}", key=key, value=path, source=key)
 
 
+def _located(key: str, path: str, root, strict: bool) -> str | None:
+    """The file (find) that a relative data path names when it does not exist from the
+    working directory; None to leave the path as it is (absolute, a glob, empty,
+    present here, or found nowhere and not strict: then ConfigError naming key)."""
+    if not _plain(path) or Path(path).exists():
+        return None
+    found = find(path, root)
+    if found is None and strict:
+        raise _missing(key, path, root)
+    return None if found is None else str(found)
+
+
 def resolve(cfg: Config, root: Path | None = REPO_ROOT, *, strict: bool = False) -> Config:
     """cfg with each relative forcing path (wind/current of kind "file", no glob, and
     the thermo files) and land.path that does not exist from the working directory
@@ -103,30 +115,18 @@ def resolve(cfg: Config, root: Path | None = REPO_ROOT, *, strict: bool = False)
     changes = {}
     for sec in ("wind", "current"):
         flow = getattr(cfg, sec)
-        if flow.kind != "file" or not _plain(flow.path) or Path(flow.path).exists():
-            continue
-        found = find(flow.path, root)
-        if found is not None:
-            changes[sec] = replace(flow, path=str(found))
-        elif strict:
-            raise _missing(f"{sec}.path", flow.path, root)
+        if flow.kind == "file":
+            found = _located(f"{sec}.path", flow.path, root, strict)
+            if found is not None:
+                changes[sec] = replace(flow, path=found)
     thermo = {}
     for key in THERMO_FILES:
-        path = getattr(cfg.thermo, key)
-        if not _plain(path) or Path(path).exists():
-            continue
-        found = find(path, root)
+        found = _located(f"thermo.{key}", getattr(cfg.thermo, key), root, strict)
         if found is not None:
-            thermo[key] = str(found)
-        elif strict:
-            raise _missing(f"thermo.{key}", path, root)
+            thermo[key] = found
     if thermo:
         changes["thermo"] = replace(cfg.thermo, **thermo)
-    land = cfg.land.path
-    if _plain(land) and not Path(land).exists():
-        found = find(land, root)
-        if found is not None:
-            changes["land"] = replace(cfg.land, path=str(found))
-        elif strict:
-            raise _missing("land.path", land, root)
+    found = _located("land.path", cfg.land.path, root, strict)
+    if found is not None:
+        changes["land"] = replace(cfg.land, path=found)
     return replace(cfg, **changes) if changes else cfg

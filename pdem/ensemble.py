@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["EnsembleSeries", "fraction_decreasing", "seeds_of", "series"]
+__all__ = ["EnsembleSeries", "fraction_decreasing", "seed_path", "seeds_of", "series"]
 
 
 def seeds_of(base: int, n: int) -> list[int]:
@@ -26,6 +26,12 @@ def seeds_of(base: int, n: int) -> list[int]:
     if n < 1:
         raise ValueError(f"an ensemble needs at least one member, got {n}")
     return [int(base) + k for k in range(int(n))]
+
+
+def seed_path(output, seed: int, tags: str = ""):
+    """The output of the member of seed `seed`: ``<stem><tags>_seed<s><suffix or .h5>``
+    next to `output` (a pathlib.Path); tags: the driver's own before the seed's."""
+    return output.with_name(f"{output.stem}{tags}_seed{seed}{output.suffix or '.h5'}")
 
 
 @dataclass(frozen=True)

@@ -127,12 +127,16 @@ class Welding:
                                  self.law)
             m = kw.tick(self.clock.state[:, 0], n, inc, self.freezing_time, due) \
                 if inc > 0 else 0
-        if self.contact_kept and t.n:  # welded pairs in contact do not weld again
-            m = kw.drop_bonded_due(pairs.key_a, pairs.key_b, n, self.clock.state[:, 0],
-                                   t.key_a, t.key_b, t.n, due, m)
-        if m and owned is not None:  # the rank owning floe A builds the bond
+        held = self.contact_kept and t.n > 0  # a pair whose weld holds waits at 0
+        if held:
+            kw.reset_clocks(pairs.key_a, pairs.key_b, n, self.clock.state[:, 0], t.key_a,
+                            t.key_b, t.n)
+        if m and (held or owned is not None):
             due_m = due[:m]
-            due_m = due_m[owned[mech.ia[due_m]] != 0]
+            if held:  # a due clock is past weld.freezing_time_s > 0: the held ones are 0
+                due_m = due_m[self.clock.state[due_m, 0] > 0.0]
+            if owned is not None:  # the rank owning floe A builds the bond
+                due_m = due_m[owned[mech.ia[due_m]] != 0]
             m = len(due_m)
             due[:m] = due_m
         if m == 0 and self.comm is None:

@@ -108,12 +108,13 @@ def test_an_ensemble_of_seeds_gives_each_member_its_field_and_the_spread(tmp_pat
     first member is the same run as the case without --seeds (same bits)."""
     import h5py
 
+    from pdem.ensemble import seed_path
     from pdem.runs import fram_winter as fw
 
     sets = [a for s in [*SMALL, "output.snapshot_interval=20.0"] for a in ("--set", s)]
     out = tmp_path / "fw.h5"
     assert fw.main(["--seeds", "2", "--output", str(out), "--quiet", *sets]) == 0
-    one, two = fw.member_path(out, 1), fw.member_path(out, 2)
+    one, two = seed_path(out, 1), seed_path(out, 2)
     assert fw.figure_path(out, "ensemble").is_file()
     single = tmp_path / "single.h5"
     assert fw.main(["--output", str(single), "--quiet", *sets]) == 0

@@ -212,13 +212,13 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             pout[2 * p + e, CPY] = cy
             arm = max(arm, ((cx - x[a]) ** 2 + (cy - y[a]) ** 2) / inertia[a]
                       + ((cx - xb) ** 2 + (cy - yb) ** 2) / inertia[b])
-            if st[p, INT0 + e] <= 0.0:
-                # a broken end's faces pressed together crush as well: a bond left
-                # hinged on one end would otherwise let its pair turn into each other
-                if sigma_c > 0.0 and -(e_n * dn / lev) * scale >= sigma_c * st[p, STRENGTH]:
-                    crushed = True
-                continue
             sig_n = e_n * dn / lev  # eq (17), tension > 0
+            # bond.compressive_strength: an end pressed past it crushes the face, a broken
+            # end's too (a bond hinged on its last end would let its pair turn into itself)
+            crush = sigma_c > 0.0 and -sig_n * scale >= sigma_c * st[p, STRENGTH]
+            if st[p, INT0 + e] <= 0.0:
+                crushed = crushed or crush
+                continue
             sig_s = e_s * ds / lev  # eq (18)
             res[p, SIG_N] = max(res[p, SIG_N], sig_n)
             res[p, SIG_S] = max(res[p, SIG_S], abs(sig_s))
@@ -234,8 +234,8 @@ def bond_forces(st, n, ia, ib, x, y, cos_t, sin_t, shift_x, shift_y, u, v, omega
             if crit >= 1.0:  # eq (19)
                 st[p, INT0 + e] = 0.0
                 broke += 1
-            elif sigma_c > 0.0 and -sig_n * scale >= sigma_c * st[p, STRENGTH]:
-                crushed = True  # the face crushes (bond.compressive_strength)
+            elif crush:
+                crushed = True
         if crushed:
             for e in range(2):
                 if st[p, INT0 + e] > 0.0:

@@ -50,31 +50,6 @@ def tick_field(clock, n, ia, ib, temp, t_freeze, cooling, dt, threshold, due):
 
 
 @njit(cache=True)
-def drop_bonded_due(key_a, key_b, n, clock, bka, bkb, nb, due, m):
-    """Contacts that hold an intact bond (their sorted keys key_a, key_b[:n] among the
-    nb sorted bond keys bka, bkb: a merge join) do not freeze again: their clocks are
-    held at 0 and they leave due[:m] (row indices, ascending; compacted in place).
-    Returns the number of due rows left."""
-    j = 0
-    d = 0
-    kept = 0
-    for k in range(n):
-        a = key_a[k]
-        b = key_b[k]
-        while j < nb and (bka[j] < a or (bka[j] == a and bkb[j] < b)):
-            j += 1
-        bonded = j < nb and bka[j] == a and bkb[j] == b
-        if bonded:
-            clock[k] = 0.0
-        if d < m and due[d] == k:
-            d += 1
-            if not bonded:
-                due[kept] = k
-                kept += 1
-    return kept
-
-
-@njit(cache=True)
 def bond_increments(key_a, key_b, n, lookup, size, temp, t_freeze, cooling, dt, inc):
     """inc[p] (s): the freezing time of bond p (keys key_a, key_b) over the step dt at the
     mean air temperature temp (K) of its floes' centroids (lookup: the dense gid ->

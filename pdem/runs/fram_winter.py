@@ -29,7 +29,6 @@ saw it fall, and the figure ``<output>_ensemble.png``.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -182,13 +181,6 @@ def summary(cfg, path: Path, rec: list[dict], wall: float, n_ranks: int) -> str:
         f"  {last['step']} steps in {wall:.0f} s on {n_ranks} rank(s)"])
 
 
-def member_path(output: Path, seed: int | None) -> Path:
-    """The output of one ensemble member (``<output>_seed<s>``; seed None: output)."""
-    if seed is None:
-        return output
-    return output.with_name(f"{output.stem}_seed{seed}{output.suffix or '.h5'}")
-
-
 def ensemble_exponents(paths: list[Path]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per member (rows) and snapshot (columns, to the shortest member): the snapshot
     times (s, the first member's), the fitted floe-size exponents and the floe counts
@@ -251,10 +243,10 @@ def ensemble_figure(seeds: list[int], time: np.ndarray, alpha: np.ndarray,
 def _ensemble(cfg, args, world, fields) -> int:
     """--seeds N: the members side by side (cli.split_members), then on rank 0 each
     member's summary, the ensemble's and its figure."""
-    from pdem.ensemble import seeds_of
+    from pdem.ensemble import seed_path, seeds_of
 
     seeds = seeds_of(cfg.domain.seed, args.seeds)
-    paths = {s: member_path(args.output, s) for s in seeds}
+    paths = {s: seed_path(args.output, s) for s in seeds}
     status = cli.check_members(paths.values(), args, prog="fram_winter", what="--seeds",
                                comm=world)
     if status:
@@ -298,11 +290,9 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="fram_winter", argv=argv,
                           name=name, data=True, add_arguments=extra)
     comm = MPI.COMM_WORLD
-    if args.seeds < 1:
-        if comm.Get_rank() == 0:
-            sys.stderr.write(f"fram_winter: error: --seeds {args.seeds}: an ensemble needs at "
-                             "least one member\n")
-        return cli.EXIT_BAD_INPUT
+    status = cli.check_seeds(args, prog="fram_winter", comm=comm)
+    if status:
+        return status
     if comm.Get_rank() == 0 and not args.quiet:
         _log.info(f"winter Fram Strait on {comm.Get_size()} rank(s), t_end "
                   f"{cfg.time.t_end:g} s -> {args.output}"

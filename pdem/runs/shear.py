@@ -21,13 +21,13 @@ means, and Figs 13-14 draw the means with bands (pdem.ensemble).
         [--set bond.sigma_n=70e3]
 """
 
-import sys
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from pdem import cli, config, log
+from pdem.ensemble import seed_path
 
 _log = log.get(__name__)
 
@@ -37,8 +37,9 @@ PAPER_STRENGTHS = (30e3, 50e3, 70e3, 90e3, 110e3)  # Pa
 def case_path(output: Path, sigma_n: float, sweep: bool, seed: int | None = None) -> Path:
     """The output of one member: ``<output>``, ``_<k>kPa`` with --sweep, ``_seed<s>``
     in an ensemble (seed given)."""
-    tags = (f"_{sigma_n / 1e3:g}kPa" if sweep else "") + (f"_seed{seed}" if seed is not None
-                                                          else "")
+    tags = f"_{sigma_n / 1e3:g}kPa" if sweep else ""
+    if seed is not None:
+        return seed_path(output, seed, tags)
     if not tags:
         return output
     return output.with_name(f"{output.stem}{tags}{output.suffix or '.h5'}")
@@ -178,11 +179,9 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="shear", argv=argv,
                           add_arguments=extra, name=name)
     world = MPI.COMM_WORLD
-    if args.seeds < 1:
-        if world.Get_rank() == 0:
-            sys.stderr.write(f"shear: error: --seeds {args.seeds}: an ensemble needs at least "
-                             "one member\n")
-        return 2
+    status = cli.check_seeds(args, prog="shear", comm=world)
+    if status:
+        return status
     from pdem.ensemble import seeds_of
 
     strengths = list(PAPER_STRENGTHS) if args.sweep else [cfg.bond.sigma_n]

@@ -23,7 +23,6 @@ Fig. 10 draws the mean with a band (Fig. 9 shows the first seed).
     mpirun -n 2 python drivers/uniaxial.py [--t-end 14000] [--seeds 5] [--set ...]
 """
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -211,18 +210,14 @@ def main(argv: list[str] | None = None, *, name: str | None = None) -> int:
     args, cfg = cli.parse(__doc__.splitlines()[0], preset="ridging", argv=argv,
                           add_arguments=extra, name=name)
     world = MPI.COMM_WORLD
-    rank0 = world.Get_rank() == 0
-    if args.seeds < 1:
-        if rank0:
-            sys.stderr.write(f"uniaxial: error: --seeds {args.seeds}: an ensemble needs at "
-                             "least one member\n")
-        return 2
-    from pdem.ensemble import seeds_of, series
+    status = cli.check_seeds(args, prog="uniaxial", comm=world)
+    if status:
+        return status
+    from pdem.ensemble import seed_path, seeds_of, series
 
     seeds = seeds_of(cfg.domain.seed, args.seeds)
     several = len(seeds) > 1
-    paths = {s: (args.output.with_name(f"{args.output.stem}_seed{s}{args.output.suffix}")
-                 if several else args.output) for s in seeds}
+    paths = {s: seed_path(args.output, s) if several else args.output for s in seeds}
     status = cli.check_members(paths.values(), args, prog="uniaxial", what="--seeds",
                                member="seed", comm=world)
     if status:
