@@ -13,10 +13,11 @@ dt, walls, wind toward -y; parallel.halo_skin = --skin m):
     .venv/bin/python benchmarks/comm_volume.py --derive --n 1000000 --ranks 2 4 8 16
         derived, on one process: the decomposition that P ranks would use, and for
         every rank its ghost counts k per neighbour; a steady step (no floe
-        migrates, the same ghost selection as last step) sends each neighbour the
-        view's 16-byte header and 8 (1 + 6 k) bytes of state, and the migration's
-        16-byte header: 3 messages per neighbour. The collectives per step are
-        those counted (one 32-byte Allreduce at fixed dt, at any size; --collectives).
+        migrates, the same ghost selection as last step) sends each neighbour one
+        view message of 8 (2 + 6 k) bytes (the flag, the state marker, the six state
+        arrays) and no migration (skipped when the step's reduction says no floe
+        changes owner). The collectives per step are those counted (one 40-byte
+        Allreduce at fixed dt, at any size; --collectives).
 
 ``--dims 1d`` cuts the basin in P slabs along x (parallel.dims = [P, 1]); ``2d``
 takes MPI_Dims_create's grid. Printed on rank 0: per rank per step, mean and max
@@ -37,7 +38,7 @@ from pdem.parallel.decomposition import choose_decomposition, choose_dims
 from pdem.parallel.setup import decompose, halo_width
 from pdem.simulation import Simulation
 
-HEADER = 16  # bytes: the (count, flag) int64 pair every exchange sends each neighbour
+FLAG = 8  # bytes: the float64 flag that leads every neighbour message
 
 
 def configuration(n: int, dt: float, skin: float, dims: tuple[int, int]):
@@ -136,8 +137,8 @@ def derived(n: int, ranks: list[int], dims: str, dt: float, skin: float,
             x, y = floes.x[mine], floes.y[mine]
             nbrs = dec.neighbours(r)
             ks = [int(dec.ghost_mask(q, x, y, halo).sum()) for q in nbrs]
-            nbytes = sum(2 * HEADER + 8 * (1 + 6 * k) for k in ks)
-            rows.append((3 * len(nbrs), nbytes, collectives[0], collectives[1], len(nbrs),
+            nbytes = sum(FLAG + 8 * (1 + 6 * k) for k in ks)
+            rows.append((len(nbrs), nbytes, collectives[0], collectives[1], len(nbrs),
                          int(mine.sum())))
         print(table_row(n, size, dec.dims, np.array(rows, dtype=float), "derived"))
         sys.stdout.flush()
@@ -152,7 +153,7 @@ def main() -> None:
     ap.add_argument("--skin", type=float, default=100.0, help="parallel.halo_skin, m")
     ap.add_argument("--derive", action="store_true", help="derive, on one process")
     ap.add_argument("--ranks", type=int, nargs="+", default=[2, 4, 8, 16])
-    ap.add_argument("--collectives", type=float, nargs=2, default=(1.0, 32.0),
+    ap.add_argument("--collectives", type=float, nargs=2, default=(1.0, 40.0),
                     metavar=("CALLS", "BYTES"), help="collectives per step (derived mode)")
     a = ap.parse_args()
     if a.derive:

@@ -254,6 +254,8 @@ class Simulation:
         self._ckpt: dict | None = None
         self._outputs: list = []  # attached output files, flushed before a checkpoint
         self._agreed = (0, False)
+        self._leaving = False  # this rank has a floe whose owner changed (step)
+        self._agreed_leaving = False  # some rank has one: migrate this step
         self._unstable = (0.0, 0)  # (largest dt / critical step seen, steps above it)
         self._warned_unstable = False
         self._move = (-1, 0.0)
@@ -648,6 +650,10 @@ class Simulation:
             bad = -3  # floes overlap too deeply
         elif bad < 0 and ratio > t.fault_move_fraction:
             bad = -2  # a floe moved too far
+        dest = None
+        if self.exchange is not None:  # each floe's owner after the drift
+            dest = self.exchange.decomposition.owner(f.x, f.y)
+            self._leaving = bool((dest != self.exchange.rank).any())
         dt_next = self._check(bad, fx, mz, self._next_dt())
         if t.dt:  # the global bound of this step's contacts and bonds; the step stays fixed
             self._check_fixed_step(dt, dt_next)
@@ -657,19 +663,27 @@ class Simulation:
         self.dt_prev = dt
         if self.exchange is not None:
             recut = self._rebalance_if_due()
-            m = self.mechanics
-            tables = [(m.pairs, False), (m.wall_pairs, True)]
-            if self.bonds is not None:
-                tables.append((self.bonds.table, False))
-            if m.land is not None:
-                tables.append((m.land.pairs, True))
-            if self.welding is not None:
-                tables.append((self.welding.clock, False))
-            self.floes = self.exchange.migrate(self.floes, tables, anywhere=recut)
+            if recut or self._agreed_leaving:  # else no rank has a floe to send
+                self.floes = self.exchange.migrate(self.floes, self._pair_tables(),
+                                                   anywhere=recut,
+                                                   dest=None if recut else dest)
             if self.config.parallel.debug:
                 self.exchange.count_check(self.floes)
         self.dt = dt_next
         self._dt_base = None
+
+    def _pair_tables(self) -> list:
+        """The pair-state tables whose rows travel with a migrating floe, each with
+        whether its key_b is a wall or land body (pdem.parallel.exchange.migrate)."""
+        m = self.mechanics
+        tables = [(m.pairs, False), (m.wall_pairs, True)]
+        if self.bonds is not None:
+            tables.append((self.bonds.table, False))
+        if m.land is not None:
+            tables.append((m.land.pairs, True))
+        if self.welding is not None:
+            tables.append((self.welding.clock, False))
+        return tables
 
     def _rebalance_if_due(self) -> bool:
         """Every parallel.rebalance_every steps, re-cut the basin when the owned floe
@@ -702,21 +716,24 @@ class Simulation:
 
     def _check(self, bad: int, fx: np.ndarray, mz: np.ndarray, dt_next: float) -> float:
         """Stop every rank when any rank's state became non-finite. The same reduction
-        agrees on a pending stop signal, a due wall-clock checkpoint and the next time
-        step (the minimum of the ranks' dt_next, returned): one collective per step
-        for all four."""
+        agrees on a pending stop signal, a due wall-clock checkpoint, the next time
+        step (the minimum of the ranks' dt_next, returned) and whether any floe
+        changes owner (else the migration is skipped): one collective per step for
+        all five."""
         ck = self._ckpt
         wall_due = bool(ck and ck["wall"] and wallclock.perf_counter() - ck["last_wall"]
                         >= ck["wall"])
         # fault kinds, the most severe wins: 3 non-finite, 2 overlap, 1 moved too far
         kind = 3 if bad >= 0 else {-3: 2, -2: 1}.get(bad, 0)
         # all small integers or a negated step: exact in float64, and MAX of -dt is -min dt
-        flags = np.array([kind, pdem_stop.pending(), wall_due, -dt_next], dtype=np.float64)
+        flags = np.array([kind, pdem_stop.pending(), wall_due, -dt_next, self._leaving],
+                         dtype=np.float64)
         if self.comm is not None and self.comm.Get_size() > 1:
             from mpi4py import MPI
 
             self.comm.Allreduce(MPI.IN_PLACE, flags, op=MPI.MAX)
         self._agreed = (int(flags[1]), bool(flags[2]))
+        self._agreed_leaving = bool(flags[4])
         if flags[0] == 1:
             self._fail_move(bad)
         if flags[0] == 2:

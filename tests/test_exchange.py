@@ -298,9 +298,10 @@ def test_the_incremental_view_equals_a_full_rebuild_step_after_step(comm):
 
 @pytest.mark.mpi
 def test_traffic_counts_the_bytes_and_messages_sent(comm):
-    """FloeExchange.traffic: a steady view sends each neighbour a 16-byte header and
-    8 (1 + 6 k) bytes for its k ghosts; a migration where nothing moves sends each
-    neighbour its header only; one rank sends nothing."""
+    """FloeExchange.traffic: a steady view sends each neighbour one message of
+    8 (2 + 6 k) bytes for its k ghosts (the flag, the state marker, six state
+    arrays); a migration where nothing moves sends each neighbour its 8-byte flag
+    only; one rank sends nothing."""
     f = global_field()
     d, halo, ex = setup(comm, f)
     owned = ex.scatter_initial(f)
@@ -311,9 +312,8 @@ def test_traffic_counts_the_bytes_and_messages_sent(comm):
         ex.view(owned)
         owned = ex.migrate(owned)
     ks = [int(d.ghost_mask(r, owned.x, owned.y, halo).sum()) for r in ex.neighbours]
-    assert ex.traffic["view"] == [steps * 2 * len(ks),
-                                  steps * sum(16 + 8 * (1 + 6 * k) for k in ks)]
-    assert ex.traffic["migrate"] == [steps * len(ks), steps * 16 * len(ks)]
+    assert ex.traffic["view"] == [steps * len(ks), steps * sum(8 * (2 + 6 * k) for k in ks)]
+    assert ex.traffic["migrate"] == [steps * len(ks), steps * 8 * len(ks)]
     assert ex.traffic["ghost"] == [0, 0] and ex.traffic["alltoall"] == [0, 0]
     if comm.Get_size() > 1:
         assert min(ks) > 0

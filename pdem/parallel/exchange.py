@@ -6,9 +6,11 @@ Each rank *owns* the floes whose centroids lie in its subdomain
 always sorted by global id (gid). Per-step operations (:meth:`FloeExchange.migrate`,
 :meth:`FloeExchange.ghosts`) only talk to the neighbours of a rank (the up to 8 of a
 tensor grid, :meth:`Decomposition.neighbours`):
-first a small count message, then one float64 buffer per neighbour (possibly
-empty, in which case nothing is sent), with ``Isend``/``Irecv`` on a private
-duplicate of the communicator. Results do not depend on message timing: received
+one float64 message per neighbour each way, ``[flag, payload...]`` (the payload
+possibly empty), sent with ``Isend`` and received after a ``Probe`` gives its
+length, on a private duplicate of the communicator. The time loop skips the
+migration on the steps where no rank has a floe leaving (the flag rides on the
+step's one reduction, pdem.simulation). Results do not depend on message timing: received
 parts are merged in neighbour-rank order and then sorted by gid.
 
 Wire format (:func:`pack_floes`): one float64 array
@@ -235,7 +237,7 @@ class FloeExchange:
     def reset_traffic(self) -> None:
         """Zero the sent-message counters: ``traffic[kind] = [messages, bytes]`` this
         rank sent since, per kind ("ghost", "migrate", "view": neighbour messages,
-        headers of 16 bytes included; "alltoall": a re-cut's migration, one message
+        the leading 8-byte flag included; "alltoall": a re-cut's migration, one message
         per other rank, payload only). Integer adds per exchange, not per floe."""
         self.traffic: dict[str, list[int]] = {
             k: [0, 0] for k in ("ghost", "migrate", "view", "alltoall")}
@@ -274,24 +276,34 @@ class FloeExchange:
         self, send: dict[int, np.ndarray], tag: int, flag: int = 0
     ) -> tuple[dict[int, np.ndarray], dict[int, int]]:
         """Send ``send[nbr]`` (float64, may be empty or missing) to every neighbour and
-        receive theirs. ``flag`` travels with the counts. Returns (buffers, flags) by
-        neighbour; both phases always complete, so no message is left pending."""
+        receive theirs, in one message each way: ``[flag, payload...]``, its length
+        read by a probe. ``flag`` (a small integer) travels first. Returns (buffers,
+        flags) by neighbour; every send completes before the return, so no message
+        is left pending."""
         comm, nbrs = self.comm, self.neighbours
-        bufs = {r: np.ascontiguousarray(send.get(r, np.zeros(0)), dtype=np.float64) for r in nbrs}
-        head_out = {r: np.array([bufs[r].size, flag], dtype=np.int64) for r in nbrs}
-        head_in = {r: np.zeros(2, dtype=np.int64) for r in nbrs}
-        reqs = [comm.Irecv(head_in[r], source=r, tag=tag) for r in nbrs]
-        reqs += [comm.Isend(head_out[r], dest=r, tag=tag) for r in nbrs]
+        out = {}
+        for r in nbrs:
+            body = send.get(r)
+            n = 0 if body is None else body.size
+            buf = np.empty(1 + n)
+            buf[0] = flag
+            if n:
+                buf[1:] = body
+            out[r] = buf
+        reqs = [comm.Isend(out[r], dest=r, tag=tag) for r in nbrs]
+        recv, flags = {}, {}
+        status = MPI.Status()
+        for r in nbrs:  # probe for the length, then receive (neighbour order)
+            comm.Probe(source=r, tag=tag, status=status)
+            buf = np.empty(status.Get_count(MPI.DOUBLE))
+            comm.Recv(buf, source=r, tag=tag)
+            flags[r] = int(buf[0])
+            recv[r] = buf[1:]
         MPI.Request.Waitall(reqs)
-        recv = {r: np.empty(int(head_in[r][0])) for r in nbrs}
-        reqs = [comm.Irecv(recv[r], source=r, tag=tag + 100) for r in nbrs if recv[r].size]
-        reqs += [comm.Isend(bufs[r], dest=r, tag=tag + 100) for r in nbrs if bufs[r].size]
-        MPI.Request.Waitall(reqs)
-        full = [bufs[r].size for r in nbrs if bufs[r].size]
         count = self.traffic[_KIND[tag]]
-        count[0] += len(nbrs) + len(full)
-        count[1] += 16 * len(nbrs) + 8 * sum(full)
-        return recv, {r: int(head_in[r][1]) for r in nbrs}
+        count[0] += len(nbrs)
+        count[1] += 8 * sum(out[r].size for r in nbrs)
+        return recv, flags
 
     # ---- operations --------------------------------------------------------------------
     def scatter_initial(self, global_floes: FloeSet) -> FloeSet:
@@ -301,7 +313,8 @@ class FloeExchange:
         own = self.decomposition.owner(global_floes.x, global_floes.y) == self.rank
         return sort_by_gid(global_floes.take(own))
 
-    def migrate(self, owned: FloeSet, tables: Any = None, anywhere: bool = False) -> FloeSet:
+    def migrate(self, owned: FloeSet, tables: Any = None, anywhere: bool = False,
+                dest: np.ndarray | None = None) -> FloeSet:
         """Send floes whose centroid now lies in another subdomain to that rank.
 
         ``tables``: a list of :class:`ContactTable` or of ``(table, key_b_is_wall)``
@@ -316,10 +329,12 @@ class FloeExchange:
 
         ``anywhere=True`` (after a re-cut, when floes may change owner by more
         than one subdomain): every rank may send to every rank, through one
-        collective ``alltoall``; used only on rebalance steps.
+        collective ``alltoall``; used only on rebalance steps. ``dest``: the
+        owner of each floe (:meth:`Decomposition.owner`) when the caller has it.
         """
         tabs = _normalise_tables(tables)
-        dest = self.decomposition.owner(owned.x, owned.y)
+        if dest is None:
+            dest = self.decomposition.owner(owned.x, owned.y)
         leaving = dest != self.rank
         peers = ([r for r in range(self.comm.Get_size()) if r != self.rank] if anywhere
                  else self.neighbours)
