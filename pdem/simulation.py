@@ -652,7 +652,7 @@ class Simulation:
             bad = -2  # a floe moved too far
         dest = None
         if self.exchange is not None:  # each floe's owner after the drift
-            dest = self.exchange.decomposition.owner(f.x, f.y)
+            dest = self.exchange.owners(f)
             self._leaving = bool((dest != self.exchange.rank).any())
         dt_next = self._check(bad, fx, mz, self._next_dt())
         if t.dt:  # the global bound of this step's contacts and bonds; the step stays fixed

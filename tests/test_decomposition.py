@@ -436,6 +436,29 @@ def test_ghost_mask_brute_force():
         assert set(own[g]) <= set(d.neighbours(r))
 
 
+@pytest.mark.parametrize("jagged, periodic", [(False, (False, False)), (True, (False, False)),
+                                              (False, (True, True)), (True, (True, False))])
+def test_ghost_rows_are_the_ghost_masks_of_every_neighbour(jagged, periodic):
+    """Decomposition.ghost_rows (all neighbours in one pass, the exchange's per-step
+    path) selects, for each rank, the floes ghost_mask selects, in order; centroids
+    on the cuts and exactly one halo from a box are among them."""
+    x, y = clustered_points(2000, seed=5)
+    d = Decomposition.balanced(BOUNDS, (3, 2), x, y, jagged=jagged)
+    d = Decomposition(d.bounds, d.dims, d.x_cuts, d.y_cuts, periodic)
+    halo = 400.0
+    xc, yc = d.x_cuts[1], d.column_y_cuts(1)[1]
+    x = np.concatenate([x, [xc, xc - halo, xc + halo, 0.5 * L, L - halo / 2]])
+    y = np.concatenate([y, [yc, yc, yc + halo, yc - halo, 0.5 * L]])
+    own = d.owner(x, y)
+    for r in range(d.n_ranks):
+        nbrs = d.neighbours(r, halo)
+        counts = np.zeros(len(nbrs), dtype=np.int64)
+        rows = np.full((len(nbrs), x.size), -1, dtype=np.int64)
+        got = d.ghost_rows(nbrs, x, y, halo, own, counts, rows)
+        for q, idx in zip(nbrs, got, strict=True):
+            np.testing.assert_array_equal(idx, np.flatnonzero(d.ghost_mask(q, x, y, halo)))
+
+
 def test_ghosts_complete_every_contact():
     """Each floe within the halo of an owned floe is on that rank, owned or ghost."""
     d = Decomposition.balanced(BOUNDS, (3, 2), *clustered_points(3000, seed=3))

@@ -63,9 +63,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
+
+from pdem.kernels.halo import ghost_rows, owners
 
 __all__ = [
     "Decomposition",
@@ -183,6 +186,26 @@ def _check_dims(dims: Sequence[int]) -> tuple[int, int]:
     if len(d) != 2 or min(d) < 1:
         raise ValueError(f"dims must be two positive integers (px, py), got {tuple(dims)}")
     return d  # type: ignore[return-value]
+
+
+def _pair(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    """x, y as float64 1-d arrays of one length (finiteness: the kernels' count)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.shape != y.shape or x.ndim != 1:
+        raise ValueError(f"x and y must be 1-d arrays of one length, got {x.shape}, {y.shape}")
+    return x, y
+
+
+def _not_finite() -> None:
+    raise ValueError("a floe centroid is not finite (NaN or inf); it has no owner")
+
+
+def _halo(halo: float) -> float:
+    halo = float(halo)
+    if not (np.isfinite(halo) and halo >= 0.0):
+        raise ValueError(f"halo must be finite and >= 0, got {halo}")
+    return halo
 
 
 def _points(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -514,20 +537,52 @@ class Decomposition:
         return x0, y0, x1, y1
 
     # ---- floes --------------------------------------------------------------------
-    def owner(self, x: Any, y: Any) -> np.ndarray:
-        """Owning rank (int64) of each centroid; on a cut -> upper, outside -> nearest edge."""
-        x, y = _points(x, y)
-        ix = np.searchsorted(np.asarray(self.x_cuts[1:-1]), x, side="right")
-        if not self.jagged:
-            iy = np.searchsorted(np.asarray(self.y_cuts[1:-1]), y, side="right")
-            return (ix + self.dims[0] * iy).astype(np.int64)
-        out = ix.astype(np.int64)
-        for c in range(self.dims[0]):  # column by column: its own y cuts
-            sel = np.flatnonzero(ix == c)
-            if sel.size:
-                inner = np.asarray(self.y_cuts[c][1:-1])
-                out[sel] += self.dims[0] * np.searchsorted(inner, y[sel], side="right")
-        return out
+    @cached_property
+    def _inner_cuts(self) -> tuple[np.ndarray, np.ndarray]:
+        """The inner x cuts (px - 1) and each column's inner y cuts (px, py - 1), m."""
+        px, py = self.dims
+        y_inner = np.array([self.column_y_cuts(i)[1:-1] for i in range(px)],
+                           dtype=np.float64).reshape(px, py - 1)
+        return np.asarray(self.x_cuts[1:-1], dtype=np.float64), y_inner
+
+    def owner(self, x: Any, y: Any, out: np.ndarray | None = None) -> np.ndarray:
+        """Owning rank (int64) of each centroid; on a cut -> upper, outside -> nearest
+        edge (pdem.kernels.halo.owners); into ``out`` (int64, at least as long) when
+        given."""
+        x, y = _pair(x, y)
+        n = x.size
+        if out is None:
+            out = np.empty(n, dtype=np.int64)
+        x_inner, y_inner = self._inner_cuts
+        if owners(x, y, n, x_inner, y_inner, self.dims[0], out):
+            _not_finite()
+        return out[:n]
+
+    def _halo_boxes(self, ranks: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """The regions of ``ranks`` (k, 4) and the periods (2,) (m, 0: not periodic)."""
+        boxes = np.array([self.region(r) for r in ranks], dtype=np.float64).reshape(-1, 4)
+        periods = np.array([self.bounds[a + 2] - self.bounds[a] if self.periodic[a] else 0.0
+                            for a in (0, 1)])
+        return boxes, periods
+
+    def ghost_rows(self, ranks: Sequence[int], x: Any, y: Any, halo: float,
+                   owner: np.ndarray, counts: np.ndarray, rows: np.ndarray) -> list[np.ndarray]:
+        """For each rank of ``ranks``, the indices (in order) of the floes that
+        :meth:`ghost_mask` selects for it: ``np.flatnonzero(ghost_mask(r, x, y, halo))``,
+        for all ranks in one pass (pdem.kernels.halo.ghost_rows). owner: each floe's
+        owner (:meth:`owner`); counts (len(ranks),) and rows (len(ranks), >= n) int64
+        work arrays; the results are views of rows."""
+        halo = _halo(halo)
+        x, y = _pair(x, y)
+        key = tuple(ranks)
+        cached = self.__dict__.get("_boxes")
+        if cached is None or cached[0] != key:
+            cached = (key, *self._halo_boxes(key))
+            self.__dict__["_boxes"] = cached
+        _, boxes, periods = cached
+        ghost_rows(x, y, x.size, owner, np.asarray(key, dtype=np.int64), boxes, periods, halo,
+                   counts, rows)
+        return [rows[k, : counts[k]] for k in range(len(key))]
 
     def ghost_mask(self, rank: int, x: Any, y: Any, halo: float) -> np.ndarray:
         """True for floes not owned by ``rank`` whose centroid is within ``halo`` of its box.
@@ -539,28 +594,17 @@ class Decomposition:
         floe's images one period either way). The same on a jagged grid (the box is
         the rank's box in its column).
         """
-        halo = float(halo)
-        if not (np.isfinite(halo) and halo >= 0.0):
-            raise ValueError(f"halo must be finite and >= 0, got {halo}")
-        x, y = _points(x, y)
-        ix, iy = self.coords(rank)
-        px, py = self.dims
-        x0, y0, x1, y1 = self.box(rank)
-        x0 = -np.inf if ix == 0 else x0
-        y0 = -np.inf if iy == 0 else y0
-        x1 = np.inf if ix == px - 1 else x1
-        y1 = np.inf if iy == py - 1 else y1
-        if any(self.periodic):
-            x0, y0, x1, y1 = self.region(rank)
-        dx = np.maximum(np.maximum(x0 - x, x - x1), 0.0)
-        dy = np.maximum(np.maximum(y0 - y, y - y1), 0.0)
-        for axis, d, v, lo, hi in ((0, dx, x, x0, x1), (1, dy, y, y0, y1)):
-            if self.periodic[axis]:
-                length = self.bounds[axis + 2] - self.bounds[axis]
-                for s in (-length, length):
-                    w = v + s
-                    np.minimum(d, np.maximum(np.maximum(lo - w, w - hi), 0.0), out=d)
-        return (dx * dx + dy * dy <= halo * halo) & (self.owner(x, y) != rank)
+        halo = _halo(halo)
+        x, y = _pair(x, y)
+        n = x.size
+        counts = np.zeros(1, dtype=np.int64)
+        rows = np.empty((1, n), dtype=np.int64)
+        boxes, periods = self._halo_boxes([rank])
+        ghost_rows(x, y, n, self.owner(x, y), np.array([rank], dtype=np.int64), boxes,
+                   periods, halo, counts, rows)
+        mask = np.zeros(n, dtype=bool)
+        mask[rows[0, : counts[0]]] = True
+        return mask
 
     def counts(self, x: Any, y: Any) -> np.ndarray:
         """Owned floe count (int64) per rank."""

@@ -231,6 +231,7 @@ class FloeExchange:
         self.halo = float(halo)
         self.n_total = None if n_total is None else int(n_total)
         self.neighbours = decomposition.neighbours(self.rank, self.halo)
+        self._ints: dict[str, np.ndarray] = {}  # int64 work arrays (_work)
         self.reset_traffic()
         self.reset_view()
 
@@ -418,10 +419,9 @@ class FloeExchange:
         """The ghosts of this rank, sorted by gid: every neighbour sends its owned
         floes inside this rank's ghost region. Full refresh (all fields travel)."""
         send = {}
-        for r in self.neighbours:
-            mask = self.decomposition.ghost_mask(r, owned.x, owned.y, self.halo)
-            if mask.any():
-                send[r] = pack_floes(owned, mask)
+        for r, idx in zip(self.neighbours, self._ghost_rows(owned), strict=True):
+            if idx.size:
+                send[r] = pack_floes(owned, idx)
         recv, _ = self._exchange(send, _TAG_GHOST)
         parts = [unpack_floes(recv[r], owned.density) for r in self.neighbours if recv[r].size]
         return sort_by_gid(concat_floes(parts, density=owned.density))
@@ -436,15 +436,13 @@ class FloeExchange:
         else is built. A floe's geometry changes only through ridging into thickness
         (pdem.ridging), which calls :meth:`geometry_changed` first."""
         send = {}
-        for r in self.neighbours:
-            mask = self.decomposition.ghost_mask(r, owned.x, owned.y, self.halo)
-            gids = owned.gid[mask]
+        for r, idx in zip(self.neighbours, self._ghost_rows(owned), strict=True):
+            gids = owned.gid[idx]
             last = self._sent.get(r)
             if last is not None and np.array_equal(gids, last):
-                idx = np.flatnonzero(mask)
                 send[r] = np.concatenate([[0.0]] + [getattr(owned, k)[idx] for k in STATE])
             else:
-                send[r] = np.concatenate([[1.0], pack_floes(owned, mask)])
+                send[r] = np.concatenate([[1.0], pack_floes(owned, idx)])
                 self._sent[r] = gids
         recv, _ = self._exchange(send, _TAG_VIEW)
         full = False
@@ -468,6 +466,27 @@ class FloeExchange:
             for r in self.neighbours:
                 a[self._pos[r]] = getattr(self._parts[r], name)
         return v, self._mask
+
+    def owners(self, owned: FloeSet) -> np.ndarray:
+        """The owner of each of ``owned``'s centroids (:meth:`Decomposition.owner`), in a
+        work array of this exchange (valid until the next call)."""
+        return self.decomposition.owner(owned.x, owned.y, out=self._work("dest", owned.n))
+
+    def _ghost_rows(self, owned: FloeSet) -> list[np.ndarray]:
+        """Per neighbour, the rows of ``owned`` in its ghost region (in order)."""
+        n, k = owned.n, len(self.neighbours)
+        rows = self._work("rows", k * n).reshape(k, n) if n else np.zeros((k, 0), np.int64)
+        dest = self.decomposition.owner(owned.x, owned.y, out=self._work("view_dest", n))
+        return self.decomposition.ghost_rows(self.neighbours, owned.x, owned.y, self.halo,
+                                             dest, self._work("counts", k), rows)
+
+    def _work(self, name: str, n: int) -> np.ndarray:
+        """An int64 work array of n entries (grown by an eighth, never shrunk)."""
+        a = self._ints.get(name)
+        if a is None or a.size < n:
+            a = np.empty(n + n // 8 + 1, dtype=np.int64)
+            self._ints[name] = a
+        return a[:n]
 
     def _rebuild_view(self, owned: FloeSet) -> None:
         """Concatenate owned floes and every neighbour's ghosts, sort by gid, and keep
