@@ -36,6 +36,9 @@ class Walls:
         for name in ("u", "v"):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, np.zeros(len(self.names)))
+        # whether any wall moves: the velocities are fixed when the walls are made
+        object.__setattr__(self, "_moving",
+                           bool(np.any(self.u != 0.0) or np.any(self.v != 0.0)))
         # the lines at t = 0, from which at_time moves them
         object.__setattr__(self, "px0", self.px.copy())
         object.__setattr__(self, "py0", self.py.copy())
@@ -46,8 +49,9 @@ class Walls:
 
     @property
     def moving(self) -> bool:
-        """Whether any wall moves."""
-        return bool(np.any(self.u != 0.0) or np.any(self.v != 0.0))
+        """Whether any wall moves (its velocity, fixed when the walls were made, is
+        not zero)."""
+        return self._moving
 
     def at_time(self, t: float) -> None:
         """Put every wall's line where it is at time t (s): p(t) = p(0) + (u, v) t.
