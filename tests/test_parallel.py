@@ -35,13 +35,17 @@ def packed_field(n=1000, side=300.0, seed=3):
     return floes
 
 
-def run(floes, cfg, box, wind, steps, exchange=None, comm=None):
+def run(floes, cfg, box, wind, steps, exchange=None, comm=None, sent=None):
+    """Run steps; with an exchange, the owned gids after each step (and in sent, when
+    given, the migration messages this rank had sent by then, alltoall included)."""
     sim = Simulation(floes, cfg, walls=box, wind=wind, exchange=exchange, comm=comm)
     owners = []
     for _ in range(steps):
         sim.step()
         if exchange is not None:
             owners.append(set(sim.floes.gid.tolist()))
+            if sent is not None:
+                sent.append(exchange.traffic["migrate"][0] + exchange.traffic["alltoall"][0])
     return sim, owners
 
 
@@ -83,8 +87,9 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm, mpi_tmp_path):
         dec = Decomposition(bounds, dims, tuple(cuts), dec.y_cuts)
     halo = 2.0 * floes.radius.max() + 5.0
     exchange = FloeExchange(comm, dec, halo, n_total=floes.n)  # debug: counts every step
+    sent = []
     sim, owners = run(exchange.scatter_initial(floes), cfg, box, wind, steps,
-                      exchange=exchange, comm=comm)
+                      exchange=exchange, comm=comm, sent=sent)
 
     mine = sim.floes
     ref_index = np.searchsorted(reference.floes.gid, mine.gid)
@@ -102,6 +107,13 @@ def test_decomposed_run_is_bitwise_the_one_rank_run(comm, mpi_tmp_path):
     if size > 1:
         migrated = comm.allreduce(len(set().union(*owners) - owners[0]))
         assert migrated > 0, "no floe crossed a cut: the test does not exercise migration"
+        # Migration messages go only on the steps where some rank's floes change owner
+        # (the flag rides on the step's reduction): every such step, and no other.
+        changed = [k > 0 and owners[k] != owners[k - 1] for k in range(steps)]
+        changed = np.array(comm.allreduce(np.array(changed, dtype=int)), dtype=bool)
+        messages = np.diff([0, *sent]) > 0
+        np.testing.assert_array_equal(messages[1:], changed[1:])
+        assert 0 < messages.sum() < steps / 2
     # The output files: P ranks writing collectively = one rank writing alone.
     import pdem
 
