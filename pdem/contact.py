@@ -9,9 +9,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pdem.kernels.broadphase import cell_list_pairs, grid_extent, list_still_valid, touching_pairs
+from pdem.kernels.bonds import drop_bonded
+from pdem.kernels.broadphase import (
+    cell_list_pairs,
+    grid_extent,
+    list_still_valid,
+    same_filters,
+    touching_pairs,
+)
 from pdem.kernels.contact import AREA, CPX, CPY, DVDT, GN, NCOL, SX, SY, VOL, pair_geometry
 from pdem.kernels.contact import clip_pair as _clip_pair
+from pdem.kernels.pairtable import keep_owned_pairs, orient_pairs
 
 
 class CellList:
@@ -65,6 +73,22 @@ class CellList:
             self.pair_j = np.empty(count + count // 8, dtype=np.int32)
 
 
+def filter_pairs(pi: np.ndarray, pj: np.ndarray, n: int, gid: np.ndarray, owned: np.ndarray,
+                 key_a: np.ndarray, key_b: np.ndarray, nkey: int) -> int:
+    """Orient the candidate pairs pi, pj[:n] in place (gid[i] < gid[j]), sort them by
+    (gid[i], gid[j]), keep those with an owned floe and not in the sorted bond keys
+    key_a, key_b[:nkey]; returns their number (the contact step's candidates,
+    pdem.mechanics)."""
+    if not orient_pairs(gid, pi, pj, n):
+        order = np.lexsort((gid[pj[:n]], gid[pi[:n]]))
+        pi[:n] = pi[:n][order]
+        pj[:n] = pj[:n][order]
+    n = keep_owned_pairs(pi, pj, n, owned)
+    if nkey:
+        n = drop_bonded(gid, pi, pj, n, key_a, key_b, nkey)
+    return n
+
+
 class VerletList:
     """Candidate pairs kept across steps (a Verlet list with a skin).
 
@@ -98,6 +122,13 @@ class VerletList:
         # then the list is rebuilt when any radius exceeds its value at the build
         self.watch_radius = False
         self.r0 = np.empty(0)
+        # contact_pairs: the list oriented, sorted and filtered (owned, not bonded) in
+        # place, with the owned mask and the bond keys it was filtered with
+        self.filtered = False
+        self.owned0 = np.empty(0, dtype=np.int8)
+        self.key_a0 = np.empty(0, dtype=np.int64)
+        self.key_b0 = np.empty(0, dtype=np.int64)
+        self.nkey0 = 0
 
     def _valid(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
                n: int) -> bool:
@@ -129,6 +160,7 @@ class VerletList:
             self.out_i, self.out_j = (np.empty(cap, dtype=np.int32) for _ in range(2))
         self.n, self.m = n, m
         self.builds += 1
+        self.filtered = False
 
     def pairs(self, x: np.ndarray, y: np.ndarray, r: np.ndarray,
               gid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -138,10 +170,51 @@ class VerletList:
         n = len(x)
         if self.skin_fraction == 0.0 or n < 2:
             return self.cells.pairs(x, y, r, n)
-        if not self._valid(x, y, r, gid, n):
+        if self.filtered or not self._valid(x, y, r, gid, n):
             self._build(x, y, r, gid, n)
         k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
         return self.out_i[:k], self.out_j[:k]
+
+    def contact_pairs(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
+                      owned: np.ndarray, bonded: tuple[np.ndarray, np.ndarray, int] | None
+                      ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The pairs of :meth:`pairs` oriented (gid[i] < gid[j]), sorted by (gid[i],
+        gid[j]), with an owned floe (owned[i] != 0 or owned[j] != 0) and not in the
+        sorted bond keys bonded = (key_a, key_b, count): what the contact step makes of
+        :meth:`pairs` (pdem.mechanics), the same pairs in the same order. The
+        orientation, sort and filters run on the list when it is built, and it is
+        built again when the owned mask or the bond keys differ from those it was
+        filtered with (a bond failed or formed, a floe migrated); each step only
+        keeps the listed pairs that touch, with the test of :meth:`pairs` (symmetric
+        in i and j, so orienting first selects the same pairs). None without a skin
+        (then the caller filters a fresh CellList's pairs itself)."""
+        n = len(x)
+        if self.skin_fraction == 0.0 or n < 2:
+            return None
+        keys = (np.zeros(0, np.int64), np.zeros(0, np.int64), 0) if bonded is None else bonded
+        if not (self.filtered and self._valid(x, y, r, gid, n)
+                and same_filters(owned, self.owned0, n, keys[0], keys[1], keys[2],
+                                 self.key_a0, self.key_b0, self.nkey0)):
+            self._build(x, y, r, gid, n)
+            self.m = filter_pairs(self.list_i, self.list_j, self.m, gid, owned, *keys)
+            self._keep_filters(owned, n, keys)
+            self.filtered = True
+        k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
+        return self.out_i[:k], self.out_j[:k]
+
+    def _keep_filters(self, owned: np.ndarray, n: int, keys) -> None:
+        """Copies of the owned mask and bond keys the list was filtered with (grown by
+        an eighth, never shrunk)."""
+        ka, kb, nk = keys
+        if self.owned0.shape[0] < n:
+            self.owned0 = np.empty(n + n // 8, dtype=np.int8)
+        self.owned0[:n] = owned[:n]
+        if self.key_a0.shape[0] < nk:
+            self.key_a0 = np.empty(nk + nk // 8, dtype=np.int64)
+            self.key_b0 = np.empty(nk + nk // 8, dtype=np.int64)
+        self.key_a0[:nk] = ka[:nk]
+        self.key_b0[:nk] = kb[:nk]
+        self.nkey0 = nk
 
 
 @dataclass(frozen=True)

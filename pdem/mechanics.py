@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from pdem.config import Config
-from pdem.contact import VerletList
+from pdem.contact import VerletList, filter_pairs
 from pdem.floes import FloeSet
-from pdem.kernels.bonds import drop_bonded
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
     DTC,
@@ -33,9 +32,7 @@ from pdem.kernels.pairtable import (
     collect_separated,
     compact_contacts,
     count_separated,
-    keep_owned_pairs,
     mark_pairs,
-    orient_pairs,
     wall_candidates,
 )
 from pdem.kernels.periodic import compact_shifts
@@ -132,17 +129,15 @@ class ContactMechanics:
         shx = shy = None
         if self.periodic is not None:  # oriented, sorted, owned, not bonded
             pi, pj, shx, shy, npair = self.periodic.pairs(f, owned, self.cells, bonded)
-        else:
-            pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
-            npair = len(pi)
-            ordered = orient_pairs(f.gid, pi, pj, npair)
-            if not ordered:
-                order = np.lexsort((f.gid[pj], f.gid[pi]))
-                pi[:] = pi[order]
-                pj[:] = pj[order]
-            npair = keep_owned_pairs(pi, pj, npair, owned)
-            if bonded is not None and bonded[2]:
-                npair = drop_bonded(f.gid, pi, pj, npair, *bonded)
+        else:  # oriented, sorted, owned, not bonded: filtered on the Verlet list
+            kept = self.cells.contact_pairs(f.x, f.y, f.radius, f.gid, owned, bonded)
+            if kept is not None:
+                pi, pj = kept
+                npair = len(pi)
+            else:  # no skin: a fresh CellList's pairs, filtered here
+                pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
+                keys = (None, None, 0) if bonded is None else bonded
+                npair = filter_pairs(pi, pj, len(pi), f.gid, owned, *keys)
         cnt = self.buf.get("cnt", npair, dtype=np.int32)  # overlap vertex counts
         known = self.buf.get("known", npair, dtype=np.int8)
         sep_in, sep_out = self._separated(f.gid, pi, pj, npair, known)

@@ -85,3 +85,67 @@ def test_verlet_list_gives_the_fresh_pairs_every_step(skin_fraction):
 def test_verlet_list_rejects_a_negative_skin():
     with pytest.raises(ValueError, match="skin_fraction must be >= 0"):
         VerletList(-0.1)
+
+
+def brute_force_contact_pairs(x, y, r, gid, owned, bonded):
+    """The contact step's candidates by definition: touching pairs, oriented so that
+    gid A < gid B, sorted by (gid A, gid B), with an owned floe, not bonded."""
+    i, j = brute_force(x, y, r)
+    swap = gid[i] > gid[j]
+    a, b = np.where(swap, j, i), np.where(swap, i, j)
+    keep = (owned[a] != 0) | (owned[b] != 0)
+    keys = set(zip(bonded[0][: bonded[2]].tolist(), bonded[1][: bonded[2]].tolist(),
+                   strict=True))
+    keep &= np.array([(ga, gb) not in keys for ga, gb in zip(gid[a], gid[b], strict=True)],
+                     dtype=bool)
+    a, b = a[keep], b[keep]
+    order = np.lexsort((gid[b], gid[a]))
+    return a[order], b[order]
+
+
+@pytest.mark.parametrize("skin_fraction", [0.0, 0.3])
+def test_contact_pairs_are_the_filtered_touching_pairs_every_step(skin_fraction):
+    """VerletList.contact_pairs (the list oriented, sorted and filtered when built)
+    gives every step the touching pairs with an owned floe and no bond, in gid order,
+    as the definition does, while bonds fail, the owned mask changes and the floe set
+    is reordered; the list is built again only when those change or floes moved."""
+    rng = np.random.default_rng(11)
+    n = 300
+    x, y = rng.uniform(0, 150.0, (2, n))
+    r = rng.uniform(4.0, 7.0, n)
+    gid = rng.permutation(n) * 3 + 5  # ids not in index order: orientation and sort act
+    order = np.argsort(gid)
+    x, y, r, gid = x[order], y[order], r[order], gid[order]
+    owned = (x < 100.0).astype(np.int8)
+    i, j = brute_force(x, y, r)
+    ka, kb = np.minimum(gid[i], gid[j]), np.maximum(gid[i], gid[j])
+    o = np.lexsort((kb, ka))
+    ka, kb = ka[o], kb[o]
+    bonded = (ka.copy(), kb.copy(), len(ka) // 2)  # half the touching pairs bonded
+    vl = VerletList(skin_fraction)
+    builds = []
+    for step in range(200):
+        x += rng.normal(0.0, 0.05, len(x))
+        y += rng.normal(0.0, 0.05, len(x))
+        if step % 25 == 10:  # a bond fails: the pair comes back
+            m = bonded[2]
+            bonded = (np.delete(bonded[0][:m], m // 3), np.delete(bonded[1][:m], m // 3),
+                      m - 1)
+        if step == 120:  # floes migrate: another owned mask
+            owned = (x > 40.0).astype(np.int8)
+        got = vl.contact_pairs(x, y, r, gid, owned, bonded)
+        if got is None:
+            from pdem.contact import filter_pairs
+
+            pi, pj = vl.pairs(x, y, r, gid)
+            m = filter_pairs(pi, pj, len(pi), gid, owned, *bonded)
+            got = (pi[:m], pj[:m])
+        want = brute_force_contact_pairs(x, y, r, gid, owned, bonded)
+        np.testing.assert_array_equal(got[0], want[0])
+        np.testing.assert_array_equal(got[1], want[1])
+        assert len(want[0]) > 0
+        builds.append(vl.builds)
+    if skin_fraction:
+        assert builds[-1] < 100  # not rebuilt every step
+        # a failed bond or a new owned mask builds the list again
+        assert builds[10] > builds[9] and builds[120] > builds[119]

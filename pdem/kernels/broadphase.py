@@ -136,3 +136,18 @@ def touching_pairs(li, lj, m, x, y, r, out_i, out_j):
             out_j[count] = j
             count += 1
     return count
+
+
+@njit(cache=True)
+def same_filters(owned, owned0, n, key_a, key_b, nkey, key_a0, key_b0, nkey0):
+    """True when owned[:n] equals owned0[:n] and the keys key_a, key_b[:nkey] equal
+    key_a0, key_b0[:nkey0]: the filters a candidate list was made with still hold."""
+    if nkey != nkey0 or owned0.shape[0] < n:
+        return False
+    for i in range(n):
+        if owned[i] != owned0[i]:
+            return False
+    for k in range(nkey):
+        if key_a[k] != key_a0[k] or key_b[k] != key_b0[k]:
+            return False
+    return True
