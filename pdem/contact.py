@@ -73,6 +73,10 @@ class CellList:
             self.pair_j = np.empty(count + count // 8, dtype=np.int32)
 
 
+#: The bond keys of a field without bonds: (key_a, key_b, count).
+NO_BONDS = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), 0)
+
+
 def filter_pairs(pi: np.ndarray, pj: np.ndarray, n: int, gid: np.ndarray, owned: np.ndarray,
                  key_a: np.ndarray, key_b: np.ndarray, nkey: int) -> int:
     """Orient the candidate pairs pi, pj[:n] in place (gid[i] < gid[j]), sort them by
@@ -191,7 +195,7 @@ class VerletList:
         n = len(x)
         if self.skin_fraction == 0.0 or n < 2:
             return None
-        keys = (np.zeros(0, np.int64), np.zeros(0, np.int64), 0) if bonded is None else bonded
+        keys = NO_BONDS if bonded is None else bonded
         if not (self.filtered and self._valid(x, y, r, gid, n)
                 and same_filters(owned, self.owned0, n, keys[0], keys[1], keys[2],
                                  self.key_a0, self.key_b0, self.nkey0)):

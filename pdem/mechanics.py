@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pdem.config import Config
-from pdem.contact import VerletList, filter_pairs
+from pdem.contact import NO_BONDS, VerletList, filter_pairs
 from pdem.floes import FloeSet
 from pdem.kernels.contact import AREA, CPX, CPY, NCOL, SX, SY, VOL, pair_geometry, wall_geometry
 from pdem.kernels.forces import (
@@ -136,8 +136,8 @@ class ContactMechanics:
                 npair = len(pi)
             else:  # no skin: a fresh CellList's pairs, filtered here
                 pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
-                keys = (None, None, 0) if bonded is None else bonded
-                npair = filter_pairs(pi, pj, len(pi), f.gid, owned, *keys)
+                npair = filter_pairs(pi, pj, len(pi), f.gid, owned,
+                                     *(NO_BONDS if bonded is None else bonded))
         cnt = self.buf.get("cnt", npair, dtype=np.int32)  # overlap vertex counts
         known = self.buf.get("known", npair, dtype=np.int8)
         sep_in, sep_out = self._separated(f.gid, pi, pj, npair, known)

@@ -209,12 +209,10 @@ def _halo(halo: float) -> float:
 
 
 def _points(x: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
-    x = np.asarray(x, dtype=np.float64)
-    y = np.asarray(y, dtype=np.float64)
-    if x.shape != y.shape or x.ndim != 1:
-        raise ValueError(f"x and y must be 1-d arrays of one length, got {x.shape}, {y.shape}")
+    """_pair, and every centroid finite."""
+    x, y = _pair(x, y)
     if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise ValueError("a floe centroid is not finite (NaN or inf); it has no owner")
+        _not_finite()
     return x, y
 
 
@@ -558,6 +556,11 @@ class Decomposition:
             _not_finite()
         return out[:n]
 
+    @cached_property
+    def _box_cache(self) -> dict[tuple[int, ...], tuple[np.ndarray, np.ndarray]]:
+        """_halo_boxes by tuple of ranks (a decomposition is immutable)."""
+        return {}
+
     def _halo_boxes(self, ranks: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
         """The regions of ``ranks`` (k, 4) and the periods (2,) (m, 0: not periodic)."""
         boxes = np.array([self.region(r) for r in ranks], dtype=np.float64).reshape(-1, 4)
@@ -575,11 +578,9 @@ class Decomposition:
         halo = _halo(halo)
         x, y = _pair(x, y)
         key = tuple(ranks)
-        cached = self.__dict__.get("_boxes")
-        if cached is None or cached[0] != key:
-            cached = (key, *self._halo_boxes(key))
-            self.__dict__["_boxes"] = cached
-        _, boxes, periods = cached
+        if key not in self._box_cache:
+            self._box_cache[key] = self._halo_boxes(key)
+        boxes, periods = self._box_cache[key]
         ghost_rows(x, y, x.size, owner, np.asarray(key, dtype=np.int64), boxes, periods, halo,
                    counts, rows)
         return [rows[k, : counts[k]] for k in range(len(key))]
