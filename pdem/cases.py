@@ -72,6 +72,42 @@ def initial_floes(cfg: Config, land: Sequence[Any] | None = None) -> FloeSet:
     return FloeSet.from_field(field, density=cfg.ice.rho_i)
 
 
+def builds_in_parts(cfg: Config, land: Any = None) -> bool:
+    """Whether a run of cfg on several ranks builds its initial field in parts
+    (initial_part; parallel.field_parts): a Voronoi cover of the basin (domain.layout
+    "voronoi", no domain.concentration), with no land (neither land.path nor a Land
+    given) and no bonds or grains to freeze (bond.enabled, grains.enabled: the
+    network is frozen on the whole field). Anything else builds the whole field on
+    every rank (initial_floes)."""
+    d = cfg.domain
+    return bool(cfg.parallel.field_parts and d.layout == "voronoi"
+                and d.concentration is None and land is None and not cfg.land.path
+                and not cfg.bond.enabled and not cfg.grains.enabled)
+
+
+def initial_part(cfg: Config, rank: int, n_ranks: int) -> FloeSet:
+    """Rank ``rank``'s part of initial_floes(cfg) for a field builds_in_parts accepts:
+    the floes whose centroids lie in its x slab of n_ranks, each bit for bit the whole
+    field's (thickness by ice.thickness_law included), gid = its index in the field
+    (pdem.parallel.field_parts.voronoi_part; pdem.parallel.setup.decompose_parts hands
+    them to their owners). A rank tessellates about 1/n_ranks of the basin and its
+    margins instead of all of it."""
+    from pdem.parallel.field_parts import voronoi_part
+
+    d = cfg.domain
+    n = int(d.n_floes)
+
+    def cell_thickness(field: FloeField) -> np.ndarray:
+        p = field.mass_properties()
+        return floe_thickness(cfg, p["cx"], p["cy"], index=field.floe_id, n_total=n)
+
+    floes, _field, mine = voronoi_part(
+        rank, n_ranks, d.size, n, seed=d.seed, thickness=cfg.ice.thickness,
+        density=cfg.ice.rho_i, shrink=d.shrink,
+        cell_thickness=None if cfg.ice.thickness_law == "constant" else cell_thickness)
+    return floes.take(mine)
+
+
 def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
     """pdem.seeding.ocean_field in the basin minus ``land`` at domain.concentration:
     domain.size_law "uniform" with domain.n_floes floes, or "power_law" with
@@ -93,19 +129,25 @@ def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
                        seed=d.seed, thickness=cfg.ice.thickness, bounds=bounds)
 
 
-def floe_thickness(cfg: Config, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+def floe_thickness(cfg: Config, x: np.ndarray, y: np.ndarray,
+                   index: np.ndarray | None = None, n_total: int | None = None) -> np.ndarray:
     """Thickness (m) of the floes whose centroids are (x, y) (m) by ice.thickness_law:
     constant (ice.thickness); lognormal (mean ice.thickness, standard deviation
     ice.thickness_std, from the seed domain.seed, pdem.seeding.lognormal_thickness);
     file (ice.thickness_file sampled at the centroids, placed by [geo],
     pdem.forcing.scalar.sample_scalar; a ForcingError naming the file when it does
-    not cover a floe)."""
+    not cover a floe). index, n_total: the floes are those of the given indices in a
+    field of n_total floes (a rank's part, initial_part): lognormal draws the whole
+    field's n_total values and takes theirs, the same bits as for the whole field."""
     ice = cfg.ice
     n = len(x)
     if ice.thickness_law == "constant":
         return np.full(n, float(ice.thickness))
     if ice.thickness_law == "lognormal":
-        return lognormal_thickness(n, ice.thickness, ice.thickness_std, cfg.domain.seed)
+        if index is None:
+            return lognormal_thickness(n, ice.thickness, ice.thickness_std, cfg.domain.seed)
+        return lognormal_thickness(int(n_total), ice.thickness, ice.thickness_std,
+                                   cfg.domain.seed)[index]
     from pdem.forcing.scalar import sample_scalar
 
     g = cfg.geo

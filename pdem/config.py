@@ -292,6 +292,8 @@ class Parallel:
     imbalance_threshold: float = _nonneg(0.1, "1", "max/mean floe count - 1 that triggers it")
     halo_skin: float = _nonneg(500.0, "m", "halo width beyond 2 R_max")
     debug: bool = _f(False, "-", "check floe ownership and counts after every step")
+    field_parts: bool = _f(True, "-", "on several ranks each rank builds only its part of "
+                           "a plain Voronoi field (no land, bonds or grains; the same bits)")
     memory_check: bool = _f(True, "-", "refuse a run whose estimated memory exceeds "
                             "parallel.memory_limit, before anything is allocated")
     memory_limit: float | None = _pos(None, "B", "memory a node may use; unset or 0 = what "

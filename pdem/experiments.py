@@ -206,6 +206,7 @@ def _claim_restart(output: Path, cfg: Config, restart) -> tuple[str, Path]:
 def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt_path,
          flow_from_config, land=None) -> list[dict]:
     ckpt = None
+    part_of = 0  # > 0: this rank built its part of a field of that many floes
     if ckpt_path is not None:
         from pdem.checkpoint import read_checkpoint
 
@@ -217,6 +218,12 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         from pdem.simulation import check_land
 
         check_land(ckpt, land)  # before the output is reopened
+    elif (comm is not None and comm.Get_size() > 1
+          and cases.builds_in_parts(cfg, land)):  # each rank its part (same bits)
+        floes = cases.initial_part(cfg, comm.Get_rank(), comm.Get_size())
+        wrap_floes(floes, periods(cfg))  # domain.periodic: centroids in [0, L)
+        bonds = None
+        part_of = int(cfg.domain.n_floes)
     else:
         polygons = []
         if land is None and cfg.land.path:
@@ -240,13 +247,18 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         else:
             bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
                             periods(cfg)) if b.enabled else None)
-    n_floes = floes.n if ckpt is None else ckpt.n_floes  # the removed ones too (thermo)
+    # the whole field's floes (a part's field too), the removed ones too (thermo)
+    n_floes = ckpt.n_floes if ckpt is not None else part_of if part_of else floes.n
     exchange = None
     if comm is not None:
         from pdem.parallel.setup import check_launch
 
         check_launch(comm)
-    if comm is not None and comm.Get_size() > 1:
+    if part_of:
+        from pdem.parallel.setup import decompose_parts
+
+        floes, exchange = decompose_parts(floes, cfg, comm, part_of)
+    elif comm is not None and comm.Get_size() > 1:
         from pdem.parallel.setup import decompose
 
         floes, exchange = decompose(floes, cfg, comm)

@@ -1,7 +1,11 @@
 """How much memory a run will need, and a refusal before it takes more than a node has.
 
-Today every rank builds the whole initial field (pdem.cases.initial_floes and
-pdem.bonds.freeze in pdem.experiments.run) and only then keeps its own part
+On several ranks a plain Voronoi field (pdem.cases.builds_in_parts: no land, bonds
+or grains) is built in parts: each rank tessellates its x slab and margins
+(pdem.cases.initial_part), about n / P floes and a band, and holds 40 bytes a floe of
+the whole field (the seed points, then the gathered centroids). Any other field is
+built whole on every rank (pdem.cases.initial_floes and pdem.bonds.freeze in
+pdem.experiments.run), which only then keeps its own part
 (pdem.parallel.setup.decompose), so the set-up peak of every rank grows with
 the whole ``domain.n_floes``; after it a rank lives on its owned floes and
 their ghosts (n_floes / ranks plus a halo), plus the bond network, which every
@@ -75,6 +79,9 @@ RUN_PER_FLOE = {False: 1400, True: 2900}
 #: Bytes per floe of the whole field that every running rank keeps: the bond
 #: network and the centroids gathered on rebalance steps (24 B).
 GLOBAL_PER_FLOE = {False: 24, True: 650}
+#: Bytes per floe of the whole field that a rank building its part holds: the n seed
+#: points (16 B) and the gathered centroids (24 B; pdem.parallel.setup.decompose_parts).
+PART_PER_FLOE = 40
 #: Safety factor on every estimate.
 MARGIN = 1.25
 #: cgroup limits at or above this are "no limit" (v1 writes 2^63 rounded to a page).
@@ -127,16 +134,34 @@ def _ghosts(cfg: Config, n: int, n_ranks: int) -> float:
     return min(n - n / n_ranks, n * ring / (lx * ly))
 
 
+def _in_parts(cfg: Config) -> bool:
+    from pdem.cases import builds_in_parts
+
+    return builds_in_parts(cfg)
+
+
+def _part_fraction(cfg: Config, n: int, n_ranks: int) -> float:
+    """The share of the field's seeds one rank of n_ranks tessellates when it builds its
+    part (pdem.geometry.voronoi_field's region): its x slab, PART_MARGIN mean widths on
+    either side and a band of PART_MARGIN widths along the basin's boundary (at most 1)."""
+    from pdem.geometry import PART_MARGIN
+
+    lx, ly = (float(s) for s in cfg.domain.size)
+    band = PART_MARGIN * math.sqrt(lx * ly / max(n, 1))
+    return min(1.0, 1.0 / n_ranks + 2.0 * band / lx + 2.0 * band / ly)
+
+
 def estimate(cfg: Config, n_ranks: int, ranks_on_node: int) -> dict:
     """Estimated memory (bytes) of the run cfg describes on n_ranks ranks,
     ranks_on_node of them on one node; arithmetic only (nothing is allocated).
 
     Returns a dict: n_floes, n_ranks, ranks_on_node, local_floes (owned + ghosts
     of one rank), peak_per_rank (the set-up peak: the larger of building the whole
-    field and holding it while the Simulation of the local floes is built and
-    steps), steady_per_rank (the time loop),
-    peak_per_node = ranks_on_node * peak_per_rank, steady_per_node, margin; every
-    byte count includes the safety factor MARGIN.
+    field, or with in_parts the rank's part and 40 B a floe of the whole field, and
+    holding it while the Simulation of the local floes is built and steps),
+    steady_per_rank (the time loop), peak_per_node = ranks_on_node * peak_per_rank,
+    steady_per_node, margin, in_parts (pdem.cases.builds_in_parts on several ranks);
+    every byte count includes the safety factor MARGIN.
     """
     n_ranks, ranks_on_node = int(n_ranks), int(ranks_on_node)
     if n_ranks < 1 or not 1 <= ranks_on_node <= n_ranks:
@@ -145,12 +170,20 @@ def estimate(cfg: Config, n_ranks: int, ranks_on_node: int) -> dict:
     bonded = bool(cfg.bond.enabled or cfg.grains.enabled)
     local = n / n_ranks + _ghosts(cfg, n, n_ranks)
     run = RUN_PER_FLOE[bonded] * local
-    peak = MARGIN * (OVERHEAD + max(SETUP_PER_FLOE[bonded] * n, KEEP_PER_FLOE[bonded] * n + run))
+    in_parts = n_ranks > 1 and _in_parts(cfg)
+    if in_parts:  # each rank tessellates its slab and margins
+        whole = PART_PER_FLOE * n
+        peak = MARGIN * (OVERHEAD + whole + max(SETUP_PER_FLOE[False] * n
+                                                * _part_fraction(cfg, n, n_ranks), run))
+    else:
+        peak = MARGIN * (OVERHEAD + max(SETUP_PER_FLOE[bonded] * n,
+                                        KEEP_PER_FLOE[bonded] * n + run))
     steady = MARGIN * (OVERHEAD + GLOBAL_PER_FLOE[bonded] * n + run)
     return {"n_floes": n, "n_ranks": n_ranks, "ranks_on_node": ranks_on_node,
             "local_floes": math.ceil(local), "peak_per_rank": int(peak),
             "steady_per_rank": int(steady), "peak_per_node": int(peak) * ranks_on_node,
-            "steady_per_node": int(steady) * ranks_on_node, "margin": MARGIN}
+            "steady_per_node": int(steady) * ranks_on_node, "margin": MARGIN,
+            "in_parts": in_parts}
 
 
 # ------------------------------------------------------------------ what a node has
@@ -324,7 +357,12 @@ def _message(est: dict, need: int, ranks: int, have: int, where: str, host: str 
     per_rank = need / ranks
     fit = int(have // per_rank)
     on = f" on node {host}" if host else " on this node"
-    if fit >= 1:
+    if est.get("in_parts"):  # each rank builds its part: more ranks lower its peak
+        how = (f"use fewer floes (domain.n_floes), or more ranks over more nodes (each rank "
+               f"builds its 1/P of the field), at most {fit} per node at this estimate"
+               if fit >= 1 else "use fewer floes (domain.n_floes) or more ranks over more "
+               "nodes (each rank builds its 1/P of the field)")
+    elif fit >= 1:
         how = (f"use fewer floes (domain.n_floes) or at most {fit} rank{'s' if fit > 1 else ''} "
                f"per node (spread the ranks over more nodes: more ranks do not lower a "
                f"rank's set-up peak, as every rank builds the whole field)")

@@ -114,3 +114,62 @@ def test_decompose_parts_is_decompose_of_the_whole_field(comm):
     if size > 1:
         with pytest.raises(RuntimeError, match="on 2 ranks' parts, not one"):
             decompose_parts(twice, cfg, comm, N)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("settings", [
+    [],  # the ridging preset's field: constant thickness, no shrink
+    ["ice.thickness_law=\"lognormal\"", "ice.thickness_std=0.3", "domain.shrink=0.02"],
+])
+def test_a_run_built_in_parts_is_the_run_built_whole(comm, monkeypatch, settings):
+    """pdem.experiments.run on this many ranks: a plain Voronoi field built in parts
+    (parallel.field_parts, the default) gives the records of the same run with the
+    whole field built on every rank, bit for bit, and never builds the whole field."""
+    from pdem import cases, experiments
+
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        "domain.n_floes=600", "domain.size=[60000.0, 60000.0]", "time.t_end=60.0",
+        "time.diagnostics_interval=10.0", "parallel.halo_skin=100.0", *settings])
+    assert cases.builds_in_parts(cfg)
+    whole = experiments.run(config.apply_overrides(cfg, ["parallel.field_parts=false"]),
+                            comm=comm)
+
+    def no_whole_field(*args, **kwargs):
+        raise AssertionError("the whole field was built")
+
+    monkeypatch.setattr(cases, "initial_floes", no_whole_field)
+    parts = experiments.run(cfg, comm=comm)
+    assert len(parts) == len(whole) > 3
+    for a, b in zip(parts, whole, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
+
+
+@pytest.mark.parametrize("change", [
+    ["domain.concentration=0.5"], ["bond.enabled=true"], ["grains.enabled=true"],
+    ["parallel.field_parts=false"], ["domain.layout=\"two_squares\"", "domain.n_floes=2"]])
+def test_only_plain_voronoi_fields_are_built_in_parts(change):
+    """builds_in_parts: a Voronoi cover with no land, bonds or grains, unless turned off."""
+    from pdem import cases
+
+    cfg = config.preset("ridging")
+    assert cases.builds_in_parts(cfg)
+    assert not cases.builds_in_parts(config.apply_overrides(cfg, change))
+    assert not cases.builds_in_parts(config.preset("shear"))  # frozen bonds
+    assert not cases.builds_in_parts(cfg, land=object())
+
+
+def test_a_part_with_a_thickness_law_is_the_whole_fields_part():
+    """initial_part on each of 2 parts: the floes of initial_floes, every array bit for
+    bit, with lognormal thickness and shrunk cells (the draws by the whole field's
+    index), one part each."""
+    from pdem import cases
+
+    cfg = config.apply_overrides(config.preset("ridging"), [
+        "domain.n_floes=900", "domain.size=[60000.0, 60000.0]",
+        "ice.thickness_law=\"lognormal\"", "ice.thickness_std=0.3", "domain.shrink=0.05"])
+    whole = cases.initial_floes(cfg)
+    parts = [cases.initial_part(cfg, r, 2) for r in range(2)]
+    assert sum(p.n for p in parts) == whole.n
+    assert_same_floes(sort_by_gid(concat_floes(parts)), whole)

@@ -60,10 +60,17 @@ def test_the_overrides():
 
 
 def test_the_estimate_scales_as_the_set_up_does():
-    cfg = apply_overrides(preset("ridging"), ["domain.n_floes=10000000"])
+    cfg = apply_overrides(preset("ridging"), ["domain.n_floes=10000000",
+                                              "parallel.field_parts=false"])
     one, many = estimate(cfg, 1, 1), estimate(cfg, 64, 16)
     # every rank builds the whole field: more ranks do not lower the set-up peak much
     assert many["peak_per_rank"] > 0.8 * one["peak_per_rank"]
+    # built in parts (the default for this field): a rank tessellates 1/64 of it and a
+    # band, and holds 40 B a floe of the whole field
+    parts = estimate(apply_overrides(cfg, ["parallel.field_parts=true"]), 64, 16)
+    assert parts["peak_per_rank"] < 0.2 * one["peak_per_rank"]
+    assert parts["peak_per_rank"] > memory.MARGIN * memory.PART_PER_FLOE * 1e7
+    assert parts["steady_per_rank"] == many["steady_per_rank"]
     assert many["peak_per_node"] == 16 * many["peak_per_rank"]
     # the time loop keeps n / P floes and a halo
     assert many["steady_per_rank"] < 0.2 * one["steady_per_rank"]

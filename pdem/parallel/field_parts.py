@@ -13,6 +13,8 @@ floe to its owner. A rank holds about n / P floes and their ring instead of n.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from pdem.floes import FloeSet
@@ -43,9 +45,14 @@ def voronoi_part(
     seed: int = 0,
     thickness: float = 1.0,
     density: float = 920.0,
+    shrink: float = 0.0,
+    cell_thickness: Callable[[FloeField], np.ndarray] | None = None,
 ) -> tuple[FloeSet, FloeField, np.ndarray]:
     """The floes rank ``rank`` of ``n_ranks`` builds of ``voronoi_field(domain, n_floes,
-    seed=seed, thickness=thickness)`` (origin 0, m; thickness m; density kg/m^3).
+    seed=seed, thickness=thickness, shrink=shrink)`` (origin 0, m; thickness m; density
+    kg/m^3). ``cell_thickness``: a per-cell thickness rule instead (m; given the part's
+    FloeField, whose floe_id are the cells' indices in the whole field), applied before
+    the FloeSet is built, as pdem.cases.initial_floes applies ice.thickness_law.
 
     Returns ``(floes, field, mine)``: the floes whose seeds lie within ``RING`` mean
     floe widths of this rank's x slab (:func:`slab`), each bit for bit the floe of
@@ -62,7 +69,9 @@ def voronoi_part(
     x0, _, x1, _ = grid.box(int(rank))
     ring = RING * float(np.sqrt(lx * ly / n))
     field = voronoi_field(domain=(lx, ly), n_floes=n, seed=seed, thickness=thickness,
-                          region=(x0 - ring, 0.0, x1 + ring, ly))
+                          shrink=shrink, region=(x0 - ring, 0.0, x1 + ring, ly))
+    if cell_thickness is not None:
+        field.thickness = cell_thickness(field)
     floes = FloeSet.from_field(field, density=density)
     floes.gid[:] = field.floe_id
     mine = np.flatnonzero(grid.owner(floes.x, floes.y) == int(rank))
