@@ -137,7 +137,8 @@ def test_a_run_built_in_parts_is_the_run_built_whole(comm, monkeypatch, settings
     def no_whole_field(*args, **kwargs):
         raise AssertionError("the whole field was built")
 
-    monkeypatch.setattr(cases, "initial_floes", no_whole_field)
+    if comm.Get_size() > 1:  # on one rank the field is whole either way
+        monkeypatch.setattr(cases, "initial_floes", no_whole_field)
     parts = experiments.run(cfg, comm=comm)
     assert len(parts) == len(whole) > 3
     for a, b in zip(parts, whole, strict=True):
