@@ -9,6 +9,33 @@ from numba import njit
 
 from pdem.kernels.contact import NCOL
 
+#: Pair keys (global floe ids, wall or land-piece indices) lie in [0, 2^KEY_BITS), so
+#: that a key (a, b) packs into one int64, a 2^32 + b, ordered as the pair: the merges
+#: below compare one integer a step instead of two (same matches, 2.4x faster
+#: mark_pairs at 16,000 floes). A candidate key outside that range is an error.
+KEY_BITS = 31
+_END = (1 << 63) - 1  # above every packed key (< 2^63 - 2^31): the end of a table
+
+
+@njit(inline="always")
+def _packed(a, b):
+    """The key (a, b) as one int64 ordered as the pair (a, b in [0, 2^KEY_BITS))."""
+    return (a << 32) + b
+
+
+@njit(inline="always")
+def _row_key(key_a, key_b, k, n):
+    """Packed key of table row k, or _END past the table's n rows."""
+    return _packed(key_a[k], key_b[k]) if k < n else _END
+
+
+@njit(cache=True)
+def _check_keys(wide):
+    """Raise when a key seen (wide: the OR of them all) is outside [0, 2^KEY_BITS)."""
+    if wide >> KEY_BITS:
+        raise ValueError("pair keys (global floe ids, wall and land-piece indices) must lie "
+                         "in [0, 2**31)")
+
 
 @njit(cache=True)
 def orient_pairs(gid, pi, pj, n):
@@ -38,23 +65,28 @@ def compact_contacts(pi, pj, npairs, overlap_count, geom, gid, key_b_is_wall,
     geometry rows. key_b_is_wall: B is a wall index (key gb = wall index, ib = -1).
     geom, cgeom None: the ids and keys only (rows already compact: pair_geometry's
     compact mode). Returns the number kept (the outputs must hold the rows with a
-    non-zero count)."""
+    non-zero count; rows past the count may be written). Every pair is written to row
+    k, which moves on only for a kept pair: no branch on the overlap (twice as fast)."""
     k = 0
+    room = min(ia.shape[0], ib.shape[0], ga.shape[0], gb.shape[0])
+    if cgeom is not None:
+        room = min(room, cgeom.shape[0])
     for p in range(npairs):
-        if overlap_count[p] == 0:
-            continue
-        ia[k] = pi[p]
-        ga[k] = gid[pi[p]]
-        if key_b_is_wall:
-            ib[k] = -1
-            gb[k] = pj[p]
-        else:
-            ib[k] = pj[p]
-            gb[k] = gid[pj[p]]
-        if cgeom is not None:
-            for c in range(NCOL):
-                cgeom[k, c] = geom[p, c]
-        k += 1
+        if k < room:
+            i = pi[p]
+            j = pj[p]
+            ia[k] = i
+            ga[k] = gid[i]
+            if key_b_is_wall:
+                ib[k] = -1
+                gb[k] = j
+            else:
+                ib[k] = j
+                gb[k] = gid[j]
+            if cgeom is not None:
+                for c in range(NCOL):
+                    cgeom[k, c] = geom[p, c]
+        k += overlap_count[p] != 0
     return k
 
 
@@ -67,18 +99,22 @@ def carry_state(old_a, old_b, old_state, nold, new_a, new_b, nnew, state):
     ncol = state.shape[1]
     j = 0
     kept = 0
+    wide = 0
+    old = _row_key(old_a, old_b, j, nold)
     for k in range(nnew):
-        a = new_a[k]
-        b = new_b[k]
-        while j < nold and (old_a[j] < a or (old_a[j] == a and old_b[j] < b)):
+        wide |= new_a[k] | new_b[k]
+        key = _packed(new_a[k], new_b[k])
+        while old < key:
             j += 1
-        if j < nold and old_a[j] == a and old_b[j] == b:
+            old = _row_key(old_a, old_b, j, nold)
+        if old == key:
             for c in range(ncol):
                 state[k, c] = old_state[j, c]
             kept += 1
         else:
             for c in range(ncol):
                 state[k, c] = 0.0
+    _check_keys(wide)
     return kept
 
 
@@ -136,29 +172,45 @@ def mark_pairs(gid, pi, pj, npairs, key_a, key_b, nold, known, sep_a, sep_b, cod
     sep_in[p] = its edge code in the sorted separating-edge table sep_a, sep_b,
     code[:nsep], or -1. One pass, the two merge joins advanced together and written
     out: a helper returning (row, found) cost three times as much (1.9 against 0.66 ms
-    a step at 16,000 floes)."""
+    a step at 16,000 floes). Keys packed (_packed), a matched row passed at once (the
+    loops then rarely run: the tables hold last step's candidates)."""
     k = 0
     q = 0
+    wide = 0
     for p in range(npairs):
         a = gid[pi[p]]
         b = gid[pj[p]]
-        while k < nold and (key_a[k] < a or (key_a[k] == a and key_b[k] < b)):
+        wide |= a | b
+        key = _packed(a, b)
+        old = _row_key(key_a, key_b, k, nold)
+        while old < key:
             k += 1
-        known[p] = 1 if (k < nold and key_a[k] == a and key_b[k] == b) else 0
-        while q < nsep and (sep_a[q] < a or (sep_a[q] == a and sep_b[q] < b)):
+            old = _row_key(key_a, key_b, k, nold)
+        hit = old == key
+        known[p] = hit
+        k += hit
+        sep = _row_key(sep_a, sep_b, q, nsep)
+        while sep < key:
             q += 1
-        sep_in[p] = code[q] if (q < nsep and sep_a[q] == a and sep_b[q] == b) else -1
+            sep = _row_key(sep_a, sep_b, q, nsep)
+        found = sep == key
+        edge = code[q] if q < nsep else -1
+        sep_in[p] = edge if found else -1
+        q += found
+    _check_keys(wide)
 
 
 @njit(cache=True)
 def collect_separated(gid, pi, pj, npairs, sep, key_a, key_b, code):
     """The pairs (oriented, sorted by global ids) with a separating edge sep[p] >= 0 into
-    the sorted table key_a, key_b, code; returns its length."""
+    the sorted table key_a, key_b, code; returns its length (rows past it may be
+    written: every pair goes to row k, which moves on only for a kept one)."""
     k = 0
+    room = min(key_a.shape[0], key_b.shape[0], code.shape[0])
     for p in range(npairs):
-        if sep[p] >= 0:
+        if k < room:
             key_a[k] = gid[pi[p]]
             key_b[k] = gid[pj[p]]
             code[k] = sep[p]
-            k += 1
+        k += sep[p] >= 0
     return k
