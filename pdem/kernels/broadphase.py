@@ -123,18 +123,21 @@ def list_still_valid(x, y, gid, x0, y0, gid0, n, limit, owned=None, owned0=None)
 def touching_pairs(li, lj, m, x, y, r, out_i, out_j):
     """Copy to out_i, out_j the pairs of li, lj[:m] whose bounding circles overlap or
     touch now, with the arithmetic of cell_list_pairs (so the same pairs, in the
-    same order); returns their number."""
+    same order); returns their number. Every pair is written to slot count, which
+    moves on only for a touching pair (no branch on the test; slots past the count may
+    be written)."""
     count = 0
+    room = min(out_i.shape[0], out_j.shape[0])
     for p in range(m):
         i = li[p]
         j = lj[p]
         dx = x[i] - x[j]
         dy = y[i] - y[j]
         rr = r[i] + r[j]
-        if dx * dx + dy * dy <= rr * rr:
+        if count < room:
             out_i[count] = i
             out_j[count] = j
-            count += 1
+        count += dx * dx + dy * dy <= rr * rr
     return count
 
 
