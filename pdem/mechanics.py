@@ -24,6 +24,7 @@ from pdem.kernels.forces import (
     approach_time_step,
     contact_forces,
     contact_partials,
+    mass_terms,
     plane_strain_modulus,
     summarize,
     wall_force_partials,
@@ -201,13 +202,15 @@ class ContactMechanics:
         # Pairs in contact take their held speed (pdem.kernels.forces._held_speed): the
         # contact rows and table rows are the touching candidates in candidate order.
         wforce, wtable = (self.wforce, self.wall_pairs) if nwc else (self.force, self.pairs)
+        inv_mass, rot = (self.buf.get(k, nf) for k in ("inv_mass", "rot"))
+        mass_terms(nf, f.mass, f.inertia, f.radius, inv_mass, rot)
         dt_app = approach_time_step(pi, pj, npair, wf, ww, nwc, wl.u, wl.v, cnt, wcnt,
                                     self.force, wforce,
                                     self.pairs.state[:, ONSET], wtable.state[:, ONSET],
                                     self.hold, f.h,
                                     f.mass, f.inertia, f.radius, f.u, f.v, f.omega, k_ne, k_r,
                                     m, kappa, k_s, ridging, ell, law, modulus,
-                                    float(reach_dt))
+                                    float(reach_dt), inv_mass, rot)
         stats.dt_critical = min(stats.dt_critical, dt_app)
         lc = self.land
         if lc is not None and lc.na:  # floes near land, as the walls' part of the bound
@@ -222,7 +225,7 @@ class ContactMechanics:
                                          self.pairs.state[:, ONSET], lc.pairs.state[:, ONSET],
                                          self.hold, f.h, f.mass, f.inertia, f.radius, f.u, f.v,
                                          f.omega, k_ne, k_r, m, kappa, k_s, ridging, ell, law,
-                                         modulus, float(reach_dt))
+                                         modulus, float(reach_dt), inv_mass, rot)
             stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
 

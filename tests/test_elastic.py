@@ -29,6 +29,7 @@ from pdem.kernels.forces import (
     YOUNGS,
     approach_time_step,
     contact_forces,
+    mass_terms,
     plane_strain_modulus,
     ridged_volume,
 )
@@ -168,13 +169,15 @@ def test_the_approach_bound_takes_the_linear_stiffness_on_the_largest_surface(la
     s = H * 2.0 * r[0]
     zero1 = np.zeros(1, dtype=np.int64)
     force = np.zeros((1, NFCOL))
+    inv_mass, rot = np.empty(2), np.empty(2)
+    mass_terms(2, mass, inertia, r, inv_mass, rot)
     for speed in (0.1, 1.0):
         dt = approach_time_step(np.array([0]), np.array([1]), 1, zero1, zero1, 0, np.zeros(1),
                                 np.zeros(1), zero1, zero1, force,
                                 force, np.zeros(1), np.zeros(1), False, np.full(2, H), mass,
                                 inertia, r, np.array([speed, 0.0]), np.zeros(2), np.zeros(2),
                                 T1["k_ne"], T1["k_r"], T1["m"], 1.5, 0.0, True, 0.0, law,
-                                MODULUS, 0.0)
+                                MODULUS, 0.0, inv_mass, rot)
         k = linear_stiffness(law) * s
         assert dt == pytest.approx(2.0 / math.sqrt(k * inv_m), rel=1e-12)
 

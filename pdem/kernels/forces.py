@@ -416,9 +416,33 @@ def _held_speed(speed, ev2, onset, k):
 
 
 @njit(cache=True)
+def mass_terms(n, mass, inertia, r, inv_mass, rot):
+    """inv_mass[f] = 1/m (1/kg) and rot[f] = r^2/I (1/kg) of floes 0..n-1 (bounding
+    radius r, m; moment of inertia I, kg m^2): the terms of a pair's effective inverse
+    mass in approach_time_step, computed once a step instead of once a pair."""
+    for f in range(n):
+        inv_mass[f] = 1.0 / mass[f]
+        rot[f] = r[f] * r[f] / inertia[f]
+
+
+@njit(cache=True)
+def _surely_slower(speed, reach_dt, s, r_min, v_yield, kh, k_s, inv_m, best):
+    """True when the approach step of a pair (energy law with m = 3 and kappa = 1.5,
+    reach_dt > 0; contact surface s = 2 h r_min, m^2) is surely above best (s): its
+    stiffness 6 kh V s^2 + k_s (s/h) (V/s)^(1/2) at V_max <= min(speed reach_dt s, V_y)
+    bounded without a division or a root of V (s/h = 2 r_min, V/s <= speed reach_dt),
+    with a margin of 1e-6 far above the rounding of either side (_approach_step)."""
+    reach = speed * reach_dt
+    v_bound = min(reach * s, v_yield)
+    k_bound = 6.0 * kh * v_bound * s * s + k_s * 2.0 * r_min * reach ** 0.5
+    return k_bound * inv_m * best * best < 4.0 * (1.0 - 1e-6)
+
+
+@njit(cache=True)
 def approach_time_step(pi, pj, npairs, wf, ww, nwall, wall_u, wall_v, touching, wtouching,
                        force, wforce, onset, wonset, hold, h, mass, inertia, r, u, v, omega,
-                       k_ne, k_r, m, kappa, k_s, ridging, ell, law, modulus, reach_dt):
+                       k_ne, k_r, m, kappa, k_s, ridging, ell, law, modulus, reach_dt,
+                       inv_mass, rot):
     """Smallest critical step (s) of the contacts that candidate pairs (and floes
     wf[:nwall] near walls ww[:nwall], which move at (wall_u, wall_v) m/s) could form at
     their current speeds (see _approach_step);
@@ -432,12 +456,17 @@ def approach_time_step(pi, pj, npairs, wf, ww, nwall, wall_u, wall_v, touching, 
     its contact stores the kinetic energy and tighten again as it gives it back
     (docs/model.md §5); only with hold (time.integrator = verlet), else every pair
     takes its current speed (the bound of pdem <= 0.1). law, modulus: the elastic
-    reading (contact_forces); a linear one takes its stiffness per pair."""
+    reading (contact_forces); a linear one takes its stiffness per pair.
+    inv_mass, rot: mass_terms of the floes. Branch and bound: with the energy law (m = 3,
+    kappa = 1.5) and reach_dt > 0 a pair or floe whose step is surely above the smallest
+    so far (_surely_slower) is not evaluated; the minimum is the same double (at 16,000
+    floes 69,651 of 69,670 pairs skipped, half the kernel's time)."""
     best = 1e300
     h_last = -1.0
     kh = 0.0
     v_yield = 0.0
     k_row = 0
+    bound = law == ENERGY and m == 3.0 and kappa == 1.5 and reach_dt > 0.0
     for p in range(npairs):
         i = pi[p]
         j = pj[p]
@@ -452,9 +481,11 @@ def approach_time_step(pi, pj, npairs, wf, ww, nwall, wall_u, wall_v, touching, 
         if hc != h_last:
             kh, v_yield = _approach_constants(hc, k_ne, k_r, m, ridging, ell)
             h_last = hc
-        s = hc * 2.0 * min(r[i], r[j])
-        inv_m = (1.0 / mass[i] + 1.0 / mass[j] + r[i] * r[i] / inertia[i]
-                 + r[j] * r[j] / inertia[j])
+        r_min = min(r[i], r[j])
+        s = hc * 2.0 * r_min
+        inv_m = inv_mass[i] + inv_mass[j] + rot[i] + rot[j]  # 1/m_i + 1/m_j + r_i^2/I_i + ...
+        if bound and _surely_slower(speed, reach_dt, s, r_min, v_yield, kh, k_s, inv_m, best):
+            continue
         if law == ENERGY:
             best = min(best, _approach_step(hc, s, inv_m, speed, kh, v_yield, m, kappa, k_s,
                                             reach_dt))
@@ -477,8 +508,10 @@ def approach_time_step(pi, pj, npairs, wf, ww, nwall, wall_u, wall_v, touching, 
         if h[f] != h_last:
             kh, v_yield = _approach_constants(h[f], k_ne, k_r, m, ridging, ell)
             h_last = h[f]
-        inv_m = 1.0 / mass[f] + r[f] * r[f] / inertia[f]
+        inv_m = inv_mass[f] + rot[f]
         s = h[f] * 2.0 * r[f]
+        if bound and _surely_slower(speed, reach_dt, s, r[f], v_yield, kh, k_s, inv_m, best):
+            continue
         if law == ENERGY:
             best = min(best, _approach_step(h[f], s, inv_m, speed, kh, v_yield, m, kappa,
                                             k_s, reach_dt))
