@@ -120,6 +120,7 @@ def test_decompose_parts_is_decompose_of_the_whole_field(comm):
 @pytest.mark.parametrize("settings", [
     [],  # the ridging preset's field: constant thickness, no shrink
     ["ice.thickness_law=\"lognormal\"", "ice.thickness_std=0.3", "domain.shrink=0.02"],
+    ["domain.periodic=[\"x\"]", "domain.walls=[\"bottom\", \"top\"]"],  # a seam along x
 ])
 def test_a_run_built_in_parts_is_the_run_built_whole(comm, monkeypatch, settings):
     """pdem.experiments.run on this many ranks: a plain Voronoi field built in parts
