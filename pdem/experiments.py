@@ -54,7 +54,9 @@ def run(cfg: Config, *, output: Path | None = None, overwrite: bool = False,
     output.snapshot_interval) are written to that HDF5 file, and checkpoints beside
     it when output.checkpoint_interval or checkpoint_wall_interval is set. With a
     communicator of more than one rank the basin is decomposed
-    (pdem.parallel.setup.decompose). on_record(record) is called with every
+    (pdem.parallel.setup.decompose), and a plain Voronoi field is built rank by rank
+    (pdem.cases.builds_in_parts, parallel.field_parts; decompose_parts): the same
+    floes and the same bits. on_record(record) is called with every
     diagnostics record (e.g. to log progress). restart: a checkpoint path, or
     "latest" (the newest checkpoint of the run that wrote `output`): the run
     continues from it, appending to `output`, with the same bits as an
