@@ -250,7 +250,7 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
             bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed,
                             periods(cfg)) if b.enabled else None)
     # the whole field's floes (a part's field too), the removed ones too (thermo)
-    n_floes = ckpt.n_floes if ckpt is not None else part_of if part_of else floes.n
+    n_floes = ckpt.n_floes if ckpt is not None else (part_of or floes.n)
     exchange = None
     if comm is not None:
         from pdem.parallel.setup import check_launch

@@ -134,12 +134,6 @@ def _ghosts(cfg: Config, n: int, n_ranks: int) -> float:
     return min(n - n / n_ranks, n * ring / (lx * ly))
 
 
-def _in_parts(cfg: Config) -> bool:
-    from pdem.cases import builds_in_parts
-
-    return builds_in_parts(cfg)
-
-
 def _part_fraction(cfg: Config, n: int, n_ranks: int) -> float:
     """The share of the field's seeds one rank of n_ranks tessellates when it builds its
     part (pdem.geometry.voronoi_field's region): its x slab, PART_MARGIN mean widths on
@@ -170,7 +164,9 @@ def estimate(cfg: Config, n_ranks: int, ranks_on_node: int) -> dict:
     bonded = bool(cfg.bond.enabled or cfg.grains.enabled)
     local = n / n_ranks + _ghosts(cfg, n, n_ranks)
     run = RUN_PER_FLOE[bonded] * local
-    in_parts = n_ranks > 1 and _in_parts(cfg)
+    from pdem.cases import builds_in_parts
+
+    in_parts = n_ranks > 1 and builds_in_parts(cfg)
     if in_parts:  # each rank tessellates its slab and margins
         whole = PART_PER_FLOE * n
         peak = MARGIN * (OVERHEAD + whole + max(SETUP_PER_FLOE[False] * n
