@@ -94,6 +94,10 @@ class Contact:
                                  "bounding radius: candidate pairs are reused until a floe "
                                  "moves half of it (0: a fresh cell list every step); any "
                                  "value gives the same results")
+    motion_bound: bool = _f(True, "-", "skip the narrow phase of a listed pair while a bound "
+                            "on how far its floes moved since it was found apart says it "
+                            "still is (speed only: the same results either way; off with "
+                            "ridged_ice = thickness and periodic domains; docs/contact.md)")
     energy_length: float | None = _pos(None, "m", "length l in omega = k_ne l^(4-3m) V^m; "
                                        "unset or 0 = contact thickness h", zero_is_none=True)
     elastic: str = _f("linear", "-", "the elastic force of both branches: linear (eq 15's "

@@ -14,6 +14,7 @@ from pdem.kernels.broadphase import (
     cell_list_pairs,
     grid_extent,
     list_still_valid,
+    moved_since,
     same_filters,
     touching_pairs,
 )
@@ -133,6 +134,14 @@ class VerletList:
         self.key_a0 = np.empty(0, dtype=np.int64)
         self.key_b0 = np.empty(0, dtype=np.int64)
         self.nkey0 = 0
+        # track_motion: contact_pairs with theta also gives a motion bound for the narrow
+        # phase (motion): the list, each entry's slack and how far each floe moved
+        # since the build (pdem.kernels.contact.pair_geometry)
+        self.track_motion = False
+        self.theta0 = np.empty(0)
+        self.slack = np.empty(0, dtype=np.float32)
+        self.moved = np.empty(0, dtype=np.float32)
+        self.motion = None
 
     def _valid(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
                n: int) -> bool:
@@ -142,7 +151,7 @@ class VerletList:
                                                 0.5 * self.skin * (1 - 1e-9))
 
     def _build(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
-               n: int) -> None:
+               n: int, theta: np.ndarray | None = None) -> None:
         if self.x0.shape[0] < n:
             cap = n + n // 8
             self.gid0 = np.empty(cap, dtype=np.int64)
@@ -151,6 +160,11 @@ class VerletList:
         self.gid0[:n] = gid[:n]
         self.x0[:n] = x[:n]
         self.y0[:n] = y[:n]
+        if theta is not None:
+            if self.theta0.shape[0] < n:
+                self.theta0 = np.empty(self.x0.shape[0])
+                self.moved = np.empty(self.x0.shape[0], dtype=np.float32)
+            self.theta0[:n] = theta[:n]
         np.add(r[:n], 0.5 * self.skin, out=self.r_skin[:n])
         if self.watch_radius:
             self.r0 = r[:n].copy()
@@ -162,6 +176,8 @@ class VerletList:
         if self.out_i.shape[0] < m:
             cap = m + m // 8
             self.out_i, self.out_j = (np.empty(cap, dtype=np.int32) for _ in range(2))
+        if theta is not None and self.slack.shape[0] < m:
+            self.slack = np.empty(m + m // 8, dtype=np.float32)
         self.n, self.m = n, m
         self.builds += 1
         self.filtered = False
@@ -180,8 +196,8 @@ class VerletList:
         return self.out_i[:k], self.out_j[:k]
 
     def contact_pairs(self, x: np.ndarray, y: np.ndarray, r: np.ndarray, gid: np.ndarray,
-                      owned: np.ndarray, bonded: tuple[np.ndarray, np.ndarray, int] | None
-                      ) -> tuple[np.ndarray, np.ndarray] | None:
+                      owned: np.ndarray, bonded: tuple[np.ndarray, np.ndarray, int] | None,
+                      theta: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """The pairs of :meth:`pairs` oriented (gid[i] < gid[j]), sorted by (gid[i],
         gid[j]), with an owned floe (owned[i] != 0 or owned[j] != 0) and not in the
         sorted bond keys bonded = (key_a, key_b, count): what the contact step makes of
@@ -191,7 +207,14 @@ class VerletList:
         filtered with (a bond failed or formed, a floe migrated); each step only
         keeps the listed pairs that touch, with the test of :meth:`pairs` (symmetric
         in i and j, so orienting first selects the same pairs). None without a skin
-        (then the caller filters a fresh CellList's pairs itself)."""
+        (then the caller filters a fresh CellList's pairs itself).
+
+        theta (rad; with track_motion): the headings, for the narrow phase's motion
+        bound: self.motion is then (the list's i, j, of which the pairs returned are
+        a subsequence, slack per entry, moved per floe), pair_geometry's listed_i,
+        listed_j, slack, moved (float32; slack -1 after each build: no pair is skipped
+        until found apart), else None. The floes' shapes must
+        not change while a list lives (ridging and growth rebuild it: cells.n = -1)."""
         n = len(x)
         if self.skin_fraction == 0.0 or n < 2:
             return None
@@ -199,11 +222,18 @@ class VerletList:
         if not (self.filtered and self._valid(x, y, r, gid, n)
                 and same_filters(owned, self.owned0, n, keys[0], keys[1], keys[2],
                                  self.key_a0, self.key_b0, self.nkey0)):
-            self._build(x, y, r, gid, n)
+            self._build(x, y, r, gid, n, theta if self.track_motion else None)
             self.m = filter_pairs(self.list_i, self.list_j, self.m, gid, owned, *keys)
             self._keep_filters(owned, n, keys)
             self.filtered = True
+            if self.track_motion and theta is not None:
+                self.slack[: self.m] = -1.0
         k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
+        self.motion = None
+        if self.track_motion and theta is not None:
+            moved_since(x, y, theta, r, self.x0, self.y0, self.theta0, n, self.moved)
+            self.motion = (self.list_i[: self.m], self.list_j[: self.m], self.slack,
+                           self.moved[:n])
         return self.out_i[:k], self.out_j[:k]
 
     def _keep_filters(self, owned: np.ndarray, n: int, keys) -> None:

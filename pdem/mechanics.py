@@ -46,6 +46,11 @@ from pdem.stiffness import resolve as resolve_stiffness
 from pdem.walls import Walls
 from pdem.workspace import Workspace
 
+#: The narrow phase's per-candidate edge codes (pdem.kernels.sat: < the two floes'
+#: vertex counts together) and overlap vertex counts, in 16 bits (memory, issue 18):
+#: a floe may then have at most MAX_VERTICES vertices.
+CODE_DTYPE = np.int16
+MAX_VERTICES = 16383
 
 @dataclass
 class ContactStats:
@@ -85,12 +90,18 @@ class ContactMechanics:
         # domain.periodic: pairs across the seam in their canonical frames (pdem.periodic)
         lengths = periods(config)
         self.periodic = PeriodicPairs(lengths) if any(lengths) else None
+        # the narrow phase's motion bound on the Verlet list (pdem.kernels.contact), where
+        # shapes change only with a rebuild: not with ridged ice moved into ghosts'
+        # thickness on another rank, nor across periodic seams (their own pairs)
+        self.cells.track_motion = (c.motion_bound and not self.cells.watch_radius
+                                   and self.periodic is None)
         self.shx = self.shy = None  # B's shift of each contact row (periodic only)
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
         # separating edges of the last step's apart pairs (gid_a, gid_b, code, n)
-        self._sep = (np.zeros(1, dtype=np.int64),) * 2 + (np.zeros(1, dtype=np.int32), 0)
+        self._sep = ((np.zeros(1, dtype=np.int32),) * 2 + (np.zeros(1, dtype=CODE_DTYPE), 0))
+        self._offsets_checked = None  # the offsets whose vertex counts were checked
         self.n = 0  # floe–floe contacts of the last step
         self._nwc = 0  # floe–wall candidates of the last step
         self.nw = 0
@@ -128,18 +139,22 @@ class ContactMechanics:
         verts = self.buf.get("verts", f.offsets[-1], cols=2)
         csr_to_world(f.offsets, f.body_verts, f.x, f.y, f.theta, verts)
         shx = shy = None
+        motion = (None,) * 4  # the Verlet list's motion bound, when it gives one
         if self.periodic is not None:  # oriented, sorted, owned, not bonded
             pi, pj, shx, shy, npair = self.periodic.pairs(f, owned, self.cells, bonded)
         else:  # oriented, sorted, owned, not bonded: filtered on the Verlet list
-            kept = self.cells.contact_pairs(f.x, f.y, f.radius, f.gid, owned, bonded)
+            kept = self.cells.contact_pairs(f.x, f.y, f.radius, f.gid, owned, bonded,
+                                            f.theta)
             if kept is not None:
                 pi, pj = kept
                 npair = len(pi)
+                motion = self.cells.motion or motion
             else:  # no skin: a fresh CellList's pairs, filtered here
                 pi, pj = self.cells.pairs(f.x, f.y, f.radius, f.gid)
                 npair = filter_pairs(pi, pj, len(pi), f.gid, owned,
                                      *(NO_BONDS if bonded is None else bonded))
-        cnt = self.buf.get("cnt", npair, dtype=np.int32)  # overlap vertex counts
+        self._check_vertex_counts(f)
+        cnt = self.buf.get("cnt", npair, dtype=CODE_DTYPE)  # overlap vertex counts
         known = self.buf.get("known", npair, dtype=np.int8)
         sep_in, sep_out = self._separated(f.gid, pi, pj, npair, known)
         # the contacts' geometry rows only (compact): room for last step's count and an
@@ -148,10 +163,13 @@ class ContactMechanics:
         while True:
             nc = pair_geometry(f.offsets, verts, f.x, f.y, f.u, f.v, f.omega, f.h, pi, pj,
                                npair, True, geom, cnt, known, shx, shy, sep_in, sep_out,
-                               f.radius, True)
+                               f.radius, True, *motion)
             if nc <= geom.shape[0]:
                 break
             geom = self.buf.get("geom", nc, cols=NCOL)
+            # again with what this call found apart (the motion bound now skips pairs it
+            # found apart, which then keep their sep_in)
+            sep_in[:npair] = sep_out[:npair]
         self._keep_separated(f.gid, pi, pj, npair, sep_out)
         ia = self.buf.get("pia", nc, dtype=np.int64)
         ib = self.buf.get("pib", nc, dtype=np.int64)
@@ -229,15 +247,29 @@ class ContactMechanics:
             stats.dt_critical = min(stats.dt_critical, dt_land)
         return stats
 
+    def _check_vertex_counts(self, f: FloeSet) -> None:
+        """Raise when a floe has more than MAX_VERTICES vertices (the 16-bit edge codes
+        and overlap counts of the narrow phase); checked once for each offsets array."""
+        if f.offsets is self._offsets_checked:
+            return
+        counts = np.diff(f.offsets)
+        if len(counts) and counts.max() > MAX_VERTICES:
+            k = int(np.argmax(counts))
+            raise ValueError(f"floe gid {int(f.gid[k])} has {int(counts[k])} vertices: the "
+                             f"contact kernels keep edge codes and overlap vertex counts in "
+                             f"16 bits, so a floe may have at most {MAX_VERTICES} (simplify "
+                             f"its polygon)")
+        self._offsets_checked = f.offsets
+
     def _separated(self, gid, pi, pj, npair, known):
         """(sep_in, sep_out) of pair_geometry: the last step's separating edge of each
         candidate pair (-1: none known), and the array for this step's; known[p] = 1
         for the pairs in contact at the last step (pdem.kernels.pairtable.mark_pairs)."""
-        sep_in = self.buf.get("sep_in", npair, dtype=np.int32)  # edge codes < 2 x vertices
+        sep_in = self.buf.get("sep_in", npair, dtype=CODE_DTYPE)  # edge codes
         a, b, code, n = self._sep
         t = self.pairs
         mark_pairs(gid, pi, pj, npair, t.key_a, t.key_b, t.n, known, a, b, code, n, sep_in)
-        return sep_in, self.buf.get("sep_out", npair, dtype=np.int32)
+        return sep_in, self.buf.get("sep_out", npair, dtype=CODE_DTYPE)
 
     def _keep_separated(self, gid, pi, pj, npair, sep_out):
         """Keep this step's separating edges, keyed by global ids, for the next step
@@ -245,8 +277,9 @@ class ContactMechanics:
         # one table suffices: the last step's was read into sep_in before the geometry
         tag = "sep"
         nsep = count_separated(sep_out, npair)  # the table holds only those pairs
-        a, b = (self.buf.get(tag + k, nsep, dtype=np.int64) for k in "ab")
-        code = self.buf.get(tag + "c", nsep, dtype=np.int32)
+        # gids < 2^31 (pdem.kernels.pairtable.KEY_BITS, checked by mark_pairs)
+        a, b = (self.buf.get(tag + k, nsep, dtype=np.int32) for k in "ab")
+        code = self.buf.get(tag + "c", nsep, dtype=CODE_DTYPE)
         self._sep = (a, b, code, collect_separated(gid, pi, pj, npair, sep_out, a, b, code))
 
     def _wall_table(self, table, wf, ww, nwc, cnt, geom, gid):

@@ -142,6 +142,18 @@ def touching_pairs(li, lj, m, x, y, r, out_i, out_j):
 
 
 @njit(cache=True)
+def moved_since(x, y, theta, r, x0, y0, theta0, n, moved):
+    """moved[i] = |(x, y) − (x0, y0)| + r |θ − θ0| (m) for i < n: how far any point of
+    rigid floe i (within its bounding radius r of the centroid) can be from where it
+    was when the centroid was at (x0, y0) and the heading θ0 (a turn by Δθ moves a
+    point at distance ρ by 2ρ |sin(Δθ/2)| <= ρ |Δθ|)."""
+    for i in range(n):
+        dx = x[i] - x0[i]
+        dy = y[i] - y0[i]
+        moved[i] = (dx * dx + dy * dy) ** 0.5 + r[i] * abs(theta[i] - theta0[i])
+
+
+@njit(cache=True)
 def same_filters(owned, owned0, n, key_a, key_b, nkey, key_a0, key_b0, nkey0):
     """True when owned[:n] equals owned0[:n] and the keys key_a, key_b[:nkey] equal
     key_a0, key_b0[:nkey0]: the filters a candidate list was made with still hold."""

@@ -11,7 +11,7 @@ from numba import njit
 
 from pdem.kernels.clip import clip_by_line, clip_convex, overlap_properties
 from pdem.kernels.gjk import gjk_overlap
-from pdem.kernels.sat import edge_still_separates, separating_edge
+from pdem.kernels.sat import code_clearance, separating_edge
 
 #: Number of float64 columns in a contact-geometry row (see ``pair_geometry``).
 NCOL = 8
@@ -71,20 +71,35 @@ def _apart_along_centres(ax, ay, na, bx, by, nb, dx, dy):
     margin (max over A of v·d + 1e-9 |d|² < min over B of v·d): a sufficient test
     of no overlap (a separating axis) that costs one pass over the vertices, so
     GJK runs only for the pairs it cannot settle. Neither answer changes a contact."""
+    return _centre_clearance(ax, ay, na, bx, by, nb, dx, dy) >= 0.0
+
+
+@njit(cache=True)
+def _centre_clearance(ax, ay, na, bx, by, nb, dx, dy):
+    """The gap (m) between A's and B's shadows on the line of centres d = (dx, dy)
+    when _apart_along_centres holds (a lower bound of their distance), else -1."""
     amax = -1e300
     for k in range(na):
         amax = max(amax, ax[k] * dx + ay[k] * dy)
     bmin = 1e300
     for k in range(nb):
         bmin = min(bmin, bx[k] * dx + by[k] * dy)
-    return amax + 1e-9 * (dx * dx + dy * dy) < bmin
+    dd = dx * dx + dy * dy
+    return (bmin - amax) / np.sqrt(dd) if amax + 1e-9 * dd < bmin else -1.0
+
+
+#: A pair is skipped by its motion bound (pair_geometry's slack) only while the gap
+#: left exceeds this fraction of the two floes' bounding radii: far above the
+#: rounding of the tests (1e-9 of a radius) and of the world vertices, far below the
+#: gaps the Verlet skin holds (a few per cent of a radius).
+MOTION_MARGIN = 1e-4
 
 
 @njit(cache=True)
 def pair_geometry(
     offsets, verts, x, y, u, v, omega, h, pair_i, pair_j, npairs, use_gjk, out, overlap_count,
     known=None, seam_x=None, seam_y=None, sep_in=None, sep_out=None, radius=None,
-    compact=False,
+    compact=False, listed_i=None, listed_j=None, slack=None, moved=None,
 ):
     """Contact geometry of each candidate pair (i = A, j = B); returns the number in contact.
 
@@ -108,6 +123,17 @@ def pair_geometry(
     with overlap_count > 0), as many as fit; the count returned may exceed out's rows,
     and then the caller calls again with room for them (the same rows: nothing here
     depends on an earlier call).
+    listed_i, listed_j, slack, moved (None: off; with sep_in, sep_out, no seam): a
+    motion bound over a Verlet list (pdem.contact.VerletList): the pairs are a
+    subsequence of the listed pairs (listed_i[q], listed_j[q]), whose entry q is found
+    by walking the list along; moved[f] (float32, m): how far any point of floe f can
+    have moved since the list's build (centroid displacement + radius × turn);
+    slack[q] (float32, m): the pair's
+    gap when last found apart (a separating edge's clearance, or the shadows' gap on
+    the line of centres), less both floes' moved then, or -1. While slack − moved[i]
+    − moved[j] exceeds MOTION_MARGIN (r_i + r_j), the pair is still apart and is
+    skipped with no vertex read (sep_out[p] = sep_in[p]); its row is the zero row
+    the tests would give, so the rows do not depend on slack either.
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -120,6 +146,7 @@ def pair_geometry(
     last_i = -1  # A's vertices are loaded once for its run of pairs (pairs sorted by A)
     na = 0
     room = out.shape[0]
+    q = 0  # the pair's entry in the list (motion bound)
     for p in range(npairs):
         if not compact:
             for c in range(NCOL):
@@ -127,6 +154,13 @@ def pair_geometry(
         overlap_count[p] = 0
         i = pair_i[p]
         j = pair_j[p]
+        if slack is not None:
+            while listed_i[q] != i or listed_j[q] != j:
+                q += 1
+            if slack[q] - moved[i] - moved[j] > MOTION_MARGIN * (radius[i] + radius[j]):
+                sep_out[p] = sep_in[p]
+                continue
+            slack[q] = -1.0  # unless found apart below
         ox = x[i]
         oy = y[i]
         # B's vertices about A's centroid; across a periodic seam about A's centroid
@@ -144,15 +178,26 @@ def pair_geometry(
         if sep_out is not None:
             sep_out[p] = -1
             code = sep_in[p]
-            if code >= 0 and edge_still_separates(ax, ay, na, bx, by, nb, code, radius[i]):
-                sep_out[p] = code
+            if code >= 0:
+                gap = code_clearance(ax, ay, na, bx, by, nb, code, radius[i])
+                if gap >= 0.0:
+                    sep_out[p] = code
+                    if slack is not None:
+                        slack[q] = gap - moved[i] - moved[j]
+                    continue
+        if use_gjk and not skip:
+            gap = _centre_clearance(ax, ay, na, bx, by, nb, x[j] - oxb, y[j] - oyb)
+            if gap >= 0.0:
+                if slack is not None:
+                    slack[q] = gap - moved[i] - moved[j]
                 continue
-        if use_gjk and not skip and _apart_along_centres(ax, ay, na, bx, by, nb,
-                                                         x[j] - oxb, y[j] - oyb):
-            continue
         if use_gjk and not skip and not gjk_overlap(ax, ay, na, bx, by, nb):
             if sep_out is not None:
-                sep_out[p] = separating_edge(ax, ay, na, bx, by, nb, radius[i])
+                code = separating_edge(ax, ay, na, bx, by, nb, radius[i])
+                sep_out[p] = code
+                if slack is not None and code >= 0:
+                    slack[q] = code_clearance(ax, ay, na, bx, by, nb, code,
+                                                     radius[i]) - moved[i] - moved[j]
             continue
         m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
         if m == 0:

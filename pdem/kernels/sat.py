@@ -17,17 +17,36 @@ def beyond_edge(ax, ay, na, bx, by, nb, k, scale):
     """True when every vertex of polygon A lies beyond the line of edge k of the CCW
     polygon B by more than 1e-9 (|edge| + scale) (m): a separating axis, so A and B do
     not overlap. Both polygons relative to one origin (m)."""
+    return edge_clearance(ax, ay, na, bx, by, nb, k, scale) >= 0.0
+
+
+@njit(cache=True)
+def edge_clearance(ax, ay, na, bx, by, nb, k, scale):
+    """How far (m) polygon A lies beyond the line of edge k of the CCW polygon B (the
+    smallest distance out of A's vertices) when beyond_edge holds, else -1: the
+    same test, with the margin it left, for a motion bound (pdem.kernels.contact)."""
     k1 = k + 1 if k + 1 < nb else 0
     ex = bx[k1] - bx[k]
     ey = by[k1] - by[k]
     dmin = 1e300
     for i in range(na):
-        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex  # |e| times the distance out
+        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex
         if d <= 0.0:
-            return False
+            return -1.0
         dmin = min(dmin, d)
     e = np.sqrt(ex * ex + ey * ey)
-    return dmin > 1e-9 * e * (e + scale)
+    return dmin / e if dmin > 1e-9 * e * (e + scale) else -1.0
+
+
+@njit(cache=True)
+def code_clearance(ax, ay, na, bx, by, nb, code, scale):
+    """edge_clearance of the edge `code` (of separating_edge): its clearance (m) when
+    it separates A and B now, else -1 (also for a code that names no edge of theirs)."""
+    if code < 0 or code >= na + nb:
+        return -1.0
+    if code < nb:
+        return edge_clearance(ax, ay, na, bx, by, nb, code, scale)
+    return edge_clearance(bx, by, nb, ax, ay, na, code - nb, scale)
 
 
 @njit(cache=True)
@@ -48,8 +67,4 @@ def separating_edge(ax, ay, na, bx, by, nb, scale):
 def edge_still_separates(ax, ay, na, bx, by, nb, code, scale):
     """True when edge `code` (of separating_edge) separates A and B now; False for a
     code that names no edge of theirs (a polygon re-cut since, say)."""
-    if code < 0 or code >= na + nb:
-        return False
-    if code < nb:
-        return beyond_edge(ax, ay, na, bx, by, nb, code, scale)
-    return beyond_edge(bx, by, nb, ax, ay, na, code - nb, scale)
+    return code_clearance(ax, ay, na, bx, by, nb, code, scale) >= 0.0
