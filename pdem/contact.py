@@ -18,7 +18,19 @@ from pdem.kernels.broadphase import (
     same_filters,
     touching_pairs,
 )
-from pdem.kernels.contact import AREA, CPX, CPY, DVDT, GN, NCOL, SX, SY, VOL, pair_geometry
+from pdem.kernels.contact import (
+    AREA,
+    CPX,
+    CPY,
+    DVDT,
+    GN,
+    MOTION_MARGIN,
+    NCOL,
+    SX,
+    SY,
+    VOL,
+    pair_geometry,
+)
 from pdem.kernels.contact import clip_pair as _clip_pair
 from pdem.kernels.pairtable import keep_owned_pairs, orient_pairs
 
@@ -231,7 +243,8 @@ class VerletList:
         k = touching_pairs(self.list_i, self.list_j, self.m, x, y, r, self.out_i, self.out_j)
         self.motion = None
         if self.track_motion and theta is not None:
-            moved_since(x, y, theta, r, self.x0, self.y0, self.theta0, n, self.moved)
+            moved_since(x, y, theta, r, self.x0, self.y0, self.theta0, n, MOTION_MARGIN,
+                        self.moved)
             self.motion = (self.list_i[: self.m], self.list_j[: self.m], self.slack,
                            self.moved[:n])
         return self.out_i[:k], self.out_j[:k]

@@ -48,7 +48,7 @@ def _run(seed, steps, broken=False, closing=8e-4, spin=3e-3):
     (touching bounding circles, a subsequence of a fixed list) go through pair_geometry
     with and without the motion bound. Returns (rows equal at every step, the share of
     apart candidates skipped, pairs that came into contact after being apart). broken: the bound
-    forgets the rotation (moved = centroid displacement only). closing (1/step): the
+    forgets the rotation (moved = centroid displacement and margin only). closing (1/step): the
     pack's rate of contraction; spin (rad/step): the spread of the floes' turning."""
     rng = np.random.default_rng(seed)
     offsets, body, x, y, th, radius = _field(rng)
@@ -77,14 +77,13 @@ def _run(seed, steps, broken=False, closing=8e-4, spin=3e-3):
         y += v
         th += w
         csr_to_world(offsets, body, x, y, th, verts)
-        moved_since(x, y, th, radius, x0, y0, th0, n, moved)
+        moved_since(x, y, th, radius, x0, y0, th0, n, MOTION_MARGIN, moved)
         if broken:
-            moved[:] = np.hypot(x - x0, y - y0)
+            moved[:] = np.hypot(x - x0, y - y0) + MOTION_MARGIN * radius
         k = touching_pairs(li, lj, m, x, y, radius, ci, cj)
         entry = np.flatnonzero(np.hypot(x[li] - x[lj], y[li] - y[lj]) <= radius[li] + radius[lj])
         sep_in = code_in[entry].copy()
-        will_skip = (slack[entry] - moved[li[entry]] - moved[lj[entry]]
-                     > MOTION_MARGIN * (radius[li[entry]] + radius[lj[entry]]))
+        will_skip = slack[entry] > moved[li[entry]] + moved[lj[entry]]
         out = []
         for bound in (False, True):
             geom = np.zeros((k, NCOL))
@@ -120,9 +119,9 @@ def test_a_bound_that_forgets_the_turn_misses_contacts():
 
 
 def test_moved_since_bounds_every_vertex_of_a_rigid_floe():
-    """moved_since >= the largest displacement of any vertex under a rigid motion
-    (shapely's Hausdorff distance of the moved polygon is at most it too), with
-    equality for a translation."""
+    """moved_since (with no margin) >= the largest displacement of any vertex under a
+    rigid motion (shapely's Hausdorff distance of the moved polygon is at most it
+    too), with equality for a translation; the margin adds margin × radius."""
     rng = np.random.default_rng(7)
     offsets, body, x, y, th, radius = _field(rng, side=4)
     n = len(x)
@@ -136,7 +135,7 @@ def test_moved_since_bounds_every_vertex_of_a_rigid_floe():
         th1 = th0 + turn * rng.uniform(-1, 1, n)
         csr_to_world(offsets, body, x1, y1, th1, w1)
         moved = np.empty(n)
-        moved_since(x1, y1, th1, radius, x0, y0, th0, n, moved)
+        moved_since(x1, y1, th1, radius, x0, y0, th0, n, 0.0, moved)
         for f in range(n):
             s, e = offsets[f], offsets[f + 1]
             far = np.max(np.hypot(*(w1[s:e] - w0[s:e]).T))
@@ -145,6 +144,9 @@ def test_moved_since_bounds_every_vertex_of_a_rigid_floe():
             assert hd <= moved[f] * (1 + 1e-12)
             if turn == 0.0:
                 assert moved[f] == pytest.approx(far, rel=1e-9)
+        with_margin = np.empty(n)
+        moved_since(x1, y1, th1, radius, x0, y0, th0, n, MOTION_MARGIN, with_margin)
+        np.testing.assert_allclose(with_margin - moved, MOTION_MARGIN * radius, rtol=1e-6)
 
 
 def test_the_simulation_gives_the_same_bits_with_and_without_the_bound():

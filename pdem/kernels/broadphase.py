@@ -142,15 +142,16 @@ def touching_pairs(li, lj, m, x, y, r, out_i, out_j):
 
 
 @njit(cache=True)
-def moved_since(x, y, theta, r, x0, y0, theta0, n, moved):
-    """moved[i] = |(x, y) − (x0, y0)| + r |θ − θ0| (m) for i < n: how far any point of
-    rigid floe i (within its bounding radius r of the centroid) can be from where it
-    was when the centroid was at (x0, y0) and the heading θ0 (a turn by Δθ moves a
-    point at distance ρ by 2ρ |sin(Δθ/2)| <= ρ |Δθ|)."""
+def moved_since(x, y, theta, r, x0, y0, theta0, n, margin, moved):
+    """moved[i] = |(x, y) − (x0, y0)| + r |θ − θ0| + margin r (m) for i < n: how far any
+    point of rigid floe i (within its bounding radius r of the centroid) can be from
+    where it was when the centroid was at (x0, y0) and the heading θ0 (a turn by Δθ
+    moves a point at distance ρ by 2ρ |sin(Δθ/2)| <= ρ |Δθ|), plus a margin (a
+    fraction of r) for the tests that use it (pdem.kernels.contact.MOTION_MARGIN)."""
     for i in range(n):
         dx = x[i] - x0[i]
         dy = y[i] - y0[i]
-        moved[i] = (dx * dx + dy * dy) ** 0.5 + r[i] * abs(theta[i] - theta0[i])
+        moved[i] = (dx * dx + dy * dy) ** 0.5 + r[i] * (abs(theta[i] - theta0[i]) + margin)
 
 
 @njit(cache=True)

@@ -89,9 +89,10 @@ def _centre_clearance(ax, ay, na, bx, by, nb, dx, dy):
 
 
 #: A pair is skipped by its motion bound (pair_geometry's slack) only while the gap
-#: left exceeds this fraction of the two floes' bounding radii: far above the
-#: rounding of the tests (1e-9 of a radius) and of the world vertices, far below the
-#: gaps the Verlet skin holds (a few per cent of a radius).
+#: left exceeds this fraction of the two floes' bounding radii, twice (the margin is
+#: part of each floe's moved, when the gap was found and now): far above the rounding
+#: of the tests (1e-9 of a radius), of the world vertices and of float32, far below
+#: the gaps the Verlet skin holds (a few per cent of a radius).
 MOTION_MARGIN = 1e-4
 
 
@@ -127,11 +128,12 @@ def pair_geometry(
     motion bound over a Verlet list (pdem.contact.VerletList): the pairs are a
     subsequence of the listed pairs (listed_i[q], listed_j[q]), whose entry q is found
     by walking the list along; moved[f] (float32, m): how far any point of floe f can
-    have moved since the list's build (centroid displacement + radius × turn);
+    have moved since the list's build (centroid displacement + radius × turn), plus
+    MOTION_MARGIN × its radius (pdem.kernels.broadphase.moved_since);
     slack[q] (float32, m): the pair's
     gap when last found apart (a separating edge's clearance, or the shadows' gap on
-    the line of centres), less both floes' moved then, or -1. While slack − moved[i]
-    − moved[j] exceeds MOTION_MARGIN (r_i + r_j), the pair is still apart and is
+    the line of centres), less both floes' moved then, or -1. While slack exceeds
+    moved[i] + moved[j], the pair is still apart (by 2 MOTION_MARGIN (r_i + r_j)) and is
     skipped with no vertex read (sep_out[p] = sep_in[p]); its row is the zero row
     the tests would give, so the rows do not depend on slack either.
     """
@@ -157,7 +159,7 @@ def pair_geometry(
         if slack is not None:
             while listed_i[q] != i or listed_j[q] != j:
                 q += 1
-            if slack[q] - moved[i] - moved[j] > MOTION_MARGIN * (radius[i] + radius[j]):
+            if slack[q] > moved[i] + moved[j]:
                 sep_out[p] = sep_in[p]
                 continue
             slack[q] = -1.0  # unless found apart below
