@@ -225,8 +225,8 @@ class VerletList:
         bound: self.motion is then (the list's i, j, of which the pairs returned are
         a subsequence, slack per entry, moved per floe), pair_geometry's listed_i,
         listed_j, slack, moved (float32; slack -1 after each build: no pair is skipped
-        until found apart), else None. The floes' shapes must
-        not change while a list lives (ridging and growth rebuild it: cells.n = -1)."""
+        until found apart), else None. The floes' shapes must not change while a list
+        lives (ridging and growth rebuild it: cells.n = -1)."""
         n = len(x)
         if self.skin_fraction == 0.0 or n < 2:
             return None

@@ -52,6 +52,7 @@ from pdem.workspace import Workspace
 CODE_DTYPE = np.int16
 MAX_VERTICES = 16383
 
+
 @dataclass
 class ContactStats:
     """Counts of one step's contacts on this rank (a pair counted where its floe A is
@@ -99,7 +100,7 @@ class ContactMechanics:
         self.pairs = ContactTable()
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
-        # separating edges of the last step's apart pairs (gid_a, gid_b, code, n)
+        # separating edges of the last step's apart pairs (gid_a, gid_b as int32, code, n)
         self._sep = ((np.zeros(1, dtype=np.int32),) * 2 + (np.zeros(1, dtype=CODE_DTYPE), 0))
         self._offsets_checked = None  # the offsets whose vertex counts were checked
         self.n = 0  # floe–floe contacts of the last step

@@ -203,3 +203,28 @@ def test_a_floe_beyond_the_16_bit_edge_codes_is_refused_by_name():
     big = SimpleNamespace(offsets=np.array([0, 4, 5 + MAX_VERTICES]), gid=np.array([5, 9]))
     with pytest.raises(ValueError, match=f"floe gid 9 has {MAX_VERTICES + 1} vertices"):
         mech._check_vertex_counts(big)
+
+
+def test_pairs_outside_the_list_are_an_error():
+    """The kernel walks the list along the pairs: a pair that is not in it (or out of
+    its order) raises rather than read past the list."""
+    rng = np.random.default_rng(5)
+    offsets, body, x, y, th, radius = _field(rng, side=2)
+    n = len(x)
+    verts = np.empty((len(body), 2))
+    csr_to_world(offsets, body, x, y, th, verts)
+    z, h = np.zeros(n), np.ones(n)
+    li, lj = np.array([0, 1], np.int32), np.array([1, 3], np.int32)
+    slack = np.full(2, -1.0, np.float32)
+    moved = np.zeros(n, np.float32)
+    for pi, pj in (([0, 1], [1, 3]), ([1, 0], [3, 1]), ([0], [2])):
+        pi, pj = np.array(pi, np.int32), np.array(pj, np.int32)
+        k = len(pi)
+        args = (offsets, verts, x, y, z, z, z, h, pi, pj, k, True, np.zeros((k, NCOL)),
+                np.zeros(k, np.int16), None, None, None, np.full(k, -1, np.int16),
+                np.zeros(k, np.int16), radius, False, li, lj, slack, moved)
+        if pi[0] == 0 and pj[0] == 1:
+            pair_geometry(*args)  # the list itself
+        else:
+            with pytest.raises(ValueError, match="not a subsequence"):
+                pair_geometry(*args)

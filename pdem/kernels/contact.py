@@ -129,13 +129,13 @@ def pair_geometry(
     subsequence of the listed pairs (listed_i[q], listed_j[q]), whose entry q is found
     by walking the list along; moved[f] (float32, m): how far any point of floe f can
     have moved since the list's build (centroid displacement + radius × turn), plus
-    MOTION_MARGIN × its radius (pdem.kernels.broadphase.moved_since);
-    slack[q] (float32, m): the pair's
-    gap when last found apart (a separating edge's clearance, or the shadows' gap on
-    the line of centres), less both floes' moved then, or -1. While slack exceeds
-    moved[i] + moved[j], the pair is still apart (by 2 MOTION_MARGIN (r_i + r_j)) and is
-    skipped with no vertex read (sep_out[p] = sep_in[p]); its row is the zero row
-    the tests would give, so the rows do not depend on slack either.
+    MOTION_MARGIN × its radius (pdem.kernels.broadphase.moved_since); slack[q]
+    (float32, m): the pair's gap when last found apart (a separating edge's clearance,
+    or the shadows' gap on the line of centres), less both floes' moved then, or -1.
+    While slack exceeds moved[i] + moved[j], the pair is still apart (by 2
+    MOTION_MARGIN (r_i + r_j)) and is skipped with no vertex read (sep_out[p] =
+    sep_in[p]); its row is the zero row the tests would give, so the rows do not
+    depend on slack either. Pairs that are not a subsequence of the list raise.
     """
     nmax = max_vertex_count(offsets)
     nbuf = 2 * nmax + 1
@@ -157,8 +157,10 @@ def pair_geometry(
         i = pair_i[p]
         j = pair_j[p]
         if slack is not None:
-            while listed_i[q] != i or listed_j[q] != j:
+            while q < listed_i.shape[0] and (listed_i[q] != i or listed_j[q] != j):
                 q += 1
+            if q == listed_i.shape[0]:
+                raise ValueError("pair_geometry: the pairs are not a subsequence of the list")
             if slack[q] > moved[i] + moved[j]:
                 sep_out[p] = sep_in[p]
                 continue
@@ -198,8 +200,8 @@ def pair_geometry(
                 code = separating_edge(ax, ay, na, bx, by, nb, radius[i])
                 sep_out[p] = code
                 if slack is not None and code >= 0:
-                    slack[q] = code_clearance(ax, ay, na, bx, by, nb, code,
-                                                     radius[i]) - moved[i] - moved[j]
+                    gap = code_clearance(ax, ay, na, bx, by, nb, code, radius[i])
+                    slack[q] = gap - moved[i] - moved[j]
             continue
         m = clip_convex(ax, ay, na, bx, by, nb, px, py, pt, qx, qy, qt)
         if m == 0:

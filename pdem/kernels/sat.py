@@ -30,7 +30,7 @@ def edge_clearance(ax, ay, na, bx, by, nb, k, scale):
     ey = by[k1] - by[k]
     dmin = 1e300
     for i in range(na):
-        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex
+        d = (ax[i] - bx[k]) * ey - (ay[i] - by[k]) * ex  # |e| times the distance out
         if d <= 0.0:
             return -1.0
         dmin = min(dmin, d)
