@@ -45,14 +45,17 @@ def file_floes(cfg: Config) -> FloeSet:
     return ff.floes(density=cfg.ice.rho_i)
 
 
-def initial_floes(cfg: Config, land: Sequence[Any] | None = None) -> FloeSet:
+def initial_floes(cfg: Config, land: Sequence[Any] | None = None, comm: Any = None
+                  ) -> FloeSet:
     """The floe field named by domain.layout.
 
     voronoi: with domain.concentration unset and no land, voronoi_field's cover of
     the basin (n_floes cells, shrink); else pdem.seeding.ocean_field in the ocean,
     the basin [0, Lx] x [0, Ly] minus ``land`` (shapely polygons in the model
     plane), at domain.concentration with domain.size_law. The thickness follows
-    ice.thickness_law (floe_thickness)."""
+    ice.thickness_law (floe_thickness). comm (MPI; None: alone): the ranks that all
+    build this field, which then share the seeding's work near land (the same bits,
+    pdem.seeding.ocean_field)."""
     d = cfg.domain
     if d.layout == "two_squares":
         if land:
@@ -65,7 +68,7 @@ def initial_floes(cfg: Config, land: Sequence[Any] | None = None) -> FloeSet:
         field = voronoi_field(domain=d.size, n_floes=d.n_floes, thickness=cfg.ice.thickness,
                               seed=d.seed, shrink=d.shrink)
     else:
-        field = seeded_field(cfg, land)
+        field = seeded_field(cfg, land, comm)
     if cfg.ice.thickness_law != "constant":
         p = field.mass_properties()
         field.thickness = floe_thickness(cfg, p["cx"], p["cy"])
@@ -108,10 +111,12 @@ def initial_part(cfg: Config, rank: int, n_ranks: int) -> FloeSet:
     return floes.take(mine)
 
 
-def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
+def seeded_field(cfg: Config, land: Sequence[Any] | None = None, comm: Any = None
+                 ) -> FloeField:
     """pdem.seeding.ocean_field in the basin minus ``land`` at domain.concentration:
     domain.size_law "uniform" with domain.n_floes floes, or "power_law" with
-    domain.fsd_exponent, min_floe_area and max_floe_area (docs/seeding.md)."""
+    domain.fsd_exponent, min_floe_area and max_floe_area (docs/seeding.md); comm: the
+    ranks that share its work (ocean_field)."""
     d = cfg.domain
     if d.concentration is None:
         raise ConfigError("domain.concentration is unset: a basin with land needs it (the "
@@ -124,9 +129,9 @@ def seeded_field(cfg: Config, land: Sequence[Any] | None = None) -> FloeField:
         return ocean_field(ocean, d.concentration, size_law="power_law",
                            exponent=d.fsd_exponent, min_area=d.min_floe_area,
                            max_area=d.max_floe_area, seed=d.seed, thickness=cfg.ice.thickness,
-                           bounds=bounds)
+                           bounds=bounds, comm=comm)
     return ocean_field(ocean, d.concentration, size_law="uniform", n_floes=d.n_floes,
-                       seed=d.seed, thickness=cfg.ice.thickness, bounds=bounds)
+                       seed=d.seed, thickness=cfg.ice.thickness, bounds=bounds, comm=comm)
 
 
 def floe_thickness(cfg: Config, x: np.ndarray, y: np.ndarray,

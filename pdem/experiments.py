@@ -233,7 +233,8 @@ def _run(cfg, output, overwrite, progress, driver, comm, on_record, run_id, ckpt
         # a seeded field (domain.concentration) fills the ocean only; any other field
         # must already lie clear of the land
         seeded = cfg.domain.concentration is not None and cfg.domain.layout == "voronoi"
-        floes = cases.initial_floes(cfg, land=polygons if seeded else None)
+        # every rank builds the whole field; a seeded one shares its work near land
+        floes = cases.initial_floes(cfg, land=polygons if seeded else None, comm=comm)
         wrap_floes(floes, periods(cfg))  # domain.periodic: centroids in [0, L)
         if cfg.land.initial_floes == "clip" and polygons:
             floes, clipped = cases.clip_to_ocean(floes, polygons, cfg.land.path)

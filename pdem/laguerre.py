@@ -51,37 +51,68 @@ def polygons_of(offsets: np.ndarray, verts: np.ndarray, idx: Any) -> np.ndarray:
     return shapely.polygons(rings)
 
 
+def _cells(px, py, w, box, tree, first: int, step: int) -> tuple:
+    """The power cells first, first + step, ... of the sites (ks.power_cells with
+    room grown until they fit): (offsets, verts, label, area, cx, cy, dadw), one row
+    per cell computed."""
+    n = len(range(first, len(px), step))
+    x0, y0, x1, y1 = box
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    area, cx, cy, dadw = (np.empty(n) for _ in range(4))
+    cap = 8 * n
+    while True:
+        verts = np.empty((cap, 2))
+        label = np.empty(cap, dtype=np.int64)
+        code = ks.power_cells(px, py, w, x0, y0, x1, y1, *tree, offsets, verts, label,
+                              area, cx, cy, dadw, first, step)
+        if code != ks.OUT_OF_SPACE:
+            break
+        cap *= 2
+    if code != ks.OK:
+        raise SeedingError(f"a power cell has more than {ks.MAX_CELL_VERTS} vertices: "
+                           f"the floe areas span too wide a range (lower max_area or "
+                           f"raise min_area)")
+    return offsets, verts[: offsets[-1]], label[: offsets[-1]], area, cx, cy, dadw
+
+
 class PowerDiagram:
     """The power diagram of sites (px, py) (m) with weights w (m^2) clipped to the
     box (xmin, ymin, xmax, ymax): CSR cells (CCW; empty cells have no vertices),
     per edge the neighbour across it (-1: the box), per cell the area (m^2),
-    centroid (m) and dA/dw (1)."""
+    centroid (m) and dA/dw (1). comm (MPI; None: alone): the ranks that all build
+    this diagram share its cells (the same bits on each)."""
 
-    def __init__(self, px: np.ndarray, py: np.ndarray, w: np.ndarray, box) -> None:
+    def __init__(self, px: np.ndarray, py: np.ndarray, w: np.ndarray, box,
+                 comm: Any = None) -> None:
         n = len(px)
         self.px, self.py, self.w = px, py, w
-        x0, y0, x1, y1 = box
         tree = ks.build_kdtree(px, py, w, LEAF)
+        size = 1 if comm is None else comm.Get_size()
+        if size < 2 or n < MIN_SHARE * size:
+            (self.offsets, self.verts, self.label, self.area, self.cx, self.cy,
+             self.dadw) = _cells(px, py, w, box, tree, 0, 1)
+            return
+        # comm: rank r computes the cells r, r + P, ...; each cell comes out the same
+        # bits as in the whole diagram, and the parts are put back in cell order
+        rank = comm.Get_rank()
+        parts = comm.allgather(_cells(px, py, w, box, tree, rank, size))
+        counts = np.zeros(n, dtype=np.int64)
+        for r, part in enumerate(parts):
+            counts[r::size] = np.diff(part[0])
         self.offsets = np.zeros(n + 1, dtype=np.int64)
-        self.area = np.empty(n)
-        self.cx = np.empty(n)
-        self.cy = np.empty(n)
-        self.dadw = np.empty(n)
-        cap = 8 * n
-        while True:
-            verts = np.empty((cap, 2))
-            label = np.empty(cap, dtype=np.int64)
-            code = ks.power_cells(px, py, w, x0, y0, x1, y1, *tree, self.offsets, verts, label,
-                                  self.area, self.cx, self.cy, self.dadw)
-            if code != ks.OUT_OF_SPACE:
-                break
-            cap *= 2
-        if code != ks.OK:
-            raise SeedingError(f"a power cell has more than {ks.MAX_CELL_VERTS} vertices: "
-                               f"the floe areas span too wide a range (lower max_area or "
-                               f"raise min_area)")
-        self.verts = verts[: self.offsets[-1]]
-        self.label = label[: self.offsets[-1]]
+        np.cumsum(counts, out=self.offsets[1:])
+        self.verts = np.empty((int(self.offsets[-1]), 2))
+        self.label = np.empty(int(self.offsets[-1]), dtype=np.int64)
+        self.area, self.cx, self.cy, self.dadw = (np.empty(n) for _ in range(4))
+        for r, (off, verts, label, area, cx, cy, dadw) in enumerate(parts):
+            cells = np.arange(r, n, size)
+            k = np.diff(off)
+            dest = np.repeat(self.offsets[cells], k) + np.arange(len(verts)) - np.repeat(
+                off[:-1], k)
+            self.verts[dest] = verts
+            self.label[dest] = label
+            for a, b in ((self.area, area), (self.cx, cx), (self.cy, cy), (self.dadw, dadw)):
+                a[cells] = b
 
     @property
     def n(self) -> int:
@@ -103,11 +134,39 @@ class PowerDiagram:
         return owner[m], self.label[m], np.flatnonzero(m), nxt[m]
 
 
+#: Fewest items a rank takes in a shared query (share_items; fewer: each rank does
+#: them all, the messages would cost more).
+MIN_SHARE = 64
+
+
+def share_items(comm: Any, query, items: np.ndarray) -> np.ndarray:
+    """query(items) (one result per item, a 1-D array, each depending on its item
+    alone) computed by the ranks of comm together: rank r takes items r, r + P, ...,
+    and every rank gets all the results in order, the very array one rank alone
+    would compute. comm None or of one rank, or fewer than MIN_SHARE items a rank:
+    query(items) here."""
+    if comm is None or comm.Get_size() < 2 or len(items) < MIN_SHARE * comm.Get_size():
+        return query(items)
+    size, rank = comm.Get_size(), comm.Get_rank()
+    parts = comm.allgather(query(items[rank::size]))
+    out = np.empty(len(items), dtype=parts[0].dtype)
+    for r, part in enumerate(parts):
+        out[r::size] = part
+    return out
+
+
 class Dry:
     """The land of a box (shapely, polygonal), cut into tiles of side ``tile`` (m)
-    for local queries."""
+    for local queries.
 
-    def __init__(self, dry: Any, box, tile: float) -> None:
+    comm (an MPI communicator, or None): when every rank of it builds the same field
+    (pdem.seeding on several ranks), the per-polygon queries (boxes_meet, meets,
+    overlap_area, overlap_length) are shared (share_items), so every rank gets the
+    very array one rank alone would compute (each polygon's result depends on it
+    alone)."""
+
+    def __init__(self, dry: Any, box, tile: float, comm: Any = None) -> None:
+        self.comm = comm if comm is not None and comm.Get_size() > 1 else None
         x0, y0, x1, y1 = box
         nx = max(math.ceil((x1 - x0) / tile), 1)
         ny = max(math.ceil((y1 - y0) / tile), 1)
@@ -135,8 +194,39 @@ class Dry:
         order = np.lexsort((b, a))
         return a[order].astype(np.int64), b[order].astype(np.int64)
 
+    def _shared(self, query, items: np.ndarray) -> np.ndarray:
+        """query(items), one result per item (a 1-D array), with the items dealt out
+        over the ranks of self.comm (rank r takes items r, r + P, ...: neighbours in
+        the list, often alike in cost, go to different ranks) and the results put back
+        in order."""
+        return share_items(self.comm, query, items)
+
+    def boxes_meet(self, b: np.ndarray) -> np.ndarray:
+        """True for the boxes b (rows xmin, ymin, xmax, ymax, m) that overlap a land
+        piece's box (shared over comm)."""
+        return self._shared(self._boxes_meet, b)
+
+    def _boxes_meet(self, b: np.ndarray) -> np.ndarray:
+        if len(b) == 0 or len(self.pieces) == 0:
+            return np.zeros(len(b), dtype=bool)
+        a, _ = self.tree.query(shapely.box(b[:, 0], b[:, 1], b[:, 2], b[:, 3]))
+        out = np.zeros(len(b), dtype=bool)
+        out[a] = True
+        return out
+
     def meets(self, polys: np.ndarray) -> np.ndarray:
-        """True for the polygons that touch or overlap land."""
+        """True for the polygons that touch or overlap land (shared over comm)."""
+        return self._shared(self._meets, polys)
+
+    def overlap_area(self, polys: np.ndarray) -> np.ndarray:
+        """Area (m^2) of each polygon on land (shared over comm)."""
+        return self._shared(self._overlap_area, polys)
+
+    def overlap_length(self, lines: np.ndarray) -> np.ndarray:
+        """Length (m) of each line on land (shared over comm)."""
+        return self._shared(self._overlap_length, lines)
+
+    def _meets(self, polys: np.ndarray) -> np.ndarray:
         a, b = self.pairs(polys)
         out = np.zeros(len(polys), dtype=bool)
         if len(a):
@@ -144,16 +234,14 @@ class Dry:
             out[a[hit]] = True
         return out
 
-    def overlap_area(self, polys: np.ndarray) -> np.ndarray:
-        """Area (m^2) of each polygon on land."""
+    def _overlap_area(self, polys: np.ndarray) -> np.ndarray:
         a, b = self.pairs(polys)
         if len(a) == 0:
             return np.zeros(len(polys))
         return np.bincount(a, shapely.area(shapely.intersection(polys[a], self.pieces[b])),
                            minlength=len(polys))
 
-    def overlap_length(self, lines: np.ndarray) -> np.ndarray:
-        """Length (m) of each line on land."""
+    def _overlap_length(self, lines: np.ndarray) -> np.ndarray:
         a, b = self.pairs(lines)
         if len(a) == 0:
             return np.zeros(len(lines))
@@ -181,7 +269,7 @@ def ocean_areas(pd: PowerDiagram, dry: Dry | None) -> tuple[np.ndarray, np.ndarr
     live = np.flatnonzero(pd.area > 0)
     b = np.empty((len(live), 4))
     kp.csr_bounds(*csr_take(pd.offsets, pd.verts, live), b)
-    near = live[_box_meets(dry, b)]
+    near = live[dry.boxes_meet(b)]
     if len(near) == 0:
         return o, coastal
     polys = pd.polygons(near)
@@ -189,15 +277,6 @@ def ocean_areas(pd: PowerDiagram, dry: Dry | None) -> tuple[np.ndarray, np.ndarr
     coastal[near[hit]] = True
     o[near[hit]] -= dry.overlap_area(polys[hit])
     return np.maximum(o, 0.0), coastal
-
-
-def _box_meets(dry: Dry, b: np.ndarray) -> np.ndarray:
-    if len(b) == 0 or len(dry.pieces) == 0:
-        return np.zeros(len(b), dtype=bool)
-    a, _ = dry.tree.query(shapely.box(b[:, 0], b[:, 1], b[:, 2], b[:, 3]))
-    out = np.zeros(len(b), dtype=bool)
-    out[a] = True
-    return out
 
 
 def components(n: int, i: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -243,17 +322,18 @@ def newton_direction(pd: PowerDiagram, rhs: np.ndarray, coastal: np.ndarray,
     return x
 
 
-def capacity_diagram(px, py, w, box, share, dry: Dry | None, tol: float):
+def capacity_diagram(px, py, w, box, share, dry: Dry | None, tol: float, comm: Any = None):
     """The power diagram whose cells' ocean parts hold ``share`` (m^2) each, to the
     relative error tol: damped Newton steps on the weights (Kitagawa, Mérigot and
     Thibert 2019); a step is halved until no cell's ocean part falls below half
     the smallest share (or the smallest part) and the error norm falls by t/2.
-    Returns (max relative error, diagram, ocean areas, coastal mask, weights)."""
-    return _newton(px, py, w, box, share, dry, tol)
+    Returns (max relative error, diagram, ocean areas, coastal mask, weights). comm:
+    the ranks that all compute it, sharing the diagrams' cells (PowerDiagram)."""
+    return _newton(px, py, w, box, share, dry, tol, comm)
 
 
-def _newton(px, py, w, box, share, dry, tol):
-    pd = PowerDiagram(px, py, w, box)
+def _newton(px, py, w, box, share, dry, tol, comm=None):
+    pd = PowerDiagram(px, py, w, box, comm)
     o, coastal = ocean_areas(pd, dry)
     floor = 0.5 * float(share.min())
     res = float(np.linalg.norm(o - share))
@@ -265,7 +345,7 @@ def _newton(px, py, w, box, share, dry, tol):
         t = 1.0
         while t > 1e-3:
             w_new = w + t * step
-            pd_new = PowerDiagram(px, py, w_new, box)
+            pd_new = PowerDiagram(px, py, w_new, box, comm)
             o_new, coastal_new = ocean_areas(pd_new, dry)
             res_new = float(np.linalg.norm(o_new - share))
             if o_new.min() >= min(floor, float(o.min())) and res_new <= (1 - 0.5 * t) * res:

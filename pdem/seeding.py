@@ -136,10 +136,11 @@ def _rings_csr(ocean: Any) -> tuple[np.ndarray, np.ndarray]:
     return csr_from_list(rings)
 
 
-def _wet_parts(ocean: Any, box, x: np.ndarray, y: np.ndarray):
+def _wet_parts(ocean: Any, box, x: np.ndarray, y: np.ndarray, comm: Any = None):
     """Which connected part of the ocean holds each site; the union of the parts
     that hold one (the wet ocean: a part without a site stays open water); the land
-    of the box around it (a Dry, or None); the parts' areas (m^2)."""
+    of the box around it (a Dry, or None; its queries shared over comm); the parts'
+    areas (m^2)."""
     parts = [p for p in shapely.get_parts(ocean) if shapely.get_type_id(p) == 3]
     comp = np.full(len(x), -1)
     for k, p in enumerate(parts):
@@ -151,7 +152,7 @@ def _wet_parts(ocean: Any, box, x: np.ndarray, y: np.ndarray):
     wet = ocean if len(held) == len(parts) else shapely.union_all([parts[k] for k in held])
     dry = polygonal(shapely.difference(shapely.box(*box), wet))
     tile = 2.0 * math.sqrt((box[2] - box[0]) * (box[3] - box[1]) / len(x))
-    dry = None if dry.is_empty or dry.area <= 0 else Dry(dry, box, tile)
+    dry = None if dry.is_empty or dry.area <= 0 else Dry(dry, box, tile, comm)
     part_area = np.array([parts[k].area if k in held else 0.0 for k in range(len(parts))])
     return comp, wet, dry, part_area
 
@@ -206,6 +207,7 @@ def ocean_field(
     seed: int = 0,
     thickness: float | Callable[[np.ndarray, np.ndarray], Any] = 1.0,
     bounds: tuple[float, float, float, float] | None = None,
+    comm: Any = None,
 ) -> FloeField:
     """A field of convex floes filling ``ocean`` (a shapely Polygon or MultiPolygon
     in m; holes are islands) at ``concentration`` C in (0, 1): total floe area over
@@ -228,6 +230,11 @@ def ocean_field(
     floe centroids (x, y arrays, m) giving one thickness per floe. ``bounds``: the
     domain (default: the ocean's bounding box). Floes are numbered along serpentine
     rows (as voronoi_field); floe_id = element index.
+
+    ``comm`` (an MPI communicator; None: this process alone): every rank of it calls
+    this with the same arguments and gets the same field, bit for bit the one-rank
+    field; the power diagrams' cells and the shapely work on the cells near land,
+    most of the set-up, are shared among the ranks (pdem.laguerre.PowerDiagram, Dry).
     """
     ocean, box = _check_ocean(ocean, bounds)
     c = float(concentration)
@@ -239,7 +246,8 @@ def ocean_field(
     a_ocean = float(ocean.area)
     ss_area, ss_place = np.random.SeedSequence(int(seed)).spawn(2)
     if size_law == "uniform":
-        offsets, verts = _uniform(ocean, box, a_ocean, c, n_floes, mean_floe_area, ss_place)
+        offsets, verts = _uniform(ocean, box, a_ocean, c, n_floes, mean_floe_area, ss_place,
+                                  comm)
     else:
         if min_area is None or max_area is None:
             raise SeedingError("size_law = 'power_law' needs min_area and max_area (m^2)")
@@ -247,7 +255,8 @@ def ocean_field(
         if hi > c * a_ocean:
             raise SeedingError(f"max_area = {hi:g} m^2 exceeds the ice area C A_ocean = "
                                f"{c * a_ocean:g} m^2")
-        offsets, verts = _power(ocean, box, a_ocean, c, alpha, lo, hi, ss_area, ss_place)
+        offsets, verts = _power(ocean, box, a_ocean, c, alpha, lo, hi, ss_area, ss_place,
+                                comm)
     tol = REL_TOL * max(box[2] - box[0], box[3] - box[1])
     offsets, verts, kept = _csr_orient_clean(offsets, verts, tol)
     if np.any(kept < 3):
@@ -282,7 +291,7 @@ def _check_concentration(s: float, total: float, c: float) -> None:
                            f"lower concentration or smaller floes)")
 
 
-def _uniform(ocean, box, a_ocean, c, n_floes, mean_floe_area, ss):
+def _uniform(ocean, box, a_ocean, c, n_floes, mean_floe_area, ss, comm=None):
     """The uniform law: Voronoi cells of uniform sites, shrunk by one factor f on
     their ocean areas, f set (secant steps) so that the floes add up to C A_ocean."""
     if (n_floes is None) == (mean_floe_area is None):
@@ -299,8 +308,8 @@ def _uniform(ocean, box, a_ocean, c, n_floes, mean_floe_area, ss):
             raise SeedingError(f"n_floes = {n_floes!r}: must be at least 1")
     pts = _uniform_points(ocean, n, np.random.default_rng(ss))
     x, y = pts[:, 0].copy(), pts[:, 1].copy()
-    _, _, dry, _ = _wet_parts(ocean, box, x, y)
-    pd = PowerDiagram(x, y, np.zeros(n), box)
+    _, _, dry, _ = _wet_parts(ocean, box, x, y, comm)
+    pd = PowerDiagram(x, y, np.zeros(n), box, comm)
     o, coastal = ocean_areas(pd, dry)
     bases = Bases(pd, coastal, dry)
     share = o[bases.cell]
@@ -339,7 +348,7 @@ def _draw_areas(ss, total, alpha, lo, hi):
     return np.concatenate([a[:k], [rest]]) if rest >= lo else a[:k].copy()
 
 
-def _power(ocean, box, a_ocean, c, alpha, lo, hi, ss_area, ss_place):
+def _power(ocean, box, a_ocean, c, alpha, lo, hi, ss_area, ss_place, comm=None):
     """The power law: areas drawn, placed as discs, a capacity-constrained power
     diagram, each cell shrunk to its area; rebuilt with the shortfall added to the
     areas drawn until the concentration is met (MAX_PASSES builds at most)."""
@@ -355,10 +364,10 @@ def _power(ocean, box, a_ocean, c, alpha, lo, hi, ss_area, ss_place):
         rng = np.random.default_rng(ss_place)
         radii = np.sqrt(DISC_FILL * areas * (a_ocean / areas.sum()) / math.pi)
         x, y, r = _place(radii, raster, box, ocean, rng)
-        comp, _, dry, part_area = _wet_parts(ocean, box, x, y)
+        comp, _, dry, part_area = _wet_parts(ocean, box, x, y, comm)
         share = areas * (part_area[comp] / np.bincount(comp, areas)[comp])
         tol = min(max(0.5 * (1.0 - c), CAPACITY_TOL[0]), CAPACITY_TOL[1])
-        _, pd, _, coastal, _ = capacity_diagram(x, y, r * r, box, share, dry, tol)
+        _, pd, _, coastal, _ = capacity_diagram(x, y, r * r, box, share, dry, tol, comm)
         bases = Bases(pd, coastal, dry)
         off, verts, got = bases.shrunk(areas[bases.cell])
         keep = got >= lo

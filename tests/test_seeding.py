@@ -350,6 +350,60 @@ def test_a_seeded_field_is_the_same_on_every_rank(comm):
     assert floes.n > 100
 
 
+def test_every_step_th_power_cell_is_the_whole_diagrams_cell():
+    """power_cells(first, step) computes the cells first, first + step, ...: each the
+    same bits as in the whole diagram (how ranks share a diagram, PowerDiagram)."""
+    from pdem.kernels import seeding as ks
+    from pdem.laguerre import LEAF, _cells
+
+    rng = np.random.default_rng(4)
+    n, box = 700, (0.0, 0.0, 5e3, 3e3)
+    px, py = rng.uniform(0, 5e3, n), rng.uniform(0, 3e3, n)
+    w = rng.uniform(0, 4e4, n)
+    tree = ks.build_kdtree(px, py, w, LEAF)
+    off, verts, label, *per_cell = _cells(px, py, w, box, tree, 0, 1)
+    assert np.isclose(per_cell[0].sum(), 5e3 * 3e3, rtol=1e-12)  # the cells tile the box
+    for step in (2, 3):
+        for first in range(step):
+            o, v, lab, *pc = _cells(px, py, w, box, tree, first, step)
+            cells = np.arange(first, n, step)
+            np.testing.assert_array_equal(np.diff(o), np.diff(off)[cells])
+            rows = np.concatenate([np.arange(off[c], off[c + 1]) for c in cells])
+            np.testing.assert_array_equal(v, verts[rows])
+            np.testing.assert_array_equal(lab, label[rows])
+            for a, b in zip(pc, per_cell, strict=True):
+                np.testing.assert_array_equal(a, b[cells])
+
+
+@pytest.mark.mpi
+def test_ranks_sharing_the_work_near_land_get_the_one_rank_field(comm, monkeypatch):
+    """ocean_field with comm: the ranks share the power diagrams' cells and the shapely
+    work on the cells near land and gather it in order (pdem.laguerre.share_items,
+    PowerDiagram): the field is bit for bit the one each rank builds alone, and on
+    several ranks each did a part."""
+    from pdem import laguerre
+
+    seen = []
+    alone_area = laguerre.Dry._overlap_area
+
+    def spy(self, polys):
+        seen.append(len(polys))
+        return alone_area(self, polys)
+
+    monkeypatch.setattr(laguerre.Dry, "_overlap_area", spy)
+    kw = dict(size_law="power_law", exponent=ALPHA, min_area=A_MIN, max_area=A_MAX, seed=1,
+              bounds=(0, 0, L, L))
+    alone = ocean_field(OCEAN, 0.8, **kw)
+    largest_alone = max(seen)
+    seen.clear()
+    shared = ocean_field(OCEAN, 0.8, comm=comm, **kw)
+    for name in ("offsets", "verts", "thickness", "edge_i", "edge_j"):
+        np.testing.assert_array_equal(getattr(shared, name), getattr(alone, name))
+    if comm.Get_size() > 1:
+        assert max(seen) < largest_alone  # the largest query was split
+        assert largest_alone >= laguerre.MIN_SHARE * comm.Get_size()
+
+
 def seeded_run(comm, steps=500):
     """The seeded field, its halves closing at 4 m/s (v = -2 m/s sign(y - Ly/2)),
     `steps` steps on comm."""

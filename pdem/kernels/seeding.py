@@ -181,7 +181,7 @@ def _node_may_cut(box, k, wm, zx, zy, rho, pmax):
 
 @njit(cache=True)
 def power_cells(px, py, w, x0, y0, x1, y1, perm, start, end, left, right, tbox, twmax,
-                out_off, out_verts, out_label, area, cx, cy, dadw):
+                out_off, out_verts, out_label, area, cx, cy, dadw, first=0, step=1):
     """The power diagram of the sites (px, py) with weights w, clipped to the box
     [x0, x1] x [y0, y1]: cell i = {x : |x - p_i|^2 - w_i <= |x - p_j|^2 - w_j, all j}.
 
@@ -195,6 +195,9 @@ def power_cells(px, py, w, x0, y0, x1, y1, perm, start, end, left, right, tbox, 
     cells (CCW; out_off (n+1), out_verts (V, 2)), out_label (per edge k -> k+1: the
     neighbour across it, -1 on the box), the area, centroid and dA_i/dw_i = sum
     over edges of L_ij / (2 d_ij). Empty cells have no vertices and area 0.
+    first, step: only the cells first, first + step, ... (the k-th of them written as
+    row k of the outputs; each cell the same bits as in the whole diagram: ranks
+    share a diagram so, pdem.laguerre.PowerDiagram).
     Returns OK, TOO_MANY_VERTS or OUT_OF_SPACE (out_verts too short).
     """
     n = px.shape[0]
@@ -210,7 +213,8 @@ def power_cells(px, py, w, x0, y0, x1, y1, perm, start, end, left, right, tbox, 
     scale = max(x1 - x0, y1 - y0)
     pos = 0
     out_off[0] = 0
-    for i in range(n):
+    row = 0  # the output row of cell i
+    for i in range(first, n, step):
         pxi = px[i]
         pyi = py[i]
         wi = w[i]
@@ -278,15 +282,16 @@ def power_cells(px, py, w, x0, y0, x1, y1, perm, start, end, left, right, tbox, 
             out_verts[pos + k, 1] = ya[k] + pyi
             out_label[pos + k] = j
         pos += m
-        out_off[i + 1] = pos
-        area[i] = 0.5 * a2
+        out_off[row + 1] = pos
+        area[row] = 0.5 * a2
         if a2 > 0.0:
-            cx[i] = pxi + sx / (3.0 * a2)
-            cy[i] = pyi + sy / (3.0 * a2)
+            cx[row] = pxi + sx / (3.0 * a2)
+            cy[row] = pyi + sy / (3.0 * a2)
         else:
-            cx[i] = pxi
-            cy[i] = pyi
-        dadw[i] = g
+            cx[row] = pxi
+            cy[row] = pyi
+        dadw[row] = g
+        row += 1
     return OK
 
 
