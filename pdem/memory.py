@@ -18,34 +18,37 @@ when it does not fit (unless ``parallel.memory_check = false``).
 The coefficients were measured with ``benchmarks/memory.py`` (a fresh process
 per row, an empty Numba cache so that the kernel compiler's memory counts; the
 preset's 100 km basin with ``domain.n_floes`` = n; shear with its frozen bonds,
-~3 per floe, ridging without; MiB from /proc/self/status):
+~3 per floe, ridging without; MiB from /proc/self/status), last on 2026-12-21 at
+29714b1 (after issue 18's memory work; the 2-rank rows build the whole field, as
+the benchmark does, while the estimate for ridging assumes the part-wise set-up):
 
 =======  =======  ======  ======  ======  ======  =====  ============
 preset    floes    base   set-up   peak    live   ranks  estimate
 =======  =======  ======  ======  ======  ======  =====  ============
-shear       2000     232     284     381     380      1   486 (1.28x)
-shear      16000     232     340     435     434      1   563 (1.29x)
-shear      65536     232     559     622     621      1   834 (1.34x)
-shear     262144     232    1409    1429    1280      1  1912 (1.34x)
-ridging     2000     232     279     368     367      1   480 (1.31x)
-ridging    16000     232     310     391     391      1   517 (1.32x)
-ridging    65536     232     407     457     456      1   647 (1.42x)
-ridging   262144     233     813     813     696      1  1162 (1.43x)
-shear      65536       -       -     556     538      2   834 (1.50x)
-shear     262144       -       -    1405     993      2  1912 (1.36x)
-ridging    65536       -       -     422     420      2   647 (1.53x)
-ridging   262144       -       -     811     608      2  1162 (1.43x)
+shear       2000     172     246     376     375      1   486 (1.29x)
+shear      16000     172     303     420     419      1   565 (1.35x)
+shear      65536     172     527     697     566      1   842 (1.21x)
+shear     262144     172    1400    1400    1184      1  1944 (1.39x)
+ridging     2000     172     240     360     359      1   478 (1.33x)
+ridging    16000     172     253     367     367      1   498 (1.36x)
+ridging    65536     172     305     400     399      1   569 (1.42x)
+ridging   262144     172     514     530     530      1   850 (1.60x)
+shear      65536       -       -     526     502      2   842 (1.60x)
+shear     262144       -       -    1397     930      2  1944 (1.39x)
+ridging    65536       -       -     387     385      2   537 parts
+ridging   262144       -       -     529     476      2   698 parts
 =======  =======  ======  ======  ======  ======  =====  ============
 
 base: VmRSS after importing pdem, numpy, numba, mpi4py, h5py, shapely; set-up:
 VmHWM after the whole field and its bonds; peak: VmHWM (= ru_maxrss) after the
 Simulation and 2 steps; live: VmRSS after the steps and malloc_trim; with 2 ranks
 (mpirun on one node) the largest rank's figures; estimate: peak_per_rank (MiB)
-and its ratio to the measured peak. Least-squares lines (1 rank): set-up = 274
-MiB + 4544 B/floe (shear), 275 MiB + 2151 B/floe (ridging); peak = 368 MiB +
-4236 B/floe, 358 MiB + 1806 B/floe; live = 382 MiB + 3608 B/floe, 369 MiB +
-1314 B/floe. The coefficients below round those up; MARGIN = 1.25 multiplies
-the sum. docs/parallel.md §Memory has the model.
+and its ratio to the measured peak. Least-squares lines (1 rank): set-up = 235
+MiB + 4658 B/floe (shear), 236 MiB + 1111 B/floe (ridging); peak = 385 MiB +
+4108 B/floe, 357 MiB + 691 B/floe; live = 367 MiB + 3263 B/floe, 357 MiB + 693
+B/floe (2 ranks, ridging: about 900 B a local floe). The coefficients below round
+those up (before issue 18's memory work ridging took 2151, 1806 and 1314 B/floe);
+MARGIN = 1.25 multiplies the sum. docs/parallel.md §Memory has the model.
 """
 
 from __future__ import annotations
@@ -68,14 +71,14 @@ OVERHEAD = 380 * 2**20
 #: Bytes per floe of the whole field at the set-up peak (every rank builds it all):
 #: the Voronoi tessellation (shapely), the FloeSet and, with bonds, their freezing;
 #: keyed by bond.enabled.
-SETUP_PER_FLOE = {False: 2200, True: 4600}
+SETUP_PER_FLOE = {False: 1200, True: 4700}
 #: Bytes per floe of the whole field still held when the Simulation is built: the
 #: global FloeSet (~210 B) and the bond network (~3 bonds per floe of 21 float64
 #: columns and two int64 gids, ~2 vertices per floe: ~590 B).
 KEEP_PER_FLOE = {False: 300, True: 900}
 #: Bytes per local floe (owned + ghosts) of a running rank: its FloeSet, the contact
 #: and bond tables, forces, work arrays (the live memory after the steps, less the above).
-RUN_PER_FLOE = {False: 1400, True: 2900}
+RUN_PER_FLOE = {False: 900, True: 2900}
 #: Bytes per floe of the whole field that every running rank keeps: the bond
 #: network and the centroids gathered on rebalance steps (24 B).
 GLOBAL_PER_FLOE = {False: 24, True: 650}

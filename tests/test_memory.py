@@ -26,6 +26,7 @@ def _rss() -> int:
 
 def test_a_billion_floes_is_refused_at_once():
     cfg = apply_overrides(preset("shear"), ["domain.n_floes=1000000000"])
+    estimate(preset("shear"), 1, 1)  # the modules it imports on first use (pdem.cases)
     rss0 = _rss()
     t0 = time.perf_counter()
     with pytest.raises(MemoryLimitError) as err:
@@ -83,15 +84,16 @@ def test_the_estimate_scales_as_the_set_up_does():
 
 
 _CHILD = """
-import json
+import json, sys
 from pdem import cases
 from pdem.bonds import freeze
 from pdem.config import apply_overrides, preset
 from pdem.simulation import Simulation
-cfg = apply_overrides(preset("shear"), ["domain.n_floes=20000"])
+cfg = apply_overrides(preset(sys.argv[1]), ["domain.n_floes=20000"])
 floes = cases.initial_floes(cfg)
 b = cfg.bond
-bonds = freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
+bonds = (freeze(floes, b.freeze_tolerance, b.weibull_modulus, cfg.domain.seed)
+         if b.enabled else None)
 sim = Simulation(floes, cfg, walls=cases.basin_walls(cfg), bonds=bonds)
 sim.step()
 sim.step()
@@ -102,12 +104,14 @@ print(json.dumps(int(hwm.split()[1]) * 1024))
 """
 
 
-def test_the_estimate_bounds_the_measured_peak():
-    p = subprocess.run([sys.executable, "-c", _CHILD], cwd=ROOT, capture_output=True,
+@pytest.mark.parametrize("name", ["shear", "ridging"])
+def test_the_estimate_bounds_the_measured_peak(name):
+    """With bonds (shear) and without (ridging, whose coefficients issue 18 halved)."""
+    p = subprocess.run([sys.executable, "-c", _CHILD, name], cwd=ROOT, capture_output=True,
                        text=True, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     peak = json.loads(p.stdout.strip().splitlines()[-1])
-    est = estimate(apply_overrides(preset("shear"), ["domain.n_floes=20000"]), 1, 1)
+    est = estimate(apply_overrides(preset(name), ["domain.n_floes=20000"]), 1, 1)
     assert peak <= est["peak_per_rank"] <= 3 * peak, (peak, est)
 
 
