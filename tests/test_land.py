@@ -474,7 +474,7 @@ def test_output_figures_and_checkpoints_hold_the_land(comm, mpi_tmp_path):
     ref = mpi_tmp_path / "ref.h5"
     floes = land_floes(cfg, land)
     with pytest.MonkeyPatch.context() as mp:  # the case's floes avoid the land
-        mp.setattr(cases, "initial_floes", lambda c, land=None: floes.copy())
+        mp.setattr(cases, "initial_floes", lambda c, land=None, comm=None: floes.copy())
         records = run(cfg, output=ref, comm=comm, land=land)
         out = mpi_tmp_path / "run.h5"
         cut = config.apply_overrides(cfg, ["time.t_end=70", "output.checkpoint_interval=60"])
