@@ -10,18 +10,22 @@ so that every shapely operation stays local.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
 import shapely
 from shapely import STRtree
 
+from pdem import log
 from pdem.fsd import SeedingError
 from pdem.geometry import csr_from_list, csr_mass_properties, csr_take
 from pdem.kernels import polygon as kp
 from pdem.kernels import seeding as ks
 
 __all__ = ["Bases", "Dry", "PowerDiagram", "capacity_diagram"]
+
+_log = log.get(__name__)
 
 #: Most sites in a leaf of the kd-tree of a power diagram's sites.
 LEAF = 8
@@ -333,11 +337,13 @@ def capacity_diagram(px, py, w, box, share, dry: Dry | None, tol: float, comm: A
 
 
 def _newton(px, py, w, box, share, dry, tol, comm=None):
+    start = time.perf_counter()
     pd = PowerDiagram(px, py, w, box, comm)
     o, coastal = ocean_areas(pd, dry)
     floor = 0.5 * float(share.min())
     res = float(np.linalg.norm(o - share))
     err = float(np.max(np.abs(o - share) / share))
+    steps = 0
     for _ in range(CAPACITY_ITERATIONS):
         if err < tol:
             break
@@ -355,6 +361,12 @@ def _newton(px, py, w, box, share, dry, tol, comm=None):
             break
         w, pd, o, coastal, res = w_new, pd_new, o_new, coastal_new, res_new
         err = float(np.max(np.abs(o - share) / share))
+        steps += 1
+        _log.debug("capacity diagram: Newton step %d (length %g), largest cell error %.3g "
+                   "(tol %g)", steps, t, err, tol)
+    _log.info(f"seeding: the power diagram of {len(px):,} cells holds their shares of the "
+              f"ocean to {100 * err:.2g} % after {steps} Newton steps "
+              f"({time.perf_counter() - start:.1f} s)")
     return err, pd, o, coastal, w
 
 
