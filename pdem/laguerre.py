@@ -91,14 +91,13 @@ class PowerDiagram:
         n = len(px)
         self.px, self.py, self.w = px, py, w
         tree = ks.build_kdtree(px, py, w, LEAF)
-        size = 1 if comm is None else comm.Get_size()
-        if size < 2 or n < MIN_SHARE * size:
+        if not _shares(comm, n):
             (self.offsets, self.verts, self.label, self.area, self.cx, self.cy,
              self.dadw) = _cells(px, py, w, box, tree, 0, 1)
             return
         # comm: rank r computes the cells r, r + P, ...; each cell comes out the same
         # bits as in the whole diagram, and the parts are put back in cell order
-        rank = comm.Get_rank()
+        size, rank = comm.Get_size(), comm.Get_rank()
         parts = comm.allgather(_cells(px, py, w, box, tree, rank, size))
         counts = np.zeros(n, dtype=np.int64)
         for r, part in enumerate(parts):
@@ -143,13 +142,18 @@ class PowerDiagram:
 MIN_SHARE = 64
 
 
+def _shares(comm: Any, n: int) -> bool:
+    """Whether n items are dealt out over the ranks of comm (at least MIN_SHARE each)."""
+    return comm is not None and comm.Get_size() > 1 and n >= MIN_SHARE * comm.Get_size()
+
+
 def share_items(comm: Any, query, items: np.ndarray) -> np.ndarray:
     """query(items) (one result per item, a 1-D array, each depending on its item
     alone) computed by the ranks of comm together: rank r takes items r, r + P, ...,
     and every rank gets all the results in order, the very array one rank alone
     would compute. comm None or of one rank, or fewer than MIN_SHARE items a rank:
     query(items) here."""
-    if comm is None or comm.Get_size() < 2 or len(items) < MIN_SHARE * comm.Get_size():
+    if not _shares(comm, len(items)):
         return query(items)
     size, rank = comm.Get_size(), comm.Get_rank()
     parts = comm.allgather(query(items[rank::size]))
@@ -165,12 +169,13 @@ class Dry:
 
     comm (an MPI communicator, or None): when every rank of it builds the same field
     (pdem.seeding on several ranks), the per-polygon queries (boxes_meet, meets,
-    overlap_area, overlap_length) are shared (share_items), so every rank gets the
-    very array one rank alone would compute (each polygon's result depends on it
-    alone)."""
+    overlap_area, overlap_length) are shared (share_items: rank r takes items r, r + P,
+    ...; neighbours in a list, often alike in cost, go to different ranks), so every
+    rank gets the very array one rank alone would compute (each polygon's result
+    depends on it alone)."""
 
     def __init__(self, dry: Any, box, tile: float, comm: Any = None) -> None:
-        self.comm = comm if comm is not None and comm.Get_size() > 1 else None
+        self.comm = comm
         x0, y0, x1, y1 = box
         nx = max(math.ceil((x1 - x0) / tile), 1)
         ny = max(math.ceil((y1 - y0) / tile), 1)
@@ -198,17 +203,10 @@ class Dry:
         order = np.lexsort((b, a))
         return a[order].astype(np.int64), b[order].astype(np.int64)
 
-    def _shared(self, query, items: np.ndarray) -> np.ndarray:
-        """query(items), one result per item (a 1-D array), with the items dealt out
-        over the ranks of self.comm (rank r takes items r, r + P, ...: neighbours in
-        the list, often alike in cost, go to different ranks) and the results put back
-        in order."""
-        return share_items(self.comm, query, items)
-
     def boxes_meet(self, b: np.ndarray) -> np.ndarray:
         """True for the boxes b (rows xmin, ymin, xmax, ymax, m) that overlap a land
         piece's box (shared over comm)."""
-        return self._shared(self._boxes_meet, b)
+        return share_items(self.comm, self._boxes_meet, b)
 
     def _boxes_meet(self, b: np.ndarray) -> np.ndarray:
         if len(b) == 0 or len(self.pieces) == 0:
@@ -220,15 +218,15 @@ class Dry:
 
     def meets(self, polys: np.ndarray) -> np.ndarray:
         """True for the polygons that touch or overlap land (shared over comm)."""
-        return self._shared(self._meets, polys)
+        return share_items(self.comm, self._meets, polys)
 
     def overlap_area(self, polys: np.ndarray) -> np.ndarray:
         """Area (m^2) of each polygon on land (shared over comm)."""
-        return self._shared(self._overlap_area, polys)
+        return share_items(self.comm, self._overlap_area, polys)
 
     def overlap_length(self, lines: np.ndarray) -> np.ndarray:
         """Length (m) of each line on land (shared over comm)."""
-        return self._shared(self._overlap_length, lines)
+        return share_items(self.comm, self._overlap_length, lines)
 
     def _meets(self, polys: np.ndarray) -> np.ndarray:
         a, b = self.pairs(polys)

@@ -101,7 +101,7 @@ class ContactMechanics:
         self.wall_pairs = ContactTable()
         self.buf = Workspace()
         # separating edges of the last step's apart pairs (gid_a, gid_b as int32, code, n)
-        self._sep = ((np.zeros(1, dtype=np.int32),) * 2 + (np.zeros(1, dtype=CODE_DTYPE), 0))
+        self._sep = (np.zeros(1, dtype=np.int32),) * 2 + (np.zeros(1, dtype=CODE_DTYPE), 0)
         self._offsets_checked = None  # the offsets whose vertex counts were checked
         self.n = 0  # floe–floe contacts of the last step
         self._nwc = 0  # floe–wall candidates of the last step
